@@ -1,0 +1,1 @@
+"""Ego agents and the ``roundabout`` command line (imports no torch at package import)."""

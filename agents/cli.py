@@ -1,0 +1,249 @@
+"""The ``roundabout`` command line: a thin layer over the library (nothing imports it).
+
+The command-line contract is DESIGN.md's. Every error is one line on stderr,
+``roundabout <command>: error: <what and where>``, with exit status 2 (1 for an
+unexpected failure); no traceback, and no partly written output file: outputs are
+checked to be writable before any work and written atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import NoReturn
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but errors are one line (no usage dump) and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+# ---------------------------------------------------------------------------- commands
+def _scenario_from_args(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from roundabout_env.scenarios import Scenario, get_scenario
+
+    if args.net is not None:
+        if args.scenario is not None:
+            raise CliError("give either --scenario or --net, not both")
+        return Scenario.from_net(args.net, args.routes)
+    if args.routes is not None:
+        raise CliError("--routes goes with --net")
+    return get_scenario(args.scenario or "paper")
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    """``roundabout record``: SUMO ground truth to a trajectory CSV."""
+    from predictor.roadmap import load_sumo_net
+    from predictor.tracks import check_writable, write_tracks
+    from roundabout_env.recorder import complete_passages, record
+
+    check_writable(args.out)
+    if args.plot:
+        check_writable(args.plot)
+    scenario = _scenario_from_args(args)
+    road = load_sumo_net(scenario.net_file)
+    tracks = record(
+        scenario,
+        args.seconds,
+        args.seed,
+        density=args.density,
+        step_length=args.step,
+        backend=args.backend,
+        road=road,
+    )
+    if len(tracks) == 0:
+        raise CliError(f"no vehicle entered the net in {args.seconds:g} s; record for longer")
+    write_tracks(tracks, args.out)
+    passages = complete_passages(tracks, road, end_time=args.seconds)
+    print(
+        f"recorded {len(tracks.track_ids())} vehicles ({len(passages)} complete passages), "
+        f"{len(tracks)} rows, {args.seconds:g} s of '{scenario.name}' at {args.density} "
+        f"density, seed {args.seed} -> {args.out}"
+    )
+    if args.plot:
+        _plot(tracks, road, args.plot, f"{scenario.name}, {args.density} traffic, seed {args.seed}")
+        print(f"picture -> {args.plot}")
+    return 0
+
+
+def _plot(tracks, road, path: str, title: str) -> None:  # type: ignore[no-untyped-def]
+    from roundabout_env.plotting import save_figure, tracks_figure
+
+    save_figure(tracks_figure(tracks, road, title=title), path)
+
+
+def cmd_noisify(args: argparse.Namespace) -> int:
+    """``roundabout noisify``: add the paper's measurement noise (eq. 14)."""
+    import numpy as np
+
+    from predictor.tracks import check_writable, noisify, read_tracks, write_tracks
+
+    check_writable(args.out)
+    tracks = read_tracks(args.input)
+    noisy = noisify(tracks, args.xy_std, args.heading_std, rng=np.random.default_rng(args.seed))
+    write_tracks(noisy, args.out)
+    print(
+        f"added noise (xy std {args.xy_std:g} m, heading std {args.heading_std:g} rad, "
+        f"seed {args.seed}) to {len(noisy)} rows -> {args.out}"
+    )
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """``roundabout plot``: the net and the tracks, coloured by policy."""
+    from predictor.roadmap import load_map
+    from predictor.tracks import check_writable, read_tracks
+
+    check_writable(args.out)
+    tracks = read_tracks(args.input)
+    if args.map is not None:
+        road = load_map(args.map)
+    else:
+        from roundabout_env.scenarios import get_scenario
+
+        road = load_map(get_scenario(args.scenario).net_file)
+    _plot(tracks, road, args.out, Path(args.input).name)
+    print(f"picture of {len(tracks.track_ids())} tracks -> {args.out}")
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    """``roundabout scenarios``: list the shipped scenarios."""
+    from roundabout_env.scenarios import DENSITIES, get_scenario, scenario_names
+
+    for name in scenario_names():
+        sc = get_scenario(name)
+        print(f"{name:12s} {sc.description}")
+    print("densities (vehicles/hour/arm): " + ", ".join(f"{k}={v:g}" for k, v in DENSITIES.items()))
+    return 0
+
+
+def cmd_map(args: argparse.Namespace) -> int:
+    """``roundabout map``: summarise a map, optionally export its JSON geometry."""
+    import json
+
+    from predictor.roadmap import load_map
+    from predictor.tracks import atomic_output, check_writable
+
+    if args.json:
+        check_writable(args.json)
+    road = load_map(args.map)
+    geo = road.to_json_dict()
+    print(
+        f"{args.map}: centre ({geo['centre'][0]:.2f}, {geo['centre'][1]:.2f}) m, ring radius "
+        f"{road.ring_radius:.2f} m, {geo['ring_lanes']} ring lane(s), {len(road.arms)} arms at "
+        + ", ".join(f"{a:.1f}" for a in geo["arm_angles_deg"])
+        + " deg"
+    )
+    if args.json:
+        with atomic_output(args.json) as handle:
+            handle.write(json.dumps(geo, indent=2) + "\n")
+        print(f"geometry -> {args.json}")
+    return 0
+
+
+# ---------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every sub-command."""
+    parser = _Parser(prog="roundabout", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("record", help="record SUMO ground-truth tracks to CSV")
+    p.add_argument("--scenario", help="shipped scenario name (default: paper)")
+    p.add_argument("--net", help="or: your own SUMO .net.xml with a roundabout")
+    p.add_argument("--routes", help="routes for --net (default: generated from the topology)")
+    p.add_argument("--seconds", type=_positive_float, required=True, help="simulated time, s")
+    p.add_argument("--seed", type=_seed, required=True, help="random seed (same seed, same CSV)")
+    p.add_argument("--out", required=True, help="output CSV")
+    p.add_argument("--density", default="medium", help="light | medium | dense (default medium)")
+    p.add_argument("--step", type=_positive_float, default=0.1, help="SUMO step, s (default 0.1)")
+    p.add_argument("--backend", choices=["libsumo", "traci"], default="libsumo")
+    p.add_argument("--plot", help="also write a picture of the tracks (PNG, SVG, PDF)")
+    p.set_defaults(func=cmd_record)
+
+    p = sub.add_parser("noisify", help="add the paper's measurement noise (eq. 14)")
+    p.add_argument("input", help="trajectory CSV")
+    p.add_argument("--xy-std", type=_non_negative_float, default=0.5, help="position std, m")
+    p.add_argument("--heading-std", type=_non_negative_float, default=0.5, help="heading std, rad")
+    p.add_argument("--seed", type=_seed, required=True)
+    p.add_argument("--out", required=True, help="output CSV")
+    p.set_defaults(func=cmd_noisify)
+
+    p = sub.add_parser("plot", help="draw the net and the tracks coloured by policy")
+    p.add_argument("input", help="trajectory CSV")
+    p.add_argument("--map", help="SUMO .net.xml or JSON geometry")
+    p.add_argument("--scenario", default="paper", help="shipped scenario, when no --map")
+    p.add_argument("--out", required=True, help="picture file (PNG, SVG, PDF)")
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("scenarios", help="list the shipped scenarios")
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("map", help="summarise a map; --json exports its geometry")
+    p.add_argument("map", help="SUMO .net.xml or JSON geometry")
+    p.add_argument("--json", help="write the JSON geometry here")
+    p.set_defaults(func=cmd_map)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``roundabout`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    func: Callable[[argparse.Namespace], int] = args.func
+    prog = f"roundabout {args.command}"
+    try:
+        return func(args)
+    except (CliError, ValueError, FileNotFoundError, KeyError, RuntimeError, OSError) as exc:
+        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"{prog}: error: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        print(f"{prog}: error: unexpected {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

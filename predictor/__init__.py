@@ -1,0 +1,1 @@
+"""Prediction stack: CTRV, UKF, tracker, road map, policies, CHAMP and forecasts (pure numpy)."""

@@ -1,0 +1,860 @@
+"""Trajectory tables: the CSV interchange format, its validation, atomic output and noise.
+
+A trajectory table has one row per track and time (see DESIGN.md, "Conventions of data"):
+``track_id,time,x,y,heading`` are required; ``speed,yaw_rate,lane_id,policy`` are
+optional ground-truth columns; any other column is kept as an *extra* (``std_*`` columns
+as numbers, the rest as text) so that a command that only changes a few columns writes
+the others back unchanged.
+
+Units: time s, x and y m, heading rad (counter-clockwise from +x), speed m/s,
+yaw_rate rad/s.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import math
+import os
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import AbstractContextManager
+from typing import IO, Any, BinaryIO, Literal, TextIO, overload
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "DEFAULT_FLOAT_FORMATS",
+    "NUMERIC_COLUMNS",
+    "OPTIONAL_COLUMNS",
+    "POLICIES",
+    "REQUIRED_COLUMNS",
+    "TIME_STEP_ATOL",
+    "TIME_STEP_RTOL",
+    "OutputPathError",
+    "TrackFileError",
+    "Tracks",
+    "atomic_output",
+    "atomic_write_text",
+    "check_writable",
+    "noisify",
+    "read_tracks",
+    "wrap_angle",
+    "write_tracks",
+]
+
+StrPath = str | os.PathLike[str]
+FloatArray = NDArray[np.float64]
+StrArray = NDArray[np.str_]
+IndexArray = NDArray[np.intp]
+
+REQUIRED_COLUMNS: tuple[str, ...] = ("track_id", "time", "x", "y", "heading")
+"""Columns every trajectory file must have, in output order."""
+
+OPTIONAL_COLUMNS: tuple[str, ...] = ("speed", "yaw_rate", "lane_id", "policy")
+"""Optional ground-truth columns, in output order (after the required ones)."""
+
+NUMERIC_COLUMNS: frozenset[str] = frozenset({"time", "x", "y", "heading", "speed", "yaw_rate"})
+"""Columns parsed as finite floats; extra columns named ``std_*`` are numeric too."""
+
+POLICIES: tuple[str, ...] = ("lane_keep", "merge")
+"""The allowed values of the ``policy`` column."""
+
+DEFAULT_FLOAT_FORMATS: Mapping[str, str] = {
+    "time": "%.6f",
+    "x": "%.4f",
+    "y": "%.4f",
+    "heading": "%.6f",
+    "speed": "%.4f",
+    "yaw_rate": "%.6f",
+}
+"""printf-style formats of the numeric columns; other numeric (``std_*``) columns use
+``%.6f``. Time is written to the microsecond so that steps such as 1/30 s stay uniform
+within :data:`TIME_STEP_ATOL` when read back."""
+
+TIME_STEP_RTOL = 1e-6
+"""Relative tolerance (of the time step) of the uniform-step checks."""
+
+TIME_STEP_ATOL = 2e-6
+"""Absolute floor (s) of the uniform-step tolerance: covers times written to 1 us."""
+
+_EXTRA_FLOAT_FORMAT = "%.6f"
+_SHOW_MAX = 40
+
+
+class TrackFileError(ValueError):
+    """A trajectory file that cannot be read: missing, malformed or failing validation.
+
+    ``str(error)`` is one line naming the file, line and column, for example
+    ``tracks.csv: line 12, column 'x': not a number: 'abc'``.
+
+    Attributes:
+        path: The file, as given by the caller.
+        row: 1-based line number in the file (the header is line 1), or None when the
+            problem is not about one line.
+        column: Column name, or None when the problem is not about one column.
+        reason: What is wrong, without the location.
+    """
+
+    def __init__(
+        self, path: StrPath, reason: str, *, row: int | None = None, column: str | None = None
+    ) -> None:
+        self.path = os.fspath(path)
+        self.reason = reason
+        self.row = row
+        self.column = column
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        where = []
+        if self.row is not None:
+            where.append(f"line {self.row}")
+        if self.column is not None:
+            where.append(f"column {self.column!r}")
+        prefix = f"{self.path}: {', '.join(where)}" if where else self.path
+        return f"{prefix}: {self.reason}"
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (
+            self.__class__,
+            (self.path, self.reason),
+            {"row": self.row, "column": self.column},
+        )
+
+
+class OutputPathError(ValueError):
+    """An output path that cannot be written (missing directory, a directory, read-only).
+
+    Attributes:
+        path: The output path, as given by the caller.
+        reason: What is wrong with it.
+    """
+
+    def __init__(self, path: StrPath, reason: str) -> None:
+        self.path = os.fspath(path)
+        self.reason = reason
+        super().__init__(f"cannot write {self.path!r}: {reason}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (self.__class__, (self.path, self.reason))
+
+
+class _TimeStructureError(ValueError):
+    """Internal: a time-structure problem at one row index of a table."""
+
+    def __init__(self, index: int, reason: str) -> None:
+        self.index = index
+        self.reason = reason
+        super().__init__(f"row {index}: {reason}")
+
+
+def _show(value: str) -> str:
+    """Quote a field value for an error message, shortened if long."""
+    if len(value) > _SHOW_MAX:
+        value = value[: _SHOW_MAX - 3] + "..."
+    return repr(value)
+
+
+def _is_numeric_column(name: str) -> bool:
+    return name in NUMERIC_COLUMNS or name.startswith("std_")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Tracks:
+    """A column-oriented trajectory table of N rows (one row per track and time).
+
+    Arrays are stored as given (converted with ``np.asarray``, not copied when already of
+    the right dtype); do not modify them in place. Rows of one track are expected in
+    increasing time order, as :func:`read_tracks` guarantees.
+
+    Attributes:
+        track_id: (N,) str, the track (vehicle) of each row; never empty.
+        time: (N,) float64, time stamp, s.
+        x: (N,) float64, position x, m.
+        y: (N,) float64, position y, m.
+        heading: (N,) float64, heading, rad counter-clockwise from +x.
+        speed: (N,) float64 speed, m/s, or None.
+        yaw_rate: (N,) float64 yaw rate, rad/s, or None.
+        lane_id: (N,) str lane id, or None.
+        policy: (N,) str policy (``lane_keep`` or ``merge``), or None.
+        extra: Other columns in output order, each (N,): ``std_*`` columns float64, columns
+            read from a file otherwise str; int, bool and float arrays are accepted too.
+    """
+
+    track_id: StrArray
+    time: FloatArray
+    x: FloatArray
+    y: FloatArray
+    heading: FloatArray
+    speed: FloatArray | None = None
+    yaw_rate: FloatArray | None = None
+    lane_id: StrArray | None = None
+    policy: StrArray | None = None
+    extra: Mapping[str, NDArray[Any]] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        track_id = np.asarray(self.track_id, dtype=np.str_)
+        if track_id.ndim != 1:
+            raise ValueError(f"track_id must be 1-D, got shape {track_id.shape}")
+        n = track_id.shape[0]
+        set_(self, "track_id", track_id)
+        for name in ("time", "x", "y", "heading", "speed", "yaw_rate"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            set_(self, name, _column(name, np.asarray(value, dtype=np.float64), n))
+        for name in ("lane_id", "policy"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            set_(self, name, _column(name, np.asarray(value, dtype=np.str_), n))
+        extra: dict[str, NDArray[Any]] = {}
+        for name, value in self.extra.items():
+            if not isinstance(name, str) or not name.strip():
+                raise ValueError(f"extra column names must be non-empty str, got {name!r}")
+            if name in REQUIRED_COLUMNS or name in OPTIONAL_COLUMNS:
+                raise ValueError(f"extra column {name!r} is a standard column; pass it as a field")
+            arr = np.asarray(value)
+            if arr.dtype.kind not in "UfiubO":
+                raise ValueError(f"extra column {name!r} has unsupported dtype {arr.dtype}")
+            if arr.dtype.kind == "O":
+                arr = arr.astype(np.str_)
+            if _is_numeric_column(name):
+                arr = arr.astype(np.float64, copy=False)
+            extra[name] = _column(name, arr, n)
+        set_(self, "extra", extra)
+        if n and np.any(track_id == ""):
+            raise ValueError(f"empty track_id at row {int(np.argmax(track_id == ''))}")
+        if self.policy is not None:
+            bad = ~np.isin(self.policy, POLICIES)
+            if np.any(bad):
+                i = int(np.argmax(bad))
+                raise ValueError(
+                    f"unknown policy {str(self.policy[i])!r} at row {i}; expected one of {POLICIES}"
+                )
+
+    def __len__(self) -> int:
+        return int(self.track_id.shape[0])
+
+    def columns(self) -> list[str]:
+        """Return the column names in output order: required, optional present, extras."""
+        cols = list(REQUIRED_COLUMNS)
+        cols += [c for c in OPTIONAL_COLUMNS if getattr(self, c) is not None]
+        cols += list(self.extra)
+        return cols
+
+    def column(self, name: str) -> NDArray[Any]:
+        """Return the (N,) array of one column by name (standard or extra).
+
+        Raises:
+            KeyError: No such column.
+        """
+        if name in REQUIRED_COLUMNS or name in OPTIONAL_COLUMNS:
+            value: NDArray[Any] | None = getattr(self, name)
+            if value is not None:
+                return value
+        elif name in self.extra:
+            return self.extra[name]
+        raise KeyError(f"no column {name!r}; columns are {self.columns()}")
+
+    def track_ids(self) -> list[str]:
+        """Return the distinct track ids in order of first appearance."""
+        return [tid for tid, _ in self.groups()]
+
+    def groups(self) -> list[tuple[str, IndexArray]]:
+        """Return ``(track_id, rows)`` per track, tracks in order of first appearance.
+
+        ``rows`` is an (M,) intp array of the row indices of that track, in row order (time
+        order for a table from :func:`read_tracks`).
+        """
+        n = len(self)
+        if n == 0:
+            return []
+        uniq, first, inverse = np.unique(self.track_id, return_index=True, return_inverse=True)
+        order = np.argsort(first, kind="stable")
+        rank = np.empty_like(order)
+        rank[order] = np.arange(order.size)
+        key = rank[inverse.reshape(-1)]
+        rows = np.argsort(key, kind="stable").astype(np.intp)
+        bounds = np.cumsum(np.bincount(key, minlength=uniq.size))[:-1]
+        parts = np.split(rows, bounds)
+        return [(str(uniq[u]), part) for u, part in zip(order, parts, strict=True)]
+
+    def select(
+        self, rows: NDArray[np.bool_] | NDArray[np.integer[Any]] | Sequence[int] | slice
+    ) -> Tracks:
+        """Return the table of the selected rows.
+
+        Args:
+            rows: An (N,) boolean mask, a 1-D array or sequence of row indices (in the order
+                wanted), or a slice.
+
+        Raises:
+            ValueError: A mask of the wrong length, or an index array that is not 1-D.
+        """
+        if isinstance(rows, slice):
+            index: slice | NDArray[Any] = rows
+        else:
+            arr = np.asarray(rows)
+            if arr.ndim != 1:
+                raise ValueError(f"rows must be 1-D, got shape {arr.shape}")
+            if arr.dtype == np.bool_:
+                if arr.shape[0] != len(self):
+                    raise ValueError(f"mask has {arr.shape[0]} entries for {len(self)} rows")
+            elif arr.size == 0:
+                arr = arr.astype(np.intp)
+            elif arr.dtype.kind not in "iu":
+                raise ValueError(f"rows must be a boolean mask or integer indices, got {arr.dtype}")
+            index = arr
+
+        def pick(a: NDArray[Any] | None) -> NDArray[Any] | None:
+            return None if a is None else a[index]
+
+        return Tracks(
+            track_id=self.track_id[index],
+            time=self.time[index],
+            x=self.x[index],
+            y=self.y[index],
+            heading=self.heading[index],
+            speed=pick(self.speed),
+            yaw_rate=pick(self.yaw_rate),
+            lane_id=pick(self.lane_id),
+            policy=pick(self.policy),
+            extra={k: v[index] for k, v in self.extra.items()},
+        )
+
+    def replace(self, **fields: Any) -> Tracks:
+        """Return a copy with some fields replaced (validated like the constructor)."""
+        return dataclasses.replace(self, **fields)
+
+    def time_step(self) -> float:
+        """Return the common time step of all tracks, s.
+
+        The step is fitted over all consecutive time differences (gaps of k steps count k
+        times). The time structure is checked as in :func:`read_tracks`.
+
+        Raises:
+            ValueError: No track has two rows, or the time structure is invalid (times not
+                increasing within a track, non-uniform step, different steps across tracks).
+        """
+        try:
+            step = _time_step(self.time, self.groups())
+        except _TimeStructureError as err:
+            raise ValueError(f"row {err.index}: {err.reason}") from None
+        if step is None:
+            raise ValueError("no track has two rows, so there is no time step")
+        return step
+
+
+def _column(name: str, arr: NDArray[Any], n: int) -> NDArray[Any]:
+    if arr.shape != (n,):
+        raise ValueError(f"column {name!r} has shape {arr.shape}, expected ({n},)")
+    return arr
+
+
+def _step_tolerance(step: float) -> float:
+    return max(TIME_STEP_RTOL * step, TIME_STEP_ATOL)
+
+
+def _unit_step(dt: FloatArray) -> tuple[float, NDArray[np.float64]]:
+    """Fit the step of positive differences ``dt`` (M,) s; return (step s, steps per dt (M,))."""
+    smallest = float(dt.min())
+    unit = dt[dt - smallest <= 2.0 * _step_tolerance(smallest)]
+    step = float(unit.mean())
+    return step, np.maximum(np.rint(dt / step), 1.0)
+
+
+def _off_grid(dt: FloatArray, step: float, k: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """True where a difference of k steps deviates from k * step by more than k tolerances."""
+    result: NDArray[np.bool_] = np.abs(dt - k * step) > k * _step_tolerance(step)
+    return result
+
+
+def _time_step(time: FloatArray, groups: list[tuple[str, IndexArray]]) -> float | None:
+    """Check the time structure of a table and return its common step (s), or None.
+
+    Raises:
+        _TimeStructureError: At the row index where the structure first breaks.
+    """
+    if not np.all(np.isfinite(time)):
+        raise _TimeStructureError(int(np.argmax(~np.isfinite(time))), "time is not finite")
+    per_track: list[tuple[str, IndexArray, FloatArray, float]] = []
+    for tid, rows in groups:
+        if rows.size < 2:
+            continue
+        t = time[rows]
+        dt = np.diff(t)
+        bad = np.flatnonzero(dt <= 0.0)
+        if bad.size:
+            j = int(bad[0])
+            raise _TimeStructureError(
+                int(rows[j + 1]),
+                f"time not increasing in track {tid!r}: {t[j + 1]:.9g} s after {t[j]:.9g} s",
+            )
+        step, k = _unit_step(dt)
+        bad = np.flatnonzero(_off_grid(dt, step, k))
+        if bad.size:
+            j = int(bad[0])
+            raise _TimeStructureError(
+                int(rows[j + 1]),
+                f"non-uniform time step in track {tid!r}: {dt[j]:.9g} s from {t[j]:.9g} s to "
+                f"{t[j + 1]:.9g} s is not a whole number of its {step:.9g} s steps",
+            )
+        per_track.append((tid, rows, dt, step))
+    if not per_track:
+        return None
+    all_dt = np.concatenate([p[2] for p in per_track])
+    step, _ = _unit_step(all_dt)
+    first_bad: tuple[int, str, float] | None = None
+    for tid, rows, dt, own_step in per_track:
+        k = np.maximum(np.rint(dt / step), 1.0)
+        bad = np.flatnonzero(_off_grid(dt, step, k))
+        if bad.size and (first_bad is None or int(rows[bad[0] + 1]) < first_bad[0]):
+            first_bad = (int(rows[bad[0] + 1]), tid, own_step)
+    if first_bad is not None:
+        index, tid, own_step = first_bad
+
+        def mismatch(other: float) -> float:
+            ratio = max(other, own_step) / min(other, own_step)
+            return abs(ratio - round(ratio))
+
+        other_tid, _, _, other_step = max(
+            (p for p in per_track if p[0] != tid), key=lambda p: mismatch(p[3])
+        )
+        raise _TimeStructureError(
+            index,
+            f"tracks have different time steps: {own_step:.9g} s in track {tid!r}, "
+            f"{other_step:.9g} s in track {other_tid!r}",
+        )
+    # Least-squares step over all differences, each a whole number of steps.
+    k_all = np.maximum(np.rint(all_dt / step), 1.0)
+    return float(all_dt.sum() / k_all.sum())
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def read_tracks(path: StrPath) -> Tracks:
+    """Read and validate a trajectory CSV file.
+
+    Validation (each failure a :class:`TrackFileError` naming file, line and column): the
+    file exists and is UTF-8 text with a header line; the required columns
+    ``track_id,time,x,y,heading`` are present and no column name is repeated; every row has
+    as many fields as the header; numeric columns (time, x, y, heading, speed, yaw_rate,
+    ``std_*``) hold finite numbers; ``policy`` is ``lane_keep`` or ``merge``; track ids are
+    not empty. Rows of different tracks may be interleaved, but each track's own rows must
+    have strictly increasing time, with a uniform step where a gap of a whole number of
+    steps (missing measurements) is allowed; all tracks must share that step (tolerance
+    :data:`TIME_STEP_RTOL` of the step, at least :data:`TIME_STEP_ATOL` s, per step).
+
+    Blank lines are skipped. A file with only a header gives an empty table; a track of
+    one row is allowed (callers decide what is too short). Values are taken as written:
+    heading is not wrapped.
+
+    Args:
+        path: The CSV file.
+
+    Returns:
+        The table, rows in file order; columns other than the standard ones in ``extra``.
+
+    Raises:
+        TrackFileError: The file is missing, unreadable or invalid.
+    """
+    name = os.fspath(path)
+    try:
+        handle = open(name, encoding="utf-8-sig", newline="")
+    except FileNotFoundError:
+        raise TrackFileError(name, "file not found") from None
+    except IsADirectoryError:
+        raise TrackFileError(name, "is a directory, not a file") from None
+    except PermissionError:
+        raise TrackFileError(name, "permission denied") from None
+    except OSError as err:
+        raise TrackFileError(name, f"cannot open: {err.strerror or err}") from None
+    with handle:
+        reader = csv.reader(handle, strict=True)
+        try:
+            return _parse(name, reader)
+        except UnicodeDecodeError:
+            raise TrackFileError(name, "not UTF-8 text") from None
+        except csv.Error as err:
+            raise TrackFileError(name, f"malformed CSV: {err}", row=reader.line_num) from None
+        except OSError as err:
+            raise TrackFileError(name, f"cannot read: {err.strerror or err}") from None
+
+
+def _blank(fields: list[str]) -> bool:
+    return not fields or (len(fields) == 1 and not fields[0].strip())
+
+
+def _parse(name: str, reader: Any) -> Tracks:
+    header: list[str] | None = None
+    for fields in reader:
+        if not _blank(fields):
+            header = [f.strip() for f in fields]
+            break
+    if header is None:
+        raise TrackFileError(name, "file is empty (no header line)")
+    header_line: int = reader.line_num
+    seen: set[str] = set()
+    for pos, col in enumerate(header, start=1):
+        if not col:
+            raise TrackFileError(name, f"empty column name (field {pos})", row=header_line)
+        if col in seen:
+            raise TrackFileError(name, "duplicate column name", row=header_line, column=col)
+        seen.add(col)
+    missing = [c for c in REQUIRED_COLUMNS if c not in seen]
+    if missing:
+        raise TrackFileError(
+            name,
+            "missing required column(s) "
+            + ", ".join(repr(c) for c in missing)
+            + "; found: "
+            + ", ".join(repr(c) for c in header),
+            row=header_line,
+        )
+
+    ncol = len(header)
+    id_col = header.index("track_id")
+    time_col = header.index("time")
+    policy_col = header.index("policy") if "policy" in seen else -1
+    numeric = [j for j, c in enumerate(header) if _is_numeric_column(c)]
+    floats: dict[int, list[float]] = {j: [] for j in numeric}
+    texts: dict[int, list[str]] = {j: [] for j in range(ncol) if j not in floats}
+    lines: list[int] = []
+    last: dict[str, tuple[float, int]] = {}
+
+    for fields in reader:
+        line: int = reader.line_num
+        if _blank(fields):
+            continue
+        if len(fields) != ncol:
+            raise TrackFileError(
+                name, f"expected {ncol} fields as in the header, found {len(fields)}", row=line
+            )
+        for j in numeric:
+            text = fields[j]
+            if not text.strip():
+                raise TrackFileError(name, "empty value", row=line, column=header[j])
+            try:
+                value = float(text)
+            except ValueError:
+                raise TrackFileError(
+                    name, f"not a number: {_show(text)}", row=line, column=header[j]
+                ) from None
+            if not math.isfinite(value):
+                raise TrackFileError(
+                    name, f"not a finite number: {_show(text)}", row=line, column=header[j]
+                )
+            floats[j].append(value)
+        tid = fields[id_col]
+        if not tid:
+            raise TrackFileError(name, "empty track_id", row=line, column="track_id")
+        if policy_col >= 0:
+            pol = fields[policy_col].strip()
+            if pol not in POLICIES:
+                raise TrackFileError(
+                    name,
+                    f"unknown policy {_show(fields[policy_col])}; expected 'lane_keep' or 'merge'",
+                    row=line,
+                    column="policy",
+                )
+            fields[policy_col] = pol
+        t = floats[time_col][-1]
+        prev = last.get(tid)
+        if prev is not None and t <= prev[0]:
+            raise TrackFileError(
+                name,
+                f"time not increasing in track {tid!r}: {t:.9g} s after {prev[0]:.9g} s "
+                f"(line {prev[1]})",
+                row=line,
+                column="time",
+            )
+        last[tid] = (t, line)
+        for j, values in texts.items():
+            values.append(fields[j])
+        lines.append(line)
+
+    arrays: dict[str, NDArray[Any]] = {
+        c: np.array(floats[j], dtype=np.float64)
+        if j in floats
+        else np.array(texts[j], dtype=np.str_)
+        for j, c in enumerate(header)
+    }
+    tracks = Tracks(
+        track_id=arrays.pop("track_id"),
+        time=arrays.pop("time"),
+        x=arrays.pop("x"),
+        y=arrays.pop("y"),
+        heading=arrays.pop("heading"),
+        speed=arrays.pop("speed", None),
+        yaw_rate=arrays.pop("yaw_rate", None),
+        lane_id=arrays.pop("lane_id", None),
+        policy=arrays.pop("policy", None),
+        extra=arrays,
+    )
+    try:
+        _time_step(tracks.time, tracks.groups())
+    except _TimeStructureError as err:
+        raise TrackFileError(name, err.reason, row=lines[err.index], column="time") from None
+    return tracks
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _current_umask() -> int:
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def check_writable(path: StrPath) -> None:
+    """Check, before any expensive work, that a file can be written at ``path``.
+
+    Creates nothing. Existing regular files may be overwritten; existing non-regular files
+    (``/dev/null``, a FIFO) are accepted and written directly.
+
+    Raises:
+        OutputPathError: The path is empty or a directory, its directory does not exist
+            or is not a directory or not writable, or the file exists and is read-only.
+    """
+    name = os.fspath(path)
+    if not name:
+        raise OutputPathError(name, "the path is empty")
+    if os.path.isdir(name):
+        raise OutputPathError(name, "it is a directory")
+    real = os.path.realpath(name)
+    parent = os.path.dirname(name) or "."
+    real_parent = os.path.dirname(real) or "."
+    if not os.path.exists(real_parent):
+        raise OutputPathError(name, f"directory {parent!r} does not exist")
+    if not os.path.isdir(real_parent):
+        raise OutputPathError(name, f"{parent!r} is not a directory")
+    if os.path.exists(real):
+        if not os.access(real, os.W_OK):
+            raise OutputPathError(name, "the file exists and is not writable")
+        if not os.path.isfile(real):
+            return
+    if not os.access(real_parent, os.W_OK | os.X_OK):
+        raise OutputPathError(name, f"directory {parent!r} is not writable")
+
+
+@contextlib.contextmanager
+def _atomic(path: StrPath, mode: str) -> Iterator[IO[Any]]:
+    if mode not in ("w", "wb"):
+        raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
+    check_writable(path)
+    real = os.path.realpath(os.fspath(path))
+    if os.path.exists(real) and not os.path.isfile(real):
+        # A device or FIFO (/dev/null, /dev/stdout): nothing to replace; write through.
+        direct: IO[Any]
+        if mode == "w":
+            direct = open(real, "w", encoding="utf-8", newline="")
+        else:
+            direct = open(real, "wb")
+        with direct:
+            yield direct
+        return
+    directory = os.path.dirname(real) or "."
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{os.path.basename(real)}.", suffix=".tmp")
+    try:
+        if hasattr(os, "fchmod"):
+            if os.path.exists(real):
+                os.fchmod(fd, os.stat(real).st_mode & 0o7777)
+            else:
+                os.fchmod(fd, 0o666 & ~_current_umask())
+        handle: IO[Any]
+        if mode == "w":
+            handle = os.fdopen(fd, "w", encoding="utf-8", newline="")
+        else:
+            handle = os.fdopen(fd, "wb")
+        fd = -1  # owned by handle now
+        with handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, real)
+    except BaseException:
+        if fd >= 0:
+            os.close(fd)
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+@overload
+def atomic_output(path: StrPath, mode: Literal["w"] = "w") -> AbstractContextManager[TextIO]: ...
+@overload
+def atomic_output(path: StrPath, mode: Literal["wb"]) -> AbstractContextManager[BinaryIO]: ...
+def atomic_output(path: StrPath, mode: str = "w") -> AbstractContextManager[IO[Any]]:
+    """Open an output file so that it appears complete or not at all.
+
+    Writes go to a temporary file in the same directory, which replaces ``path``
+    (``os.replace``) when the ``with`` block ends normally; on any exception the temporary
+    file is removed and an existing file at ``path`` is left untouched. The new file gets
+    the old file's permissions, or the usual ones (0o666 minus umask). Symbolic links are
+    followed (the link's target is replaced); devices such as ``/dev/null`` are written
+    directly. :func:`check_writable` runs first.
+
+    Args:
+        path: The output file.
+        mode: ``"w"`` for UTF-8 text (newlines written as given), ``"wb"`` for bytes.
+
+    Returns:
+        A context manager yielding the open handle.
+
+    Raises:
+        OutputPathError: From :func:`check_writable`, on entering the ``with`` block.
+        ValueError: An unknown mode.
+    """
+    return _atomic(path, mode)
+
+
+def atomic_write_text(path: StrPath, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically, see :func:`atomic_output`."""
+    with atomic_output(path, "w") as handle:
+        handle.write(text)
+
+
+def _format_column(name: str, arr: NDArray[Any], fmt: str | None) -> list[str]:
+    kind = arr.dtype.kind
+    if kind == "f":
+        finite = np.isfinite(arr)
+        if not np.all(finite):
+            i = int(np.argmax(~finite))
+            raise ValueError(f"cannot write column {name!r}: row {i} is {arr[i]}, not finite")
+        form = fmt if fmt is not None else _EXTRA_FLOAT_FORMAT
+        return [form % v for v in arr.tolist()]
+    if kind == "b":
+        return ["1" if v else "0" for v in arr.tolist()]
+    return [str(v) for v in arr.tolist()]
+
+
+def write_tracks(
+    tracks: Tracks, path: StrPath, float_format: Mapping[str, str] | None = None
+) -> None:
+    r"""Write a trajectory table as CSV, atomically and deterministically.
+
+    Columns in :meth:`Tracks.columns` order. Numeric columns use
+    :data:`DEFAULT_FLOAT_FORMATS` (``time %.6f``, ``x y %.4f``, ``heading %.6f``,
+    ``speed %.4f``, ``yaw_rate %.6f``; other float columns such as ``std_*`` ``%.6f``), so
+    the same table always gives byte-identical files. Lines end with ``\n``.
+
+    Args:
+        tracks: The table.
+        path: Output CSV file; see :func:`atomic_output` for what happens on failure.
+        float_format: printf-style formats overriding the defaults, by column name (each
+            must be a float column of ``tracks``).
+
+    Raises:
+        ValueError: A non-finite number in the table, or a bad ``float_format``.
+        OutputPathError: ``path`` cannot be written.
+    """
+    columns = tracks.columns()
+    formats = dict(DEFAULT_FLOAT_FORMATS)
+    for col, fmt in (float_format or {}).items():
+        if col not in columns or tracks.column(col).dtype.kind != "f":
+            raise ValueError(f"float_format names {col!r}, which is not a float column")
+        try:
+            fmt % 1.0
+        except (TypeError, ValueError):
+            raise ValueError(f"float_format for {col!r} is not a float format: {fmt!r}") from None
+        formats[col] = fmt
+    check_writable(path)
+    cells = [_format_column(c, tracks.column(c), formats.get(c)) for c in columns]
+    with atomic_output(path, "w") as handle:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(columns)
+        writer.writerows(zip(*cells, strict=True))
+
+
+# --------------------------------------------------------------------------- angles and noise
+
+
+@overload
+def wrap_angle(a: float) -> float: ...
+@overload
+def wrap_angle(a: ArrayLike) -> FloatArray: ...
+def wrap_angle(a: ArrayLike) -> float | FloatArray:
+    """Wrap angles (rad) to (-pi, pi].
+
+    Angles already in (-pi, pi] are returned unchanged (bit for bit); exactly -pi maps to
+    pi; NaN and +-inf give NaN.
+
+    Args:
+        a: An angle (float) or an array of angles of any shape, rad.
+
+    Returns:
+        A float for a scalar input, otherwise a float64 array of the same shape, rad.
+    """
+    arr = np.asarray(a, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        wrapped = np.mod(arr + np.pi, 2.0 * np.pi) - np.pi
+        wrapped = np.where(wrapped <= -np.pi, wrapped + 2.0 * np.pi, wrapped)
+        inside = (arr > -np.pi) & (arr <= np.pi)
+    out: FloatArray = np.where(inside, arr, wrapped)
+    if np.ndim(a) == 0 and not isinstance(a, np.ndarray):
+        return float(out)
+    return out
+
+
+def _check_std(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value < 0.0:
+        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+    return value
+
+
+def noisify(
+    tracks: Tracks,
+    xy_std: float = 0.5,
+    heading_std: float = 0.5,
+    *,
+    rng: np.random.Generator,
+) -> Tracks:
+    """Add the paper's measurement noise (eq. 14) to positions and headings.
+
+    Each row gets independent zero-mean Gaussian noise ``[n_x, n_y, n_theta]``: std
+    ``xy_std`` (m) on x and on y, ``heading_std`` (rad) on heading, and the noisy heading is
+    wrapped to (-pi, pi]. The paper writes ``cov(n) = diag(sigma)`` with
+    ``sigma = (0.5)^2``: a variance of 0.25, i.e. a std of 0.5 m and 0.5 rad, the defaults.
+
+    Noise is drawn from ``rng`` only, as one (N, 3) standard-normal block in row order
+    (row i gets ``[n_x, n_y, n_theta]``), so a seed gives the same result whatever the
+    track layout. Ground-truth and extra columns (speed, yaw_rate, lane_id, policy, ...)
+    are kept unchanged.
+
+    Args:
+        tracks: The clean table, N rows.
+        xy_std: Std of the position noise, m; finite, >= 0.
+        heading_std: Std of the heading noise, rad; finite, >= 0.
+        rng: The random generator.
+
+    Returns:
+        A new table with noisy x, y (m) and heading (rad).
+
+    Raises:
+        ValueError: A negative or non-finite std.
+        TypeError: ``rng`` is not a ``numpy.random.Generator``.
+    """
+    xy_std = _check_std("xy_std", xy_std)
+    heading_std = _check_std("heading_std", heading_std)
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    noise = rng.standard_normal((len(tracks), 3))
+    return tracks.replace(
+        x=tracks.x + xy_std * noise[:, 0],
+        y=tracks.y + xy_std * noise[:, 1],
+        heading=wrap_angle(tracks.heading + heading_std * noise[:, 2]),
+    )

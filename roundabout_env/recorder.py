@@ -1,0 +1,166 @@
+"""Record SUMO ground truth as the trajectory table of DESIGN.md.
+
+:func:`record` runs a scenario's traffic for a given time and returns every vehicle's
+track with columns ``track_id,time,x,y,heading,speed,yaw_rate,lane_id,policy``:
+
+- ``x, y``: the vehicle's centre, m; ``heading``: rad CCW from +x; ``speed``: SUMO's
+  speed, m/s (see :mod:`roundabout_env.sumo_adapter`).
+- ``yaw_rate``: rad/s, SUMO does not report it, so it is the central difference of
+  the unwrapped heading over the neighbouring samples (one-sided at a track's ends).
+- ``lane_id``: the lane of the front bumper; ``policy``: the ground-truth label of
+  that lane from the net's topology (:class:`predictor.roadmap.RoadMap`): ``merge`` on
+  a junction connection from an approach onto the ring or from the ring to an exit,
+  ``lane_keep`` everywhere else.
+
+Track ids are integers in order of first appearance, so the same seed gives the same
+table; rows are ordered by track, then time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from predictor.roadmap import RoadMap, load_sumo_net
+from predictor.tracks import Tracks
+from roundabout_env.scenarios import Scenario
+from roundabout_env.sumo_adapter import Backend, SumoConfig, SumoSimulation
+
+
+def record(
+    scenario: Scenario,
+    seconds: float,
+    seed: int,
+    *,
+    density: str = "medium",
+    step_length: float = 0.1,
+    backend: Backend = "libsumo",
+    road: RoadMap | None = None,
+) -> Tracks:
+    """Simulate ``seconds`` of traffic and return every vehicle's ground-truth track.
+
+    Args:
+        scenario: Net and routes.
+        seconds: Simulated time, s (> 0).
+        seed: Seeds the generator that seeds SUMO: same seed, same table.
+        density: Traffic density name of the scenario's routes.
+        step_length: SUMO step and sample period, s.
+        backend: ``libsumo`` or ``traci``.
+        road: The scenario's map, if already loaded (else loaded from the net).
+    """
+    if not (isinstance(seconds, (int, float)) and np.isfinite(seconds) and seconds > 0):
+        raise ValueError(f"seconds must be a positive number, got {seconds!r}")
+    road = road if road is not None else load_sumo_net(scenario.net_file)
+    rng = np.random.default_rng(seed)
+    sim = SumoSimulation(
+        SumoConfig(scenario.net_file, (scenario.routes(density),), step_length, backend)
+    )
+    n_steps = round(seconds / step_length)
+    chunks: list[_Chunk] = []
+    track_of: dict[str, int] = {}
+    sim.start(rng=rng)
+    try:
+        for _ in range(n_steps):
+            s = sim.step()
+            if not s.ids:
+                continue
+            for vid in s.ids:
+                if vid not in track_of:
+                    track_of[vid] = len(track_of)
+            chunks.append(
+                _Chunk(
+                    np.array([track_of[v] for v in s.ids], dtype=np.int64),
+                    np.full(len(s.ids), round(s.time / step_length)),
+                    s.xy,
+                    s.heading,
+                    s.speed,
+                    s.lane,
+                )
+            )
+    finally:
+        sim.close()
+    return _assemble(chunks, road, step_length)
+
+
+@dataclass(frozen=True)
+class _Chunk:
+    track: np.ndarray
+    tick: np.ndarray
+    xy: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    lane: tuple[str, ...]
+
+
+def _assemble(chunks: list[_Chunk], road: RoadMap, dt: float) -> Tracks:
+    if not chunks:
+        empty = np.zeros(0)
+        none = np.zeros(0, dtype=str)
+        return Tracks(none, empty, empty, empty, empty, empty, empty, none, none)
+    track = np.concatenate([c.track for c in chunks])
+    tick = np.concatenate([c.tick for c in chunks])
+    xy = np.concatenate([c.xy for c in chunks])
+    heading = np.concatenate([c.heading for c in chunks])
+    speed = np.concatenate([c.speed for c in chunks])
+    lane = np.array([ln for c in chunks for ln in c.lane], dtype=object)
+    order = np.lexsort((tick, track))
+    track, tick, xy, heading, speed, lane = (
+        track[order],
+        tick[order],
+        xy[order],
+        heading[order],
+        speed[order],
+        lane[order],
+    )
+    yaw_rate = np.zeros(len(track))
+    bounds = np.flatnonzero(np.diff(track)) + 1
+    for idx in np.split(np.arange(len(track)), bounds):
+        if len(idx) > 1:
+            yaw_rate[idx] = np.gradient(np.unwrap(heading[idx]), tick[idx] * dt)
+    policy_of = {lid: road.policy_of_lane(lid) for lid in set(lane.tolist())}
+    policy = np.array([policy_of[lid] for lid in lane], dtype=object)
+    return Tracks(
+        track_id=np.array([str(t) for t in track], dtype=object),
+        time=tick * dt,
+        x=xy[:, 0].copy(),
+        y=xy[:, 1].copy(),
+        heading=heading,
+        speed=speed,
+        yaw_rate=yaw_rate,
+        lane_id=lane,
+        policy=policy,
+    )
+
+
+def policy_sequence(policies: np.ndarray) -> list[str]:
+    """Run-length compress a track's per-row policies: ``[lane_keep, merge, ...]``."""
+    seq: list[str] = []
+    for p in policies:
+        if not seq or seq[-1] != p:
+            seq.append(str(p))
+    return seq
+
+
+PASSAGE_SEQUENCE = ["lane_keep", "merge", "lane_keep", "merge", "lane_keep"]
+"""The paper's eq. 43: approach, entry merge, ring, exit merge, exit."""
+
+
+def complete_passages(tracks: Tracks, road: RoadMap, end_time: float | None = None) -> list[str]:
+    """Track ids of the complete passages: start on an approach, end on an exit.
+
+    A track counts when its first lane is an approach lane, its last an exit lane, and
+    it ended before ``end_time`` (the recording's end: the vehicle left the net).
+    """
+    if tracks.lane_id is None:
+        raise ValueError("complete_passages needs the lane_id column")
+    end = float(np.max(tracks.time)) if end_time is None else end_time
+    out = []
+    for tid, idx in tracks.groups():
+        first, last = (
+            road.lane(str(tracks.lane_id[idx[0]])),
+            road.lane(str(tracks.lane_id[idx[-1]])),
+        )
+        if first.kind == "approach" and last.kind == "exit" and tracks.time[idx[-1]] < end - 1e-9:
+            out.append(tid)
+    return out

@@ -1,0 +1,469 @@
+"""The SUMO adapter: the only module of the project that talks to libsumo or traci.
+
+:class:`SumoSimulation` starts SUMO in :meth:`~SumoSimulation.start` (never at import or
+in ``__init__``), steps it, reads every vehicle's state through subscriptions (one call
+per step for all vehicles, not one call per vehicle per value), drives an optional ego
+vehicle, and ends SUMO in :meth:`~SumoSimulation.close`.
+
+Backends (``SumoConfig.backend``):
+
+- ``"libsumo"`` (default): SUMO inside this process, fastest. libsumo holds one
+  simulation per process; starting a second one while the first is running raises
+  :class:`SimulationAlreadyRunningError` instead of corrupting the first.
+- ``"traci"``: SUMO in a child process over a socket; any number per process, and
+  ``gui=True`` runs ``sumo-gui``.
+
+State conventions (DESIGN.md): positions in metres in the net's frame, heading in
+radians counter-clockwise from +x wrapped to (-pi, pi] (SUMO's angle, degrees
+clockwise from north, is converted here and nowhere else), speed in m/s.
+
+Position is the vehicle's geometric centre, not SUMO's front bumper: SUMO reports the
+front bumper and computes its angle from the front and rear positions, so the centre
+``front - length/2 * (cos h, sin h)`` is the point whose velocity points along that
+heading, which is what the CTRV model assumes.
+"""
+
+from __future__ import annotations
+
+import importlib
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from roundabout_env.sumo_home import sumo_binary, sumo_home
+
+Backend = Literal["libsumo", "traci"]
+
+# SUMO variable ids (traci.constants); fixed by SUMO's protocol.
+VAR_SPEED = 0x40
+VAR_POSITION = 0x42
+VAR_ANGLE = 0x43
+VAR_LENGTH = 0x44
+VAR_LANE_ID = 0x51
+VAR_DEPARTED_VEHICLES_IDS = 0x74
+VAR_ARRIVED_VEHICLES_IDS = 0x7A
+VEHICLE_VARS = (VAR_POSITION, VAR_ANGLE, VAR_SPEED, VAR_LANE_ID)
+
+
+class SimulationError(RuntimeError):
+    """SUMO could not be started, or was used in the wrong state."""
+
+
+class SimulationAlreadyRunningError(SimulationError):
+    """A second libsumo simulation was started in a process that already runs one."""
+
+
+@dataclass(frozen=True)
+class SumoConfig:
+    """How to run SUMO.
+
+    Attributes:
+        net_file: SUMO network (``.net.xml``).
+        route_files: Route/flow files (``.rou.xml``); may be empty.
+        step_length: Simulation step, s (0.1 s by default, as the paper's data).
+        backend: ``"libsumo"`` or ``"traci"``.
+        gui: Run ``sumo-gui`` (traci backend only).
+        collision_action: SUMO's ``--collision.action`` (``warn`` keeps colliding
+            vehicles so the caller sees the crash; ``remove`` takes them out).
+        time_to_teleport: SUMO's ``--time-to-teleport``, s; -1 never teleports a
+            blocked vehicle (teleports would cut ground-truth tracks).
+        lane_change_duration: SUMO's ``--lanechange.duration``, s. SUMO's default (0)
+            moves a car to the next lane within one step, a lateral jump of a lane
+            width that no real car makes; 3 s gives smooth lane changes.
+        extra_args: Further SUMO command-line arguments.
+    """
+
+    net_file: Path
+    route_files: tuple[Path, ...] = ()
+    step_length: float = 0.1
+    backend: Backend = "libsumo"
+    gui: bool = False
+    collision_action: str = "warn"
+    time_to_teleport: float = -1.0
+    lane_change_duration: float = 3.0
+    extra_args: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not Path(self.net_file).is_file():
+            raise FileNotFoundError(f"SUMO net file not found: {self.net_file}")
+        for rf in self.route_files:
+            if not Path(rf).is_file():
+                raise FileNotFoundError(f"SUMO route file not found: {rf}")
+        if not (isinstance(self.step_length, (int, float)) and 0 < self.step_length <= 1.0):
+            raise ValueError(f"step_length must be in (0, 1] s, got {self.step_length!r}")
+        if self.backend not in ("libsumo", "traci"):
+            raise ValueError(f"backend must be 'libsumo' or 'traci', got {self.backend!r}")
+        if self.gui and self.backend != "traci":
+            raise ValueError("gui=True needs backend='traci' (libsumo has no GUI)")
+        if self.collision_action not in ("none", "warn", "teleport", "remove"):
+            raise ValueError(f"unknown collision_action {self.collision_action!r}")
+
+
+@dataclass(frozen=True)
+class VehicleStates:
+    """All vehicles' states at one time.
+
+    Attributes:
+        time: Simulation time, s.
+        ids: SUMO vehicle ids, (N,).
+        xy: (N, 2) centre positions, m.
+        heading: (N,) rad, CCW from +x, in (-pi, pi].
+        speed: (N,) m/s.
+        lane: (N,) SUMO lane id of the front bumper (junction lanes start with ':').
+        length: (N,) vehicle lengths, m.
+    """
+
+    time: float
+    ids: tuple[str, ...]
+    xy: NDArray[np.float64]
+    heading: NDArray[np.float64]
+    speed: NDArray[np.float64]
+    lane: tuple[str, ...]
+    length: NDArray[np.float64]
+
+    def index(self, vehicle_id: str) -> int:
+        """Row of ``vehicle_id``; KeyError if it is not in the simulation now."""
+        try:
+            return self.ids.index(vehicle_id)
+        except ValueError:
+            raise KeyError(
+                f"vehicle {vehicle_id!r} is not in the simulation at t={self.time:.1f} s"
+            ) from None
+
+
+def sumo_angle_to_heading(angle_deg: NDArray[np.float64] | float) -> NDArray[np.float64]:
+    """SUMO angle (degrees, clockwise from north) -> heading (rad, CCW from +x, (-pi, pi])."""
+    h = np.radians(90.0 - np.asarray(angle_deg, dtype=np.float64))
+    wrapped = np.arctan2(np.sin(h), np.cos(h))
+    return np.where(wrapped == -np.pi, np.pi, wrapped)
+
+
+def heading_to_sumo_angle(heading: float) -> float:
+    """Heading (rad, CCW from +x) -> SUMO angle (degrees clockwise from north, [0, 360))."""
+    return (90.0 - math.degrees(heading)) % 360.0
+
+
+_LIBSUMO_OWNER: SumoSimulation | None = None
+_TRACI_LABELS = itertools.count()
+
+
+class SumoSimulation:
+    """One SUMO run. Create, :meth:`start`, :meth:`step` ..., :meth:`close`.
+
+    Args:
+        config: What to simulate and how.
+
+    Example::
+
+        sim = SumoSimulation(SumoConfig(net, (routes,)))
+        sim.start(seed=1)
+        states = sim.step()
+        sim.close()
+    """
+
+    def __init__(self, config: SumoConfig) -> None:
+        self.config = config
+        self._api: Any = None
+        self._label: str | None = None
+        self._lengths: dict[str, float] = {}
+        self._ego: str | None = None
+        self._closed = False
+
+    # ------------------------------------------------------------------ life cycle
+    @property
+    def running(self) -> bool:
+        """Whether SUMO is started and not yet closed."""
+        return self._api is not None
+
+    def command(self, seed: int) -> list[str]:
+        """The SUMO command line for ``seed``."""
+        cfg = self.config
+        binary = sumo_binary("sumo-gui" if cfg.gui else "sumo")
+        cmd = [
+            binary,
+            "--net-file",
+            str(cfg.net_file),
+            "--step-length",
+            f"{cfg.step_length:g}",
+            "--seed",
+            str(int(seed)),
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--duration-log.disable",
+            "true",
+            "--collision.action",
+            cfg.collision_action,
+            "--collision.check-junctions",
+            "true",
+            "--collision.mingap-factor",
+            "0",
+            "--time-to-teleport",
+            f"{cfg.time_to_teleport:g}",
+            "--default.action-step-length",
+            f"{cfg.step_length:g}",
+            "--lanechange.duration",
+            f"{cfg.lane_change_duration:g}",
+        ]
+        if cfg.route_files:
+            cmd += ["--route-files", ",".join(str(r) for r in cfg.route_files)]
+        if cfg.gui:
+            cmd += ["--start", "true", "--quit-on-end", "true"]
+        cmd += list(cfg.extra_args)
+        return cmd
+
+    def start(self, seed: int | None = None, rng: np.random.Generator | None = None) -> None:
+        """Start SUMO, seeded by ``seed`` or by a draw from the caller's ``rng``.
+
+        Raises:
+            SimulationAlreadyRunningError: libsumo already runs a simulation in this process.
+            SimulationError: this object is already running, or SUMO failed to start.
+        """
+        global _LIBSUMO_OWNER
+        if self.running:
+            raise SimulationError("this simulation is already running; close() it first")
+        if seed is None:
+            if rng is None:
+                raise ValueError("start() needs a seed or an rng")
+            seed = int(rng.integers(0, 2**31 - 1))
+        sumo_home()  # make sure SUMO_HOME points at the wheel before libsumo/traci look
+        cmd = self.command(seed)
+        if self.config.backend == "libsumo":
+            if _LIBSUMO_OWNER is not None and _LIBSUMO_OWNER is not self:
+                raise SimulationAlreadyRunningError(
+                    "libsumo runs one simulation per process and one is already running here; "
+                    "close() it, run each environment in its own process (AsyncVectorEnv, "
+                    "SubprocVecEnv), or use backend='traci'"
+                )
+            libsumo = _import_backend("libsumo")
+            try:
+                libsumo.start(cmd)
+            except Exception as exc:
+                raise SimulationError(f"SUMO failed to start: {exc}") from exc
+            _LIBSUMO_OWNER = self
+            self._api = libsumo
+        else:
+            traci = _import_backend("traci")
+            label = f"roundabout-gym-{next(_TRACI_LABELS)}"
+            try:
+                traci.start(cmd, label=label)
+            except Exception as exc:
+                raise SimulationError(f"SUMO failed to start: {exc}") from exc
+            self._label = label
+            self._api = traci.getConnection(label)
+        self._lengths = {}
+        self._ego = None
+        self._api.simulation.subscribe([VAR_DEPARTED_VEHICLES_IDS, VAR_ARRIVED_VEHICLES_IDS])
+
+    def close(self) -> None:
+        """End SUMO. Safe to call more than once."""
+        global _LIBSUMO_OWNER
+        if self._api is None:
+            return
+        try:
+            self._api.close()
+        finally:
+            if _LIBSUMO_OWNER is self:
+                _LIBSUMO_OWNER = None
+            self._api = None
+            self._label = None
+
+    def __enter__(self) -> SumoSimulation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ stepping
+    def _require(self) -> Any:
+        if self._api is None:
+            raise SimulationError("the simulation is not running: call start() first")
+        return self._api
+
+    @property
+    def time(self) -> float:
+        """Current simulation time, s."""
+        return float(self._require().simulation.getTime())
+
+    def step(self) -> VehicleStates:
+        """Advance one step and return every vehicle's state after it."""
+        api = self._require()
+        api.simulationStep()
+        sim = api.simulation.getSubscriptionResults()
+        for vid in sim.get(VAR_DEPARTED_VEHICLES_IDS, ()):
+            api.vehicle.subscribe(vid, VEHICLE_VARS)
+            self._lengths[vid] = float(api.vehicle.getLength(vid))
+        for vid in sim.get(VAR_ARRIVED_VEHICLES_IDS, ()):
+            self._lengths.pop(vid, None)
+        return self.states()
+
+    def states(self) -> VehicleStates:
+        """Every vehicle's state now, from the subscriptions (no per-vehicle calls)."""
+        api = self._require()
+        results = api.vehicle.getAllSubscriptionResults()
+        ids = tuple(sorted(results))
+        rows = [results[v] for v in ids]
+        return self._make_states(
+            float(api.simulation.getTime()),
+            ids,
+            [r[VAR_POSITION] for r in rows],
+            [r[VAR_ANGLE] for r in rows],
+            [r[VAR_SPEED] for r in rows],
+            tuple(r[VAR_LANE_ID] for r in rows),
+            [self._lengths.get(v, 0.0) for v in ids],
+        )
+
+    def states_by_polling(self) -> VehicleStates:
+        """The same as :meth:`states`, but with one call per vehicle per value.
+
+        Only for benchmarks (``scripts/bench_sumo.py``): this is what subscriptions save.
+        """
+        api = self._require()
+        veh = api.vehicle
+        ids = tuple(sorted(veh.getIDList()))
+        return self._make_states(
+            float(api.simulation.getTime()),
+            ids,
+            [veh.getPosition(v) for v in ids],
+            [veh.getAngle(v) for v in ids],
+            [veh.getSpeed(v) for v in ids],
+            tuple(veh.getLaneID(v) for v in ids),
+            [veh.getLength(v) for v in ids],
+        )
+
+    @staticmethod
+    def _make_states(
+        time: float,
+        ids: tuple[str, ...],
+        front: list[Any],
+        angle: list[float],
+        speed: list[float],
+        lanes: tuple[str, ...],
+        lengths: list[float],
+    ) -> VehicleStates:
+        n = len(ids)
+        front_xy = np.array(front, dtype=np.float64).reshape(n, 2)
+        length = np.array(lengths, dtype=np.float64)
+        heading = sumo_angle_to_heading(np.array(angle, dtype=np.float64))
+        half = 0.5 * length
+        centre = np.column_stack(
+            [front_xy[:, 0] - half * np.cos(heading), front_xy[:, 1] - half * np.sin(heading)]
+        )
+        return VehicleStates(
+            time, ids, centre, heading, np.array(speed, dtype=np.float64), lanes, length
+        )
+
+    def step_raw(self) -> None:
+        """Advance one step and read nothing (benchmarks)."""
+        self._require().simulationStep()
+
+    # ------------------------------------------------------------------ collisions
+    def colliding_vehicles(self) -> set[str]:
+        """Ids of the vehicles involved in a collision during the last step."""
+        return set(self._require().simulation.getCollidingVehiclesIDList())
+
+    # ------------------------------------------------------------------ ego vehicle
+    def add_ego(
+        self,
+        route: Sequence[str],
+        *,
+        vehicle_id: str = "ego",
+        type_id: str = "DEFAULT_VEHTYPE",
+        depart_pos: float = 0.0,
+        depart_speed: float = 0.0,
+        safety_checks: bool = False,
+    ) -> str:
+        """Insert the ego vehicle now, on the first edge of ``route``.
+
+        Args:
+            route: Edge ids from origin to destination.
+            vehicle_id: Id of the ego in SUMO.
+            type_id: SUMO vehicle type of the ego.
+            depart_pos: Distance from the start of the first edge, m.
+            depart_speed: Initial speed, m/s.
+            safety_checks: Keep SUMO's car-following, right-of-way and speed-limit
+                checks for the ego. Off (the default), the ego drives exactly the
+                commanded speed, so it can crash, and crashes are reported by
+                :meth:`colliding_vehicles`.
+
+        Returns:
+            The ego's vehicle id.
+        """
+        api = self._require()
+        if self._ego is not None:
+            raise SimulationError(f"an ego vehicle ({self._ego!r}) is already in the simulation")
+        route_id = f"{vehicle_id}_route"
+        if route_id not in api.route.getIDList():
+            api.route.add(route_id, list(route))
+        api.vehicle.add(
+            vehicle_id,
+            route_id,
+            typeID=type_id,
+            depart="now",
+            departLane="best",
+            departPos=f"{depart_pos:g}",
+            departSpeed=f"{depart_speed:g}",
+        )
+        api.vehicle.subscribe(vehicle_id, VEHICLE_VARS)
+        self._lengths[vehicle_id] = float(api.vehicle.getLength(vehicle_id))
+        if not safety_checks:
+            api.vehicle.setSpeedMode(vehicle_id, 0)  # every check off: the agent is in charge
+            api.vehicle.setLaneChangeMode(vehicle_id, 0)
+        self._ego = vehicle_id
+        return vehicle_id
+
+    def set_ego_speed(self, speed: float) -> None:
+        """Command the ego's speed (m/s) for the next step."""
+        if self._ego is None:
+            raise SimulationError("no ego vehicle: call add_ego() first")
+        if not math.isfinite(speed) or speed < 0:
+            raise ValueError(f"ego speed must be finite and >= 0 m/s, got {speed!r}")
+        self._require().vehicle.setSpeed(self._ego, float(speed))
+
+    @property
+    def ego_id(self) -> str | None:
+        """Id of the ego vehicle, or None."""
+        return self._ego
+
+    def vehicle_route(self, vehicle_id: str) -> tuple[str, ...]:
+        """Edge ids of a vehicle's route."""
+        return tuple(self._require().vehicle.getRoute(vehicle_id))
+
+    def vehicle_type(self, vehicle_id: str) -> str:
+        """SUMO type id of a vehicle."""
+        return str(self._require().vehicle.getTypeID(vehicle_id))
+
+    def min_expected_vehicles(self) -> int:
+        """Vehicles in the net plus those still waiting to be inserted."""
+        return int(self._require().simulation.getMinExpectedNumber())
+
+
+def _import_backend(name: str) -> ModuleType:
+    try:
+        module = importlib.import_module(name)
+    except ImportError as exc:
+        raise SimulationError(
+            f"the SUMO backend {name!r} is not installed: `pip install {name}` "
+            "(both are dependencies of roundabout-gym)"
+        ) from exc
+    return module
+
+
+__all__ = [
+    "Backend",
+    "SimulationAlreadyRunningError",
+    "SimulationError",
+    "SumoConfig",
+    "SumoSimulation",
+    "VehicleStates",
+    "heading_to_sumo_angle",
+    "sumo_angle_to_heading",
+]
