@@ -371,62 +371,78 @@ class SumoSimulation:
         return set(self._require().simulation.getCollidingVehiclesIDList())
 
     # ------------------------------------------------------------------ ego vehicle
-    def add_ego(
+    def add_vehicle(
         self,
+        vehicle_id: str,
         route: Sequence[str],
         *,
-        vehicle_id: str = "ego",
         type_id: str = "DEFAULT_VEHTYPE",
         depart_pos: float = 0.0,
         depart_speed: float = 0.0,
-        safety_checks: bool = False,
+        depart_lane: int | str = "best",
+        safety_checks: bool = True,
     ) -> str:
-        """Insert the ego vehicle now, on the first edge of ``route``.
+        """Insert a vehicle now, on the first edge of ``route``.
 
         Args:
+            vehicle_id: Id of the new vehicle.
             route: Edge ids from origin to destination.
-            vehicle_id: Id of the ego in SUMO.
-            type_id: SUMO vehicle type of the ego.
-            depart_pos: Distance from the start of the first edge, m.
+            type_id: SUMO vehicle type (one of the routes file's, or SUMO's default).
+            depart_pos: Distance of the front bumper from the start of the first edge, m.
             depart_speed: Initial speed, m/s.
+            depart_lane: Lane index on the first edge, or SUMO's ``"best"``.
             safety_checks: Keep SUMO's car-following, right-of-way and speed-limit
-                checks for the ego. Off (the default), the ego drives exactly the
-                commanded speed, so it can crash, and crashes are reported by
+                checks. Off, the vehicle drives exactly the commanded speed
+                (:meth:`set_speed`), so it can crash, and crashes are reported by
                 :meth:`colliding_vehicles`.
 
         Returns:
-            The ego's vehicle id.
+            The vehicle id.
         """
         api = self._require()
-        if self._ego is not None:
-            raise SimulationError(f"an ego vehicle ({self._ego!r}) is already in the simulation")
         route_id = f"{vehicle_id}_route"
-        if route_id not in api.route.getIDList():
+        try:
             api.route.add(route_id, list(route))
-        api.vehicle.add(
-            vehicle_id,
-            route_id,
-            typeID=type_id,
-            depart="now",
-            departLane="best",
-            departPos=f"{depart_pos:g}",
-            departSpeed=f"{depart_speed:g}",
-        )
+            api.vehicle.add(
+                vehicle_id,
+                route_id,
+                typeID=type_id,
+                depart="now",
+                departLane=str(depart_lane),
+                departPos=f"{depart_pos:g}",
+                departSpeed=f"{depart_speed:g}",
+            )
+        except Exception as exc:  # libsumo/traci raise TraCIException
+            raise SimulationError(f"cannot insert vehicle {vehicle_id!r} on {list(route)}: {exc}") from exc
         api.vehicle.subscribe(vehicle_id, VEHICLE_VARS)
         self._lengths[vehicle_id] = float(api.vehicle.getLength(vehicle_id))
         if not safety_checks:
-            api.vehicle.setSpeedMode(vehicle_id, 0)  # every check off: the agent is in charge
+            api.vehicle.setSpeedMode(vehicle_id, 0)  # every check off: the caller is in charge
             api.vehicle.setLaneChangeMode(vehicle_id, 0)
-        self._ego = vehicle_id
         return vehicle_id
+
+    def add_ego(self, route: Sequence[str], *, vehicle_id: str = "ego", **kwargs: Any) -> str:
+        """Insert the ego vehicle: :meth:`add_vehicle` with ``safety_checks=False`` by default.
+
+        Only one ego per simulation; its speed is commanded with :meth:`set_ego_speed`.
+        """
+        if self._ego is not None:
+            raise SimulationError(f"an ego vehicle ({self._ego!r}) is already in the simulation")
+        kwargs.setdefault("safety_checks", False)
+        self._ego = self.add_vehicle(vehicle_id, route, **kwargs)
+        return self._ego
+
+    def set_speed(self, vehicle_id: str, speed: float) -> None:
+        """Command a vehicle's speed (m/s) from the next step on."""
+        if not math.isfinite(speed) or speed < 0:
+            raise ValueError(f"speed must be finite and >= 0 m/s, got {speed!r}")
+        self._require().vehicle.setSpeed(vehicle_id, float(speed))
 
     def set_ego_speed(self, speed: float) -> None:
         """Command the ego's speed (m/s) for the next step."""
         if self._ego is None:
             raise SimulationError("no ego vehicle: call add_ego() first")
-        if not math.isfinite(speed) or speed < 0:
-            raise ValueError(f"ego speed must be finite and >= 0 m/s, got {speed!r}")
-        self._require().vehicle.setSpeed(self._ego, float(speed))
+        self.set_speed(self._ego, speed)
 
     @property
     def ego_id(self) -> str | None:

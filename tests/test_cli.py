@@ -1,0 +1,161 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from predictor.tracks import read_tracks
+from roundabout_env.scenarios import get_scenario
+
+from .test_roadmap import _plain_net
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "agents.cli", *args], capture_output=True, text=True, check=False
+    )
+
+
+def _one_error_line(res: subprocess.CompletedProcess[str], *words: str) -> None:
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    assert "Traceback" not in res.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("rec") / "tracks.csv"
+    res = run("record", "--scenario", "paper", "--seconds", "90", "--seed", "1", "--out", str(out),
+              "--plot", str(out.with_suffix(".png")))  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "complete passages" in res.stdout
+    return out
+
+
+def test_record_writes_the_design_csv_and_a_picture(recorded: Path) -> None:
+    header = recorded.read_text().splitlines()[0]
+    assert header == "track_id,time,x,y,heading,speed,yaw_rate,lane_id,policy"
+    assert recorded.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    tracks = read_tracks(recorded)
+    assert set(tracks.policy) == {"lane_keep", "merge"}
+
+
+def test_record_same_seed_is_byte_identical_other_seed_differs(
+    recorded: Path, tmp_path: Path
+) -> None:
+    again, other = tmp_path / "again.csv", tmp_path / "other.csv"
+    assert (
+        run(
+            "record", "--scenario", "paper", "--seconds", "90", "--seed", "1", "--out", str(again)
+        ).returncode
+        == 0
+    )
+    assert (
+        run(
+            "record", "--scenario", "paper", "--seconds", "90", "--seed", "2", "--out", str(other)
+        ).returncode
+        == 0
+    )
+    assert again.read_bytes() == recorded.read_bytes()
+    assert other.read_bytes() != recorded.read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--scenario", "nope", "--seconds", "10"], ["unknown scenario 'nope'", "paper"]),
+        (["--scenario", "paper", "--seconds", "-5"], ["--seconds", "positive"]),
+        (["--scenario", "paper", "--seconds", "abc"], ["--seconds", "not a number"]),
+        (["--scenario", "paper", "--seconds", "10", "--density", "heavy"], ["density 'heavy'"]),
+    ],
+)
+def test_record_bad_input_is_one_clear_line_and_no_file(
+    tmp_path: Path, args: list[str], words: list[str]
+) -> None:
+    out = tmp_path / "t.csv"
+    res = run("record", *args, "--seed", "1", "--out", str(out))
+    _one_error_line(res, *words)
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_record_refuses_an_unwritable_output_before_simulating(tmp_path: Path) -> None:
+    res = run("record", "--scenario", "paper", "--seconds", "10", "--seed", "1",
+              "--out", str(tmp_path / "missing" / "t.csv"))  # fmt: skip
+    _one_error_line(res, "missing", "does not exist")
+    res = run(
+        "record", "--scenario", "paper", "--seconds", "10", "--seed", "1", "--out", str(tmp_path)
+    )
+    _one_error_line(res, "directory")
+
+
+def test_record_on_a_net_without_roundabout_keeps_the_old_output(tmp_path: Path) -> None:
+    net = _plain_net(tmp_path)
+    out = tmp_path / "t.csv"
+    out.write_text("precious\n")
+    res = run("record", "--net", str(net), "--seconds", "10", "--seed", "1", "--out", str(out))
+    _one_error_line(res, "no roundabout")
+    assert out.read_text() == "precious\n"
+
+
+def test_record_on_a_users_own_net_generates_its_traffic(tmp_path: Path) -> None:
+    out = tmp_path / "t.csv"
+    res = run("record", "--net", str(get_scenario("three-arm").net_file), "--seconds", "60",
+              "--seed", "3", "--out", str(out))  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert len(read_tracks(out).track_ids()) > 3
+
+
+def test_noisify_adds_the_papers_noise(recorded: Path, tmp_path: Path) -> None:
+    out = tmp_path / "noisy.csv"
+    res = run("noisify", str(recorded), "--seed", "4", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    clean, noisy = read_tracks(recorded), read_tracks(out)
+    assert len(clean) == len(noisy)
+    assert np.std(noisy.x - clean.x) == pytest.approx(0.5, rel=0.05)
+    assert np.std(noisy.y - clean.y) == pytest.approx(0.5, rel=0.05)
+    dh = np.angle(np.exp(1j * (noisy.heading - clean.heading)))
+    assert np.std(dh) == pytest.approx(0.5, rel=0.05)
+    np.testing.assert_array_equal(noisy.speed, clean.speed)  # truth columns kept
+    again = tmp_path / "again.csv"
+    assert run("noisify", str(recorded), "--seed", "4", "--out", str(again)).returncode == 0
+    assert again.read_bytes() == out.read_bytes()
+
+
+def test_noisify_bad_input_names_file_line_and_column(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("track_id,time,x,y,heading\n1,0.0,1.0,2.0,0.1\n1,0.1,oops,2.0,0.1\n")
+    out = tmp_path / "out.csv"
+    _one_error_line(
+        run("noisify", str(bad), "--seed", "1", "--out", str(out)), "bad.csv", "line 3", "'x'"
+    )
+    assert not out.exists()
+    _one_error_line(
+        run("noisify", str(tmp_path / "none.csv"), "--seed", "1", "--out", str(out)), "none.csv"
+    )
+    _one_error_line(
+        run("noisify", str(bad), "--seed", "1", "--xy-std", "-1", "--out", str(out)), "--xy-std"
+    )
+
+
+def test_plot_and_map_commands(recorded: Path, tmp_path: Path) -> None:
+    geo = tmp_path / "paper.json"
+    res = run("map", str(get_scenario("paper").net_file), "--json", str(geo))
+    assert res.returncode == 0, res.stderr
+    assert "ring radius 25.00 m" in res.stdout and "4 arms" in res.stdout
+    assert json.loads(geo.read_text())["ring_radius"] == pytest.approx(25.0, abs=0.01)
+    pic = tmp_path / "p.png"
+    res = run("plot", str(recorded), "--map", str(geo), "--out", str(pic))
+    assert res.returncode == 0, res.stderr
+    assert pic.stat().st_size > 10_000
+    _one_error_line(run("plot", str(recorded), "--out", str(tmp_path / "p.xyz")), "unknown format")
+    assert not (tmp_path / "p.xyz").exists()
+    _one_error_line(
+        run("plot", str(recorded), "--map", str(tmp_path / "no.json"), "--out", str(pic)),
+        "not found",
+    )

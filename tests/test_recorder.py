@@ -1,0 +1,102 @@
+import numpy as np
+import pytest
+
+from predictor.roadmap import load_sumo_net
+from roundabout_env.recorder import (
+    PASSAGE_SEQUENCE,
+    complete_passages,
+    policy_sequence,
+    record,
+)
+from roundabout_env.scenarios import get_scenario, scenario_names
+
+
+@pytest.fixture(scope="module")
+def paper_600():  # type: ignore[no-untyped-def]
+    sc = get_scenario("paper")
+    road = load_sumo_net(sc.net_file)
+    return record(sc, 600, seed=1, road=road), road
+
+
+def test_ten_minutes_of_the_paper_scenario_give_over_100_labelled_passages(paper_600) -> None:  # type: ignore[no-untyped-def]
+    tracks, road = paper_600
+    passages = complete_passages(tracks, road, end_time=600)
+    assert len(passages) >= 100
+    groups = dict(tracks.groups())
+    for tid in passages:
+        assert policy_sequence(tracks.policy[groups[tid]]) == PASSAGE_SEQUENCE, tid
+
+
+def test_columns_units_and_ordering(paper_600) -> None:  # type: ignore[no-untyped-def]
+    tracks, road = paper_600
+    assert tracks.columns() == [
+        "track_id",
+        "time",
+        "x",
+        "y",
+        "heading",
+        "speed",
+        "yaw_rate",
+        "lane_id",
+        "policy",
+    ]
+    assert np.all((tracks.heading > -np.pi) & (tracks.heading <= np.pi))
+    assert tracks.time_step() == pytest.approx(0.1)
+    assert np.all(tracks.speed >= 0) and np.max(tracks.speed) < 20
+    # yaw rate matches the heading's rate of change, and is about v / R on the ring
+    groups = dict(tracks.groups())
+    on_ring = np.array([road.lane(str(lane)).kind == "ring" for lane in tracks.lane_id])
+    moving = on_ring & (tracks.speed > 3)
+    expected = tracks.speed[moving] / road.ring_radius
+    assert np.median(np.abs(tracks.yaw_rate[moving] - expected) / expected) < 0.05
+    # track ids are integers in order of first appearance
+    ids = tracks.track_ids()
+    first = [tracks.time[groups[t][0]] for t in ids]
+    assert ids == [str(i) for i in range(len(ids))]
+    assert first == sorted(first)
+    # rows are ordered by track, then time
+    for idx in groups.values():
+        assert np.all(np.diff(tracks.time[idx]) > 0)
+
+
+def test_merges_are_short_and_only_at_the_junctions(paper_600) -> None:  # type: ignore[no-untyped-def]
+    tracks, road = paper_600
+    merge = tracks.policy == "merge"
+    r, _ = road.polar(np.column_stack([tracks.x[merge], tracks.y[merge]]))
+    assert np.all(np.abs(r - road.ring_radius) < 15.0)
+    kinds = {road.lane(str(lane)).kind for lane in tracks.lane_id[merge]}
+    assert kinds == {"entry_connection", "exit_connection"}
+
+
+@pytest.mark.parametrize("name", [n for n in scenario_names() if n != "paper"])
+def test_other_scenarios_give_the_same_label_sequence(name: str) -> None:
+    sc = get_scenario(name)
+    road = load_sumo_net(sc.net_file)
+    tracks = record(sc, 150, seed=2, road=road)
+    passages = complete_passages(tracks, road, end_time=150)
+    assert len(passages) >= 10
+    groups = dict(tracks.groups())
+    for tid in passages:
+        assert policy_sequence(tracks.policy[groups[tid]]) == PASSAGE_SEQUENCE
+
+
+def test_same_seed_same_table_other_seed_other_traffic() -> None:
+    sc = get_scenario("three-arm")
+    a, b, c = (record(sc, 120, seed=s) for s in (7, 7, 8))
+    for col in ("track_id", "time", "x", "y", "heading", "speed", "lane_id"):
+        np.testing.assert_array_equal(a.column(col), b.column(col))
+    assert len(a) != len(c) or not np.array_equal(a.x, c.x)
+
+
+def test_density_changes_the_traffic() -> None:
+    sc = get_scenario("paper")
+    light = record(sc, 300, seed=3, density="light")
+    dense = record(sc, 300, seed=3, density="dense")
+    assert len(dense.track_ids()) > 1.8 * len(light.track_ids())
+
+
+def test_bad_arguments() -> None:
+    sc = get_scenario("paper")
+    for bad in (0, -5, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="seconds"):
+            record(sc, bad, seed=1)
