@@ -413,7 +413,9 @@ class SumoSimulation:
                 departSpeed=f"{depart_speed:g}",
             )
         except Exception as exc:  # libsumo/traci raise TraCIException
-            raise SimulationError(f"cannot insert vehicle {vehicle_id!r} on {list(route)}: {exc}") from exc
+            raise SimulationError(
+                f"cannot insert vehicle {vehicle_id!r} on {list(route)}: {exc}"
+            ) from exc
         api.vehicle.subscribe(vehicle_id, VEHICLE_VARS)
         self._lengths[vehicle_id] = float(api.vehicle.getLength(vehicle_id))
         if not safety_checks:
