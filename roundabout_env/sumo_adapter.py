@@ -25,13 +25,11 @@ heading, which is what the CTRV model assumes.
 
 from __future__ import annotations
 
-import importlib
 import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
 from typing import Any, Literal
 
 import numpy as np
@@ -464,15 +462,21 @@ class SumoSimulation:
         return int(self._require().simulation.getMinExpectedNumber())
 
 
-def _import_backend(name: str) -> ModuleType:
+def _import_backend(name: str) -> Any:
+    """Import the SUMO backend module ``name`` (``libsumo`` or ``traci``) on first use."""
     try:
-        module = importlib.import_module(name)
+        if name == "libsumo":
+            import libsumo
+
+            return libsumo
+        import traci
+
+        return traci
     except ImportError as exc:
         raise SimulationError(
             f"the SUMO backend {name!r} is not installed: `pip install {name}` "
             "(both are dependencies of roundabout-gym)"
         ) from exc
-    return module
 
 
 __all__ = [
