@@ -40,6 +40,7 @@ or a wrong map degrades to the plain filter.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -574,7 +575,7 @@ class _LaneTable:
         related = np.eye(len(lane_ids), dtype=bool)
         for conn in road.connections:
             chain = [conn.from_lane, *conn.via, conn.to_lane]
-            for a, b in zip(chain, chain[1:], strict=False):
+            for a, b in itertools.pairwise(chain):
                 if a in index and b in index:
                     related[index[a], index[b]] = related[index[b], index[a]] = True
         self.related = related
@@ -598,8 +599,9 @@ class _LaneTable:
         best = np.argmin(dist2, axis=1)
         n = np.arange(len(xy))
         found = np.isfinite(dist2[n, best])
-        lane_dist = np.full((len(xy), self.n_lanes), np.inf)
-        np.minimum.at(lane_dist, (slice(None), self.owner), np.sqrt(dist2))
+        lane_dist_t = np.full((self.n_lanes, len(xy)), np.inf)  # lanes first, for ufunc.at
+        np.minimum.at(lane_dist_t, self.owner, np.sqrt(dist2).T)
+        lane_dist = lane_dist_t.T
         best_lane = self.owner[best]
         unrelated = ~self.related[best_lane]  # (N, lanes)
         rival = np.min(np.where(unrelated, lane_dist, np.inf), axis=1)
