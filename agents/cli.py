@@ -9,6 +9,7 @@ checked to be writable before any work and written atomically.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -128,6 +129,32 @@ def cmd_noisify(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_estimate(args: argparse.Namespace) -> int:
+    """``roundabout estimate``: UKF estimates and their standard deviations per row."""
+    from predictor.estimation import estimate_tracks
+    from predictor.roadmap import load_map
+    from predictor.tracker import PAPER_UKF, FilterParams
+    from predictor.tracks import check_writable, read_tracks, write_tracks
+
+    check_writable(args.out)
+    tracks = read_tracks(args.input)
+    road = load_map(args.map) if args.map else None
+    base = PAPER_UKF if args.filter == "ukf" else FilterParams()
+    params = dataclasses.replace(base, xy_std=args.xy_std, heading_std=args.heading_std)
+    try:
+        est = estimate_tracks(tracks, params, road, smooth=args.smooth)
+    except ValueError as exc:
+        raise CliError(f"{args.input}: {exc}") from None
+    write_tracks(est, args.out)
+    mode = "smoothed" if args.smooth else "causal"
+    aid = f", map {args.map}" if args.map else ""
+    print(
+        f"estimated {len(est.track_ids())} tracks, {len(est)} rows ({args.filter}, {mode}{aid}) "
+        f"-> {args.out}"
+    )
+    return 0
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     """``roundabout plot``: the net and the tracks, coloured by policy."""
     from predictor.roadmap import load_map
@@ -207,6 +234,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, required=True)
     p.add_argument("--out", required=True, help="output CSV")
     p.set_defaults(func=cmd_noisify)
+
+    p = sub.add_parser("estimate", help="UKF state estimates (with std columns) of every track")
+    p.add_argument("input", help="trajectory CSV of measurements (track_id,time,x,y,heading)")
+    p.add_argument("--out", required=True, help="output CSV")
+    p.add_argument("--map", help="SUMO .net.xml or JSON geometry: map-aided filtering")
+    p.add_argument("--xy-std", type=_positive_float, default=0.5, help="position noise std, m")
+    p.add_argument(
+        "--heading-std", type=_positive_float, default=0.5, help="heading noise std, rad"
+    )
+    p.add_argument("--smooth", action="store_true", help="offline: RTS-smooth each whole track")
+    p.add_argument(
+        "--filter", choices=["imm", "ukf"], default="imm",
+        help="imm: the tuned IMM of CTRV UKFs (default); ukf: the paper's single CTRV UKF",
+    )  # fmt: skip
+    p.set_defaults(func=cmd_estimate)
 
     p = sub.add_parser("plot", help="draw the net and the tracks coloured by policy")
     p.add_argument("input", help="trajectory CSV")

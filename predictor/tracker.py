@@ -80,26 +80,35 @@ class FilterParams:
         lane_heading_std: Std of the lane-heading pseudo-measurement, rad (map aid).
         lane_gate: Gate of the pseudo-measurements, in innovation standard deviations.
         lane_max_angle: Largest heading difference to a lane that can be chosen, rad.
+        lane_margin: A lane is ambiguous (no pseudo-measurement) when an unrelated lane
+            is within this many metres of the nearest lane's distance.
+        lane_nis_limit: Smoothed position NIS above which the map aid is switched off
+            for a vehicle (its measurements no longer agree with the chosen lane).
+        lane_hold: How long the map aid stays off after that, s.
     """
 
     xy_std: float = 0.5
     heading_std: float = 0.5
-    modes: tuple[tuple[float, float], ...] = ((0.5, 0.1), (3.0, 2.0))
-    mode_switch: tuple[float, ...] = (0.5, 1.0)
-    mode_prior: tuple[float, ...] = (0.5, 0.5)
+    modes: tuple[tuple[float, float], ...] = ((0.3, 0.05), (8.0, 0.1), (2.0, 2.0))
+    mode_switch: tuple[float, ...] = (0.05, 0.2, 0.2)
+    mode_prior: tuple[float, ...] = (0.4, 0.3, 0.3)
     alpha: float = 0.5
     beta: float = 2.0
     kappa: float = -2.0
-    init_samples: int = 5
+    init_samples: int = 8
     max_missed: float = 1.0
     lane_std: float = 0.3
     lane_heading_std: float = 0.1
     lane_gate: float = 3.0
     lane_max_angle: float = 0.8
+    lane_margin: float = 2.0
+    lane_nis_limit: float = 8.0
+    lane_hold: float = 1.5
 
     def __post_init__(self) -> None:
         for name in ("xy_std", "heading_std", "lane_std", "lane_heading_std", "lane_gate",
-                     "max_missed", "lane_max_angle"):  # fmt: skip
+                     "max_missed", "lane_max_angle", "lane_margin", "lane_nis_limit",
+                     "lane_hold"):  # fmt: skip
             _positive(name, getattr(self, name))
         if not self.modes:
             raise ValueError("FilterParams.modes needs at least one (accel_std, yaw_accel_std)")
@@ -161,6 +170,11 @@ class FilterParams:
 def _positive(name: str, value: object) -> None:
     if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
         raise ValueError(f"FilterParams.{name} must be a positive number, got {value!r}")
+
+
+#: The paper's filter (one CTRV UKF), with the single process noise that did best on the
+#: project's scenarios in ``scripts/tune_ukf.py``.
+PAPER_UKF = FilterParams.single(5.0, 1.5)
 
 
 def _measure_xyh(sigmas: FloatArray) -> FloatArray:
@@ -278,6 +292,8 @@ class Tracker:
         self._mu = np.full((cap, self._m), 1.0 / self._m)
         self._active = np.zeros(cap, dtype=bool)
         self._last_seen = np.zeros(cap)
+        self._nis = np.full(cap, 2.0)  # smoothed position NIS (map-aid consistency)
+        self._map_hold = np.full(cap, -np.inf)  # map aid off until this time, s
         self._slot: dict[str, int] = {}
         self._id_of: list[str | None] = [None] * cap
         self._pending: dict[str, _Pending] = {}
@@ -354,10 +370,13 @@ class Tracker:
                 rows.append(row)
         if measured_slots:
             sl = np.array(measured_slots)
-            self._x[sl], self._p[sl], self._mu[sl] = self._update(
-                self._x[sl], self._p[sl], self._mu[sl], z[np.array(rows)]
+            allow = time >= self._map_hold[sl]
+            self._x[sl], self._p[sl], self._mu[sl], nis = self._update(
+                self._x[sl], self._p[sl], self._mu[sl], z[np.array(rows)], allow
             )
             self._last_seen[sl] = time
+            if self._lane_table is not None:
+                self._check_map_consistency(sl, nis, time)
         self._drop_stale(time)
         return self._estimates(time, set(measured_slots))
 
@@ -383,9 +402,18 @@ class Tracker:
         return xf.reshape(n, m, STATE_DIM), pf.reshape(n, m, STATE_DIM, STATE_DIM), mu
 
     def _update(
-        self, x: FloatArray, p: FloatArray, mu: FloatArray, z: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Update every mode with ``z: (n, 3)`` and reweight the modes by likelihood."""
+        self,
+        x: FloatArray,
+        p: FloatArray,
+        mu: FloatArray,
+        z: FloatArray,
+        allow_map: BoolArray | None = None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Update every mode with ``z: (n, 3)`` and reweight the modes by likelihood.
+
+        Returns the new modes' states, covariances, mode probabilities and each vehicle's
+        position NIS (normalised innovation squared of x, y; mode-weighted), (n,).
+        """
         n, m = mu.shape
         xf = x.reshape(n * m, STATE_DIM)
         pf = p.reshape(n * m, STATE_DIM, STATE_DIM)
@@ -393,7 +421,11 @@ class Tracker:
         if self._lane_table is None:
             xu, pu, y, s = self._ukf.update(xf, pf, zf, self._r)
         else:
-            xu, pu, y, s = self._map_update(xf, pf, zf)
+            allow = np.ones(n, dtype=bool) if allow_map is None else allow_map
+            xu, pu, y, s = self._map_update(xf, pf, zf, np.repeat(allow, m))
+        y2, s2 = y[:, :2], s[:, :2, :2]
+        nis = np.einsum("ni,ni->n", y2, np.linalg.solve(s2, y2[..., None])[..., 0])
+        nis_xy = np.einsum("nm,nm->n", mu, nis.reshape(n, m))
         if m > 1:
             y3, s3 = y[:, :3], s[:, :3, :3]
             sol = np.linalg.solve(s3, y3[..., None])[..., 0]
@@ -405,16 +437,35 @@ class Tracker:
             mu = post / np.sum(post, axis=1, keepdims=True)
             mu = np.maximum(mu, 1e-12)
             mu /= np.sum(mu, axis=1, keepdims=True)
-        return xu.reshape(n, m, STATE_DIM), pu.reshape(n, m, STATE_DIM, STATE_DIM), mu
+        return xu.reshape(n, m, STATE_DIM), pu.reshape(n, m, STATE_DIM, STATE_DIM), mu, nis_xy
+
+    def _check_map_consistency(self, slots: NDArray[np.intp], nis: FloatArray, time: float) -> None:
+        """Switch the map aid off for vehicles whose measurements stopped agreeing with it.
+
+        The position NIS is averaged exponentially (weight 0.4 on the newest step); where it
+        exceeds ``lane_nis_limit`` (the filter, held to a lane, no longer explains where the
+        car is measured: it took another lane than the one chosen, or the map is wrong) the
+        pseudo-measurements stop for ``lane_hold`` s and the position and heading variances
+        are widened by one measurement variance, so the filter follows the measurements.
+        """
+        prm = self.params
+        self._nis[slots] = 0.6 * self._nis[slots] + 0.4 * nis
+        bad = slots[self._nis[slots] > prm.lane_nis_limit]
+        if bad.size:
+            self._map_hold[bad] = time + prm.lane_hold
+            self._nis[bad] = 2.0
+            widen = np.diag([prm.xy_std**2, prm.xy_std**2, prm.heading_std**2, 0.0, 0.0])
+            self._p[bad] += widen
 
     def _map_update(
-        self, x: FloatArray, p: FloatArray, z: FloatArray
+        self, x: FloatArray, p: FloatArray, z: FloatArray, allow: BoolArray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         prm = self.params
         assert self._lane_table is not None
         origin, tangent, lane_heading, found = self._lane_table.lookup(
-            x[:, :2], x[:, 2], prm.lane_max_angle
+            x[:, :2], x[:, 2], prm.lane_max_angle, prm.lane_margin
         )
+        found &= allow
         normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
 
         def hx(sigmas: FloatArray) -> FloatArray:
@@ -462,12 +513,12 @@ class Tracker:
         xs = np.tile(x0, (1, self._m, 1))
         ps = np.tile(p0, (1, self._m, 1, 1))
         mu = np.array([self.params.mode_prior], dtype=np.float64)
-        xs, ps, mu = self._update(xs, ps, mu, zs[:1])
+        xs, ps, mu, _ = self._update(xs, ps, mu, zs[:1])
         hist_x, hist_p = [], []
         for k in range(len(t)):
             if k:
                 xs, ps, mu = self._predict(xs, ps, mu)
-                xs, ps, mu = self._update(xs, ps, mu, zs[k : k + 1])
+                xs, ps, mu, _ = self._update(xs, ps, mu, zs[k : k + 1])
             xc, pc = _combine(xs, ps, mu)
             hist_x.append(xc[0])
             hist_p.append(pc[0])
@@ -476,6 +527,8 @@ class Tracker:
         self._x[slot], self._p[slot], self._mu[slot] = xs[0], ps[0], mu[0]
         self._active[slot] = True
         self._last_seen[slot] = time
+        self._nis[slot] = 2.0
+        self._map_hold[slot] = -np.inf
         self._slot[tid] = slot
         self._id_of[slot] = tid
 
@@ -489,6 +542,8 @@ class Tracker:
         self._mu = np.concatenate([self._mu, np.full_like(self._mu, 1.0 / self._m)])
         self._active = np.concatenate([self._active, np.zeros(cap, dtype=bool)])
         self._last_seen = np.concatenate([self._last_seen, np.zeros(cap)])
+        self._nis = np.concatenate([self._nis, np.full(cap, 2.0)])
+        self._map_hold = np.concatenate([self._map_hold, np.full(cap, -np.inf)])
         self._id_of.extend([None] * cap)
         return cap
 

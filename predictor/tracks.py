@@ -858,3 +858,51 @@ def noisify(
         y=tracks.y + xy_std * noise[:, 1],
         heading=wrap_angle(tracks.heading + heading_std * noise[:, 2]),
     )
+
+
+def perturb_process(
+    tracks: Tracks,
+    accel_std: float = 0.1,
+    yaw_accel_std: float = 0.1,
+    *,
+    rng: np.random.Generator,
+) -> Tracks:
+    """Add the paper's process noise (eq. 13) to clean trajectories.
+
+    The paper perturbs the clean trajectory with white noise on the velocity and the
+    angular velocity, ``[v_a, v_w] ~ N(0, diag(0.01, 0.01))``: variances 0.01, i.e. std
+    0.1 m/s^2 and 0.1 rad/s^2 (the defaults). Each row's state gets the noise terms of
+    eq. 10, ``G(theta) [v_a, v_w]`` with ``G`` of eq. 11: ``dt^2/2 cos(theta) v_a`` on x,
+    ``dt^2/2 sin(theta) v_a`` on y, ``dt^2/2 v_w`` on the heading, ``dt v_a`` on the speed
+    and ``dt v_w`` on the yaw rate, independently per row (white).
+
+    Why not integrate the noise along the track (a random walk)? With these variances a
+    yaw-rate random walk drifts the heading by about 3 rad over a 30 s passage at 10 Hz
+    (measured on the paper scenario), so the perturbed car would leave the road, which the
+    paper's figures do not show. White per-row perturbation is what eq. 10 adds in one
+    step, and it stays on the road.
+
+    Args:
+        tracks: Clean tracks (rows of a track in time order).
+        accel_std: Std of ``v_a``, m/s^2.
+        yaw_accel_std: Std of ``v_w``, rad/s^2.
+        rng: The random generator (noise drawn as one (N, 2) block in row order).
+
+    Returns:
+        The perturbed table: x, y, heading and, where present, speed and yaw_rate.
+    """
+    accel_std = _check_std("accel_std", accel_std)
+    yaw_accel_std = _check_std("yaw_accel_std", yaw_accel_std)
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    noise = rng.standard_normal((len(tracks), 2)) * np.array([accel_std, yaw_accel_std])
+    dt = tracks.time_step() if len(tracks) > 1 else 0.0
+    half = 0.5 * dt * dt
+    va, vw = noise[:, 0], noise[:, 1]
+    return tracks.replace(
+        x=tracks.x + half * np.cos(tracks.heading) * va,
+        y=tracks.y + half * np.sin(tracks.heading) * va,
+        heading=wrap_angle(tracks.heading + half * vw),
+        speed=None if tracks.speed is None else tracks.speed + dt * va,
+        yaw_rate=None if tracks.yaw_rate is None else tracks.yaw_rate + dt * vw,
+    )
