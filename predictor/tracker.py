@@ -32,10 +32,24 @@ Map aid (beyond the paper). With a :class:`~predictor.roadmap.RoadMap`, each upd
 uses two pseudo-measurements from the most plausible lane (the nearest centreline whose
 direction is within ``lane_max_angle`` of the estimated heading): the lateral offset from
 it, measured as 0 with std ``lane_std``, and the heading, measured as the lane's direction
-with std ``lane_heading_std``. They are gated: when the predicted offset or heading is
-further from the lane than ``lane_gate`` standard deviations of the innovation, the
-pseudo-measurements are skipped for that vehicle and step, so a car that leaves its lane
-or a wrong map degrades to the plain filter.
+with std ``lane_heading_std``. Four guards keep a wrong lane from doing harm:
+
+- ambiguity: where an unrelated lane (not the same lane or one directly before or after
+  it) is within ``lane_margin`` of the nearest one, as at the forks where a car stays on
+  the ring or leaves it, no pseudo-measurement is made;
+- gating: none either where the predicted offset or heading is more than ``lane_gate``
+  innovation standard deviations from the lane;
+- a plain shadow filter runs beside the map-aided one on the same measurements; where
+  the map-aided position leaves the plain filter's confidence region (squared
+  Mahalanobis distance above ``lane_consistency``) the plain estimate takes over and the
+  map aid rests for ``lane_hold`` s (the car took another lane than the one chosen);
+- the measured lateral offset from the chosen lane, smoothed over about a second, turns
+  the map aid off (and hands over to the shadow filter) while it exceeds
+  ``lane_bias_limit``: the car drives beside the centreline, or the map is shifted.
+
+Evidence (``scripts/tune_ukf.py``, ``tests/test_tracker.py``): on the shipped scenarios the
+map aid takes the causal average error from 0.33-0.34 m to 0.25-0.26 m; on a ring map
+shifted by 0.5 to 4 m the error stays within 1.1 times the plain filter's.
 """
 
 from __future__ import annotations
@@ -82,9 +96,13 @@ class FilterParams:
         lane_max_angle: Largest heading difference to a lane that can be chosen, rad.
         lane_margin: A lane is ambiguous (no pseudo-measurement) when an unrelated lane
             is within this many metres of the nearest lane's distance.
-        lane_nis_limit: Smoothed position NIS above which the map aid is switched off
-            for a vehicle (its measurements no longer agree with the chosen lane).
-        lane_hold: How long the map aid stays off after that, s.
+        lane_consistency: Largest squared Mahalanobis distance (chi-square, 2 dof) of the
+            map-aided position from the plain filter's before the plain one takes over.
+        lane_hold: How long the map aid stays off after such a fallback, s.
+        lane_bias_limit: The map aid is off while the measured lateral offset from the
+            chosen lane, smoothed over about a second, exceeds this (m): the car drives
+            beside the centreline (off its lane) or the map is shifted. It comes back
+            below half of it.
     """
 
     xy_std: float = 0.5
@@ -102,13 +120,14 @@ class FilterParams:
     lane_gate: float = 3.0
     lane_max_angle: float = 0.8
     lane_margin: float = 2.0
-    lane_nis_limit: float = 8.0
+    lane_consistency: float = 9.21
     lane_hold: float = 1.5
+    lane_bias_limit: float = 0.6
 
     def __post_init__(self) -> None:
         for name in ("xy_std", "heading_std", "lane_std", "lane_heading_std", "lane_gate",
-                     "max_missed", "lane_max_angle", "lane_margin", "lane_nis_limit",
-                     "lane_hold"):  # fmt: skip
+                     "max_missed", "lane_max_angle", "lane_margin", "lane_consistency",
+                     "lane_hold", "lane_bias_limit"):  # fmt: skip
             _positive(name, getattr(self, name))
         if not self.modes:
             raise ValueError("FilterParams.modes needs at least one (accel_std, yaw_accel_std)")
@@ -286,19 +305,26 @@ class Tracker:
         self._r = p.measurement_covariance()
         self._pi = p.switch_matrix(self.dt)
         self._m = len(p.modes)
+        self._lane_table = _LaneTable(road) if road is not None else None
+        # filter banks: 0 = the output filter (map-aided when there is a map),
+        # 1 = the plain shadow filter that the map-aided one is checked against
+        self._banks = 2 if road is not None else 1
         cap = max(1, capacity)
-        self._x = np.zeros((cap, self._m, STATE_DIM))
-        self._p = np.tile(np.eye(STATE_DIM), (cap, self._m, 1, 1))
-        self._mu = np.full((cap, self._m), 1.0 / self._m)
+        self._x = np.zeros((self._banks, cap, self._m, STATE_DIM))
+        self._p = np.tile(np.eye(STATE_DIM), (self._banks, cap, self._m, 1, 1))
+        self._mu = np.full((self._banks, cap, self._m), 1.0 / self._m)
         self._active = np.zeros(cap, dtype=bool)
         self._last_seen = np.zeros(cap)
-        self._nis = np.full(cap, 2.0)  # smoothed position NIS (map-aid consistency)
         self._map_hold = np.full(cap, -np.inf)  # map aid off until this time, s
+        self._lat_bias = np.zeros(cap)  # smoothed measured offset from the chosen lane, m
+        self._off_lane = np.zeros(cap, dtype=bool)  # the car drives beside its lane now
+        self._last_lateral: tuple[FloatArray, BoolArray] = (np.zeros(0), np.zeros(0, dtype=bool))
         self._slot: dict[str, int] = {}
         self._id_of: list[str | None] = [None] * cap
         self._pending: dict[str, _Pending] = {}
         self._time: float | None = None
-        self._lane_table = _LaneTable(road) if road is not None else None
+        #: How often the map-aided estimate was replaced by the plain one (map aid only).
+        self.map_resets = 0
         #: track id -> (times, states, covariances) of the buffered samples a new track
         #: was initialised from (filtered after the fit; they use up to init_samples - 1
         #: later measurements, so they are not causal). Consumers pop them.
@@ -308,7 +334,7 @@ class Tracker:
     @property
     def capacity(self) -> int:
         """Number of slots currently allocated."""
-        return int(self._x.shape[0])
+        return int(self._x.shape[1])
 
     @property
     def track_ids(self) -> list[str]:
@@ -323,12 +349,12 @@ class Tracker:
     def state(self, track_id: str) -> tuple[FloatArray, FloatArray]:
         """Current combined state (5,) and covariance (5, 5) of ``track_id``."""
         s = self._slot[track_id]
-        x, p = _combine(self._x[s : s + 1], self._p[s : s + 1], self._mu[s : s + 1])
+        x, p = _combine(self._x[0, s : s + 1], self._p[0, s : s + 1], self._mu[0, s : s + 1])
         return x[0], p[0]
 
     def mode_probabilities(self, track_id: str) -> FloatArray:
         """Probability of each mode (M,) for ``track_id``."""
-        out: FloatArray = self._mu[self._slot[track_id]].copy()
+        out: FloatArray = self._mu[0, self._slot[track_id]].copy()
         return out
 
     # ------------------------------------------------------------------ stepping
@@ -358,8 +384,15 @@ class Tracker:
         self._time = float(time)
         active = np.flatnonzero(self._active)
         if active.size:
-            xa, pa, mua = self._predict(self._x[active], self._p[active], self._mu[active])
-            self._x[active], self._p[active], self._mu[active] = xa, pa, mua
+            b = self._banks
+            xa, pa, mua = self._predict(
+                self._x[:, active].reshape(b * active.size, self._m, STATE_DIM),
+                self._p[:, active].reshape(b * active.size, self._m, STATE_DIM, STATE_DIM),
+                self._mu[:, active].reshape(b * active.size, self._m),
+            )
+            self._x[:, active] = xa.reshape(b, active.size, self._m, STATE_DIM)
+            self._p[:, active] = pa.reshape(b, active.size, self._m, STATE_DIM, STATE_DIM)
+            self._mu[:, active] = mua.reshape(b, active.size, self._m)
         measured_slots, rows = [], []
         for row, tid in enumerate(ids):
             slot = self._slot.get(tid)
@@ -370,13 +403,16 @@ class Tracker:
                 rows.append(row)
         if measured_slots:
             sl = np.array(measured_slots)
+            zs = z[np.array(rows)]
             allow = time >= self._map_hold[sl]
-            self._x[sl], self._p[sl], self._mu[sl], nis = self._update(
-                self._x[sl], self._p[sl], self._mu[sl], z[np.array(rows)], allow
-            )
+            for bank in range(self._banks):
+                self._x[bank, sl], self._p[bank, sl], self._mu[bank, sl] = self._update(
+                    self._x[bank, sl], self._p[bank, sl], self._mu[bank, sl], zs,
+                    allow if bank == 0 else None,
+                )  # fmt: skip
+            if self._banks == 2:
+                self._check_against_plain(sl, time)
             self._last_seen[sl] = time
-            if self._lane_table is not None:
-                self._check_map_consistency(sl, nis, time)
         self._drop_stale(time)
         return self._estimates(time, set(measured_slots))
 
@@ -408,24 +444,20 @@ class Tracker:
         mu: FloatArray,
         z: FloatArray,
         allow_map: BoolArray | None = None,
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Update every mode with ``z: (n, 3)`` and reweight the modes by likelihood.
 
-        Returns the new modes' states, covariances, mode probabilities and each vehicle's
-        position NIS (normalised innovation squared of x, y; mode-weighted), (n,).
+        ``allow_map`` (n,) selects the vehicles that get the lane pseudo-measurements; None
+        means a plain update (also without a map).
         """
         n, m = mu.shape
         xf = x.reshape(n * m, STATE_DIM)
         pf = p.reshape(n * m, STATE_DIM, STATE_DIM)
         zf = np.repeat(z, m, axis=0)
-        if self._lane_table is None:
+        if self._lane_table is None or allow_map is None:
             xu, pu, y, s = self._ukf.update(xf, pf, zf, self._r)
         else:
-            allow = np.ones(n, dtype=bool) if allow_map is None else allow_map
-            xu, pu, y, s = self._map_update(xf, pf, zf, np.repeat(allow, m))
-        y2, s2 = y[:, :2], s[:, :2, :2]
-        nis = np.einsum("ni,ni->n", y2, np.linalg.solve(s2, y2[..., None])[..., 0])
-        nis_xy = np.einsum("nm,nm->n", mu, nis.reshape(n, m))
+            xu, pu, y, s = self._map_update(xf, pf, zf, np.repeat(allow_map, m))
         if m > 1:
             y3, s3 = y[:, :3], s[:, :3, :3]
             sol = np.linalg.solve(s3, y3[..., None])[..., 0]
@@ -437,25 +469,39 @@ class Tracker:
             mu = post / np.sum(post, axis=1, keepdims=True)
             mu = np.maximum(mu, 1e-12)
             mu /= np.sum(mu, axis=1, keepdims=True)
-        return xu.reshape(n, m, STATE_DIM), pu.reshape(n, m, STATE_DIM, STATE_DIM), mu, nis_xy
+        return xu.reshape(n, m, STATE_DIM), pu.reshape(n, m, STATE_DIM, STATE_DIM), mu
 
-    def _check_map_consistency(self, slots: NDArray[np.intp], nis: FloatArray, time: float) -> None:
-        """Switch the map aid off for vehicles whose measurements stopped agreeing with it.
+    def _check_against_plain(self, slots: NDArray[np.intp], time: float) -> None:
+        """Fall back to the plain filter where the map-aided one has left its confidence region.
 
-        The position NIS is averaged exponentially (weight 0.4 on the newest step); where it
-        exceeds ``lane_nis_limit`` (the filter, held to a lane, no longer explains where the
-        car is measured: it took another lane than the one chosen, or the map is wrong) the
-        pseudo-measurements stop for ``lane_hold`` s and the position and heading variances
-        are widened by one measurement variance, so the filter follows the measurements.
+        The map-aided and the plain (shadow) estimates see the same measurements; while the
+        map is right and the car keeps its lane they differ by about the plain filter's
+        own error. Where the position difference, in the plain filter's position
+        covariance, exceeds ``lane_consistency`` (chi-square, 2 dof) the car has taken
+        another lane than the one chosen, left its lane, or the map is wrong: the output
+        filter is reset to the plain one and the map aid stays off for ``lane_hold`` s.
         """
-        prm = self.params
-        self._nis[slots] = 0.6 * self._nis[slots] + 0.4 * nis
-        bad = slots[self._nis[slots] > prm.lane_nis_limit]
+        xm, _ = _combine(self._x[0, slots], self._p[0, slots], self._mu[0, slots])
+        xp, pp = _combine(self._x[1, slots], self._p[1, slots], self._mu[1, slots])
+        d = xm[:, :2] - xp[:, :2]
+        d2 = np.einsum("ni,ni->n", d, np.linalg.solve(pp[:, :2, :2], d[..., None])[..., 0])
+        dh = wrap_angle(xm[:, 2] - xp[:, 2])
+        limit = self.params.lane_consistency
+        # the measured offset from the chosen lane, smoothed over about a second
+        lat, seen = self._last_lateral
+        upd = slots[seen]
+        self._lat_bias[upd] = 0.8 * self._lat_bias[upd] + 0.2 * lat[seen]
+        off_lane = np.abs(self._lat_bias[slots]) > self.params.lane_bias_limit
+        self._off_lane[slots[off_lane]] = True
+        back = np.abs(self._lat_bias[slots]) < 0.5 * self.params.lane_bias_limit
+        self._off_lane[slots[back]] = False
+        bad = slots[(d2 > limit) | (dh**2 > limit * pp[:, 2, 2]) | self._off_lane[slots]]
         if bad.size:
-            self._map_hold[bad] = time + prm.lane_hold
-            self._nis[bad] = 2.0
-            widen = np.diag([prm.xy_std**2, prm.xy_std**2, prm.heading_std**2, 0.0, 0.0])
-            self._p[bad] += widen
+            self._x[0, bad] = self._x[1, bad]
+            self._p[0, bad] = self._p[1, bad]
+            self._mu[0, bad] = self._mu[1, bad]
+            self._map_hold[bad] = time + self.params.lane_hold
+            self.map_resets += int(bad.size)
 
     def _map_update(
         self, x: FloatArray, p: FloatArray, z: FloatArray, allow: BoolArray
@@ -465,8 +511,12 @@ class Tracker:
         origin, tangent, lane_heading, found = self._lane_table.lookup(
             x[:, :2], x[:, 2], prm.lane_max_angle, prm.lane_margin
         )
-        found &= allow
         normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+        m = len(self.params.modes)
+        meas_lat = np.einsum("nj,nj->n", z[:, :2] - origin, normal).reshape(-1, m).mean(axis=1)
+        lane_seen: BoolArray = np.all(found.reshape(-1, m), axis=1)
+        self._last_lateral = (np.asarray(meas_lat, dtype=np.float64), lane_seen)
+        found &= allow
 
         def hx(sigmas: FloatArray) -> FloatArray:
             rel = sigmas[..., :2] - origin[:, None, :]
@@ -510,40 +560,47 @@ class Tracker:
         t = np.array(pend.times)
         zs = np.array(pend.z)
         x0, p0 = initial_state(t, zs, self.params)
-        xs = np.tile(x0, (1, self._m, 1))
-        ps = np.tile(p0, (1, self._m, 1, 1))
-        mu = np.array([self.params.mode_prior], dtype=np.float64)
-        xs, ps, mu, _ = self._update(xs, ps, mu, zs[:1])
-        hist_x, hist_p = [], []
-        for k in range(len(t)):
-            if k:
-                xs, ps, mu = self._predict(xs, ps, mu)
-                xs, ps, mu, _ = self._update(xs, ps, mu, zs[k : k + 1])
-            xc, pc = _combine(xs, ps, mu)
-            hist_x.append(xc[0])
-            hist_p.append(pc[0])
-        self.backfill[tid] = (t, np.array(hist_x), np.array(hist_p))
         slot = self._free_slot()
-        self._x[slot], self._p[slot], self._mu[slot] = xs[0], ps[0], mu[0]
+        for bank in range(self._banks):
+            allow = np.ones(1, dtype=bool) if bank == 0 and self._banks == 2 else None
+            xs = np.tile(x0, (1, self._m, 1))
+            ps = np.tile(p0, (1, self._m, 1, 1))
+            mu = np.array([self.params.mode_prior], dtype=np.float64)
+            hist_x, hist_p = [], []
+            for k in range(len(t)):
+                if k:
+                    xs, ps, mu = self._predict(xs, ps, mu)
+                xs, ps, mu = self._update(xs, ps, mu, zs[k : k + 1], allow)
+                xc, pc = _combine(xs, ps, mu)
+                hist_x.append(xc[0])
+                hist_p.append(pc[0])
+            self._x[bank, slot], self._p[bank, slot], self._mu[bank, slot] = xs[0], ps[0], mu[0]
+            if bank == 0:
+                self.backfill[tid] = (t, np.array(hist_x), np.array(hist_p))
         self._active[slot] = True
         self._last_seen[slot] = time
-        self._nis[slot] = 2.0
         self._map_hold[slot] = -np.inf
+        self._lat_bias[slot] = 0.0
+        self._off_lane[slot] = False
         self._slot[tid] = slot
         self._id_of[slot] = tid
+        if self._banks == 2:
+            self._check_against_plain(np.array([slot]), time)
 
     def _free_slot(self) -> int:
         free = np.flatnonzero(~self._active)
         if free.size:
             return int(free[0])
         cap = self.capacity
-        self._x = np.concatenate([self._x, np.zeros_like(self._x)])
-        self._p = np.concatenate([self._p, np.tile(np.eye(STATE_DIM), (cap, self._m, 1, 1))])
-        self._mu = np.concatenate([self._mu, np.full_like(self._mu, 1.0 / self._m)])
+        self._x = np.concatenate([self._x, np.zeros_like(self._x)], axis=1)
+        eye = np.tile(np.eye(STATE_DIM), (self._banks, cap, self._m, 1, 1))
+        self._p = np.concatenate([self._p, eye], axis=1)
+        self._mu = np.concatenate([self._mu, np.full_like(self._mu, 1.0 / self._m)], axis=1)
         self._active = np.concatenate([self._active, np.zeros(cap, dtype=bool)])
         self._last_seen = np.concatenate([self._last_seen, np.zeros(cap)])
-        self._nis = np.concatenate([self._nis, np.full(cap, 2.0)])
         self._map_hold = np.concatenate([self._map_hold, np.full(cap, -np.inf)])
+        self._lat_bias = np.concatenate([self._lat_bias, np.zeros(cap)])
+        self._off_lane = np.concatenate([self._off_lane, np.zeros(cap, dtype=bool)])
         self._id_of.extend([None] * cap)
         return cap
 
@@ -567,14 +624,14 @@ class Tracker:
     def _estimates(self, time: float, measured: set[int]) -> Estimates:
         slots = [self._slot[t] for t in self._slot]
         idx = np.array(slots, dtype=np.intp)
-        x, p = _combine(self._x[idx], self._p[idx], self._mu[idx])
+        x, p = _combine(self._x[0, idx], self._p[0, idx], self._mu[0, idx])
         return Estimates(
             time=time,
             ids=tuple(self._slot),
             x=x,
             P=p,
             measured=np.array([s in measured for s in slots], dtype=bool),
-            mode_probabilities=self._mu[idx].copy(),
+            mode_probabilities=self._mu[0, idx].copy(),
         )
 
 

@@ -155,14 +155,14 @@ class BatchUKF:
 
     def _cholesky(self, a: FloatArray) -> FloatArray:
         a = symmetrise(a)
+        bad_rows = np.flatnonzero(~np.all(np.isfinite(a), axis=(1, 2)))
+        if bad_rows.size:  # some LAPACK builds return NaN factors instead of raising
+            raise FilterDivergedError(bad_rows.tolist(), "covariance is not finite")
         try:
             lower: FloatArray = np.linalg.cholesky(a).astype(np.float64, copy=False)
             return lower
         except np.linalg.LinAlgError:
             pass
-        bad_rows = np.flatnonzero(~np.all(np.isfinite(a), axis=(1, 2)))
-        if bad_rows.size:
-            raise FilterDivergedError(bad_rows.tolist(), "covariance is not finite")
         out = np.empty_like(a)
         for i in range(a.shape[0]):  # rare path: find and repair the failing rows only
             try:
