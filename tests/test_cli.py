@@ -159,3 +159,41 @@ def test_plot_and_map_commands(recorded: Path, tmp_path: Path) -> None:
         run("plot", str(recorded), "--map", str(tmp_path / "no.json"), "--out", str(pic)),
         "not found",
     )
+
+
+def test_estimate_writes_estimates_and_stds(recorded: Path, tmp_path: Path) -> None:
+    noisy, est = tmp_path / "noisy.csv", tmp_path / "est.csv"
+    assert run("noisify", str(recorded), "--seed", "4", "--out", str(noisy)).returncode == 0
+    res = run(
+        "estimate", str(noisy), "--out", str(est), "--map", str(get_scenario("paper").net_file)
+    )
+    assert res.returncode == 0, res.stderr
+    header = est.read_text().splitlines()[0].split(",")
+    assert header[:7] == ["track_id", "time", "x", "y", "heading", "speed", "yaw_rate"]
+    assert {"std_x", "std_y", "std_heading", "std_speed", "std_yaw_rate"} <= set(header)
+    clean, out = read_tracks(recorded), read_tracks(est)
+    assert len(out) == len(clean)
+    err = np.hypot(out.x - clean.x, out.y - clean.y)
+    meas = np.hypot(read_tracks(noisy).x - clean.x, read_tracks(noisy).y - clean.y)
+    assert np.mean(err) < 0.6 * np.mean(meas)
+    smooth = tmp_path / "smooth.csv"
+    assert run("estimate", str(noisy), "--out", str(smooth), "--smooth").returncode == 0
+    s = read_tracks(smooth)
+    assert np.mean(np.hypot(s.x - clean.x, s.y - clean.y)) < np.mean(err)
+
+
+@pytest.mark.parametrize(
+    ("body", "words"),
+    [
+        ("1,0.0,1,2,0.1\n1,0.1,nan,2,0.1\n", ["line 3", "'x'"]),
+        ("1,0.0,1,2,0.1\n1,0.2,1,2,0.1\n1,0.1,1,2,0.1\n", ["line 4", "time"]),
+        ("1,0.0,1,2,0.1\n1,0.1,1,2,0.1\n1,0.25,1,2,0.1\n", ["line 4", "non-uniform"]),
+        ("1,0.0,1,2,0.1\n1,0.1,1,2,0.1\n1,0.2,1,2,0.1\n", ["track '1'", "too short"]),
+    ],
+)
+def test_estimate_bad_input_is_one_line(tmp_path: Path, body: str, words: list[str]) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("track_id,time,x,y,heading\n" + body)
+    out = tmp_path / "est.csv"
+    _one_error_line(run("estimate", str(bad), "--out", str(out)), "bad.csv", *words)
+    assert not out.exists()
