@@ -25,6 +25,8 @@ heading, which is what the CTRV model assumes.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import itertools
 import math
 from collections.abc import Sequence
@@ -252,7 +254,9 @@ class SumoSimulation:
             traci = _import_backend("traci")
             label = f"roundabout-gym-{next(_TRACI_LABELS)}"
             try:
-                traci.start(cmd, label=label)
+                # traci prints "Retrying in 1 seconds" while SUMO boots; keep stdout clean
+                with contextlib.redirect_stdout(io.StringIO()):
+                    traci.start(cmd, label=label)
             except Exception as exc:
                 raise SimulationError(f"SUMO failed to start: {exc}") from exc
             self._label = label

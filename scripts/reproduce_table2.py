@@ -143,11 +143,8 @@ def _figures(clean, truth, noisy, est, rows, road, out: Path) -> None:  # type: 
     fig = Figure(figsize=(7, 7), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
-    xs = np.concatenate([truth.x[rows], noisy.x[rows]])
-    ys = np.concatenate([truth.y[rows], noisy.y[rows]])
-    pad = 8.0
-    span = max(np.ptp(xs), np.ptp(ys)) / 2 + pad
-    cx, cy = (xs.max() + xs.min()) / 2, (ys.max() + ys.min()) / 2
+    span = 2.4 * road.ring_radius + 10.0  # the roundabout and the ends of its arms
+    cx, cy = road.centre
     ax.set_xlim(cx - span, cx + span)
     ax.set_ylim(cy - span, cy + span)
     ax.set_aspect("equal")
