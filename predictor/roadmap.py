@@ -189,11 +189,20 @@ class RoadMap:
         d = np.asarray(xy, dtype=np.float64) - self.centre
         return np.hypot(d[:, 0], d[:, 1]), np.arctan2(d[:, 1], d[:, 0])
 
-    def nearest_lane(self, xy: FloatArray) -> tuple[list[str], FloatArray, FloatArray]:
+    def nearest_lane(
+        self,
+        xy: FloatArray,
+        heading: FloatArray | None = None,
+        max_angle: float = math.pi,
+    ) -> tuple[list[str], FloatArray, FloatArray]:
         """Project points onto the nearest lane centreline.
 
         Args:
             xy: (N, 2) points, m.
+            heading: (N,) headings, rad; with ``max_angle``, only lane segments whose
+                direction is within ``max_angle`` of the heading are considered (when
+                none is, the nearest segment of any direction is used).
+            max_angle: Largest heading difference, rad.
 
         Returns:
             lane ids (N), signed lateral offsets (N, m, positive left of the driving
@@ -207,6 +216,11 @@ class RoadMap:
         t = np.clip(np.einsum("nsj,sj->ns", rel, seg) / seg_len2, 0.0, 1.0)
         foot = starts[None] + t[..., None] * seg[None]
         dist2 = np.sum((pts[:, None, :] - foot) ** 2, axis=2)
+        if heading is not None and max_angle < math.pi:
+            seg_heading = np.arctan2(seg[:, 1], seg[:, 0])
+            diff = np.angle(np.exp(1j * (np.asarray(heading)[:, None] - seg_heading[None, :])))
+            masked = np.where(np.abs(diff) <= max_angle, dist2, np.inf)
+            dist2 = np.where(np.isfinite(masked).any(axis=1, keepdims=True), masked, dist2)
         best = np.argmin(dist2, axis=1)
         n = np.arange(len(pts))
         cross = seg[best, 0] * rel[n, best, 1] - seg[best, 1] * rel[n, best, 0]

@@ -7,8 +7,10 @@ track with columns ``track_id,time,x,y,heading,speed,yaw_rate,lane_id,policy``:
   speed, m/s (see :mod:`roundabout_env.sumo_adapter`).
 - ``yaw_rate``: rad/s, SUMO does not report it, so it is the central difference of
   the unwrapped heading over the neighbouring samples (one-sided at a track's ends).
-- ``lane_id``: the lane of the front bumper; ``policy``: the ground-truth label of
-  that lane from the net's topology (:class:`predictor.roadmap.RoadMap`): ``merge`` on
+- ``lane_id``: the lane of the vehicle's centre (the front bumper's lane, or the lane
+  before it while the front is less than half a vehicle length into its lane), so that
+  position and label refer to the same point; ``policy``: the ground-truth label of that
+  lane from the net's topology (:class:`predictor.roadmap.RoadMap`): ``merge`` on
   a junction connection from an approach onto the ring or from the ring to an exit,
   ``lane_keep`` everywhere else.
 
@@ -59,15 +61,26 @@ def record(
     n_steps = round(seconds / step_length)
     chunks: list[_Chunk] = []
     track_of: dict[str, int] = {}
+    front_lane: dict[str, str] = {}  # each vehicle's front lane at the last step
+    behind: dict[str, str] = {}  # the lane its front was on before that one
     sim.start(rng=rng)
     try:
         for _ in range(n_steps):
             s = sim.step()
             if not s.ids:
                 continue
-            for vid in s.ids:
+            centre_lanes = []
+            for i, vid in enumerate(s.ids):
                 if vid not in track_of:
                     track_of[vid] = len(track_of)
+                lane = s.lane[i]
+                if front_lane.get(vid, lane) != lane:
+                    behind[vid] = front_lane[vid]
+                front_lane[vid] = lane
+                # the centre is half a length behind the front: still on the lane before
+                # while the front is less than that far into its lane
+                centre_back = s.lane_position[i] < 0.5 * s.length[i] and vid in behind
+                centre_lanes.append(behind[vid] if centre_back else lane)
             chunks.append(
                 _Chunk(
                     np.array([track_of[v] for v in s.ids], dtype=np.int64),
@@ -75,7 +88,7 @@ def record(
                     s.xy,
                     s.heading,
                     s.speed,
-                    s.lane,
+                    tuple(centre_lanes),
                 )
             )
     finally:

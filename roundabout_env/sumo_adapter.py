@@ -47,9 +47,10 @@ VAR_POSITION = 0x42
 VAR_ANGLE = 0x43
 VAR_LENGTH = 0x44
 VAR_LANE_ID = 0x51
+VAR_LANEPOSITION = 0x56
 VAR_DEPARTED_VEHICLES_IDS = 0x74
 VAR_ARRIVED_VEHICLES_IDS = 0x7A
-VEHICLE_VARS = (VAR_POSITION, VAR_ANGLE, VAR_SPEED, VAR_LANE_ID)
+VEHICLE_VARS = (VAR_POSITION, VAR_ANGLE, VAR_SPEED, VAR_LANE_ID, VAR_LANEPOSITION)
 
 
 class SimulationError(RuntimeError):
@@ -118,6 +119,7 @@ class VehicleStates:
         speed: (N,) m/s.
         lane: (N,) SUMO lane id of the front bumper (junction lanes start with ':').
         length: (N,) vehicle lengths, m.
+        lane_position: (N,) distance of the front bumper from the start of its lane, m.
     """
 
     time: float
@@ -127,6 +129,7 @@ class VehicleStates:
     speed: NDArray[np.float64]
     lane: tuple[str, ...]
     length: NDArray[np.float64]
+    lane_position: NDArray[np.float64]
 
     def index(self, vehicle_id: str) -> int:
         """Row of ``vehicle_id``; KeyError if it is not in the simulation now."""
@@ -321,6 +324,7 @@ class SumoSimulation:
             [r[VAR_SPEED] for r in rows],
             tuple(r[VAR_LANE_ID] for r in rows),
             [self._lengths.get(v, 0.0) for v in ids],
+            [r[VAR_LANEPOSITION] for r in rows],
         )
 
     def states_by_polling(self) -> VehicleStates:
@@ -339,6 +343,7 @@ class SumoSimulation:
             [veh.getSpeed(v) for v in ids],
             tuple(veh.getLaneID(v) for v in ids),
             [veh.getLength(v) for v in ids],
+            [veh.getLanePosition(v) for v in ids],
         )
 
     @staticmethod
@@ -350,6 +355,7 @@ class SumoSimulation:
         speed: list[float],
         lanes: tuple[str, ...],
         lengths: list[float],
+        lane_positions: list[float],
     ) -> VehicleStates:
         n = len(ids)
         front_xy = np.array(front, dtype=np.float64).reshape(n, 2)
@@ -360,7 +366,14 @@ class SumoSimulation:
             [front_xy[:, 0] - half * np.cos(heading), front_xy[:, 1] - half * np.sin(heading)]
         )
         return VehicleStates(
-            time, ids, centre, heading, np.array(speed, dtype=np.float64), lanes, length
+            time,
+            ids,
+            centre,
+            heading,
+            np.array(speed, dtype=np.float64),
+            lanes,
+            length,
+            np.array(lane_positions, dtype=np.float64),
         )
 
     def step_raw(self) -> None:
