@@ -101,7 +101,7 @@ class LengthPrior:
         self._cache_s: dict[int, float] = {}
 
     def log_g(self, n: int) -> float:
-        """log P(length == n samples)."""
+        """Log P(length == n samples)."""
         if n < self.min_n:
             return NEG_INF
         got = self._cache_g.get(n)
@@ -112,7 +112,7 @@ class LengthPrior:
         return got
 
     def log_survival(self, n: int) -> float:
-        """log P(length > n samples) = log(1 - G(n))."""
+        """Log P(length > n samples) = log(1 - G(n))."""
         if n < self.min_n:
             return 0.0
         got = self._cache_s.get(n)
@@ -158,8 +158,8 @@ class OnlineChamp:
         self.dt = dt
         self.params = params or ChampParams()
         self.prior = LengthPrior(self.params, dt)
-        self._log_ppi = {p: math.log(w) if w > 0 else NEG_INF
-                         for p, w in zip(POLICY_NAMES, self.params.policy_prior, strict=True)}  # fmt: skip
+        priors = zip(POLICY_NAMES, self.params.policy_prior, strict=True)
+        self._log_ppi = {p: math.log(w) if w > 0 else NEG_INF for p, w in priors}
         self._particles: list[_Particle] = []
         self._t = -1
         self._map: list[float] = []  # log P_t^MAP per sample

@@ -36,6 +36,7 @@ curves (radius about 8-12 m) with under 0.2 m of cross-track error.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -183,7 +184,7 @@ class PolicyLibrary:
         self._via_next: dict[str, str] = {}
         for c in road.connections:
             chain = [*c.via, c.to_lane]
-            for a, b in zip(chain, chain[1:], strict=False):
+            for a, b in itertools.pairwise(chain):
                 self._via_next[a] = b
 
     def match(self, xy: FloatArray, heading: float) -> tuple[Lane, float]:
