@@ -59,6 +59,10 @@ class ChampParams:
         max_particles: Most candidate change points kept per step.
         prune_nats: Candidates more than this below the best (log) are dropped.
         policy_prior: Prior probability of each policy (same order as POLICY_NAMES).
+        stop_speed: Samples slower than this (m/s) are left out of the recursion and
+            belong to the segment of the moving sample before them. A standing car fits
+            every policy equally, so without this a car waiting at the yield line got a
+            merge segment covering its whole wait (measured on the paper scenario).
     """
 
     mean_length: float = 3.0
@@ -67,6 +71,7 @@ class ChampParams:
     max_particles: int = 30
     prune_nats: float = 30.0
     policy_prior: tuple[float, ...] = (0.5, 0.5)
+    stop_speed: float = 0.3
 
     def __post_init__(self) -> None:
         for name in ("mean_length", "std_length", "min_length", "prune_nats"):
@@ -162,13 +167,14 @@ class OnlineChamp:
         self._log_ppi = {p: math.log(w) if w > 0 else NEG_INF for p, w in priors}
         self._particles: list[_Particle] = []
         self._t = -1
-        self._map: list[float] = []  # log P_t^MAP per sample
-        self._back: list[tuple[int, str]] = []  # argmax (segment start, policy) per sample
+        self._map: list[float] = []  # log P_t^MAP per step of the recursion
+        self._back: list[tuple[int, str]] = []  # argmax (segment start, policy) per step
+        self._step_of: list[int] = []  # recursion step of every sample taken
 
     @property
     def samples(self) -> int:
         """Observations taken so far."""
-        return self._t + 1
+        return len(self._step_of)
 
     @property
     def particles(self) -> int:
@@ -184,8 +190,12 @@ class OnlineChamp:
             speed: m/s (drives the policies' simulations).
         """
         if not (np.all(np.isfinite(xy)) and math.isfinite(heading) and math.isfinite(speed)):
-            raise SegmentationError(f"non-finite observation at sample {self._t + 1}")
+            raise SegmentationError(f"non-finite observation at sample {self.samples}")
+        if speed < self.params.stop_speed and self._t >= 0:
+            self._step_of.append(self._t)  # standing: no new evidence about the policy
+            return self.current()
         self._t += 1
+        self._step_of.append(self._t)
         t = self._t
         prev_map = self._map[-1] if self._map else 0.0
         xy = np.asarray(xy, dtype=np.float64)
@@ -255,13 +265,19 @@ class OnlineChamp:
             for pol, val in part.value.items():
                 if val > best:
                     best, arg = val, (part.start, pol)
-        out = [Segment(arg[0], self._t, arg[1])]
+        steps = [Segment(arg[0], self._t, arg[1])]
         start = arg[0]
         while start > 0:
             prev_start, pol = self._back[start - 1]
-            out.append(Segment(prev_start, start - 1, pol))
+            steps.append(Segment(prev_start, start - 1, pol))
             start = prev_start
-        out.reverse()
+        steps.reverse()
+        # back from recursion steps to samples: standing samples join the step before them
+        step_of = np.array(self._step_of)
+        out = []
+        for seg in steps:
+            rows = np.flatnonzero((step_of >= seg.start) & (step_of <= seg.end))
+            out.append(Segment(int(rows[0]), int(rows[-1]), seg.policy))
         return out
 
 

@@ -36,6 +36,7 @@ curves (radius about 8-12 m) with under 0.2 m of cross-track error.
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -44,7 +45,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from predictor.roadmap import Lane, RoadMap
-from predictor.tracks import wrap_angle
 
 FloatArray = NDArray[np.float64]
 
@@ -76,6 +76,11 @@ class PolicyParams:
         max_yaw_rate: Largest yaw rate the controller commands, rad/s.
         max_angle: Largest heading difference to a lane that can be matched, rad.
         horizon: Length of the lane-keep reference paths, m.
+        merge_reach: A merge can start only this close (m, along the lane) to the start
+            of its connection: a car further away is not merging yet, and a merge path
+            seen from far away runs almost straight along the lane, so it would tie with
+            lane keep and let merge segments start early (measured: queued cars got merges
+            starting up to 10 s before the junction).
     """
 
     xy_std: float = 0.3
@@ -86,10 +91,12 @@ class PolicyParams:
     max_yaw_rate: float = 2.0
     max_angle: float = 1.0
     horizon: float = 120.0
+    merge_reach: float = 2.0
 
     def __post_init__(self) -> None:
         for name in ("xy_std", "heading_std", "lookahead_time", "lookahead_min",
-                     "lookahead_max", "max_yaw_rate", "max_angle", "horizon"):  # fmt: skip
+                     "lookahead_max", "max_yaw_rate", "max_angle", "horizon",
+                     "merge_reach"):  # fmt: skip
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"PolicyParams.{name} must be a positive number, got {value!r}")
@@ -120,36 +127,49 @@ class Path:
         s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         return cls(pts, s, stop_at_end)
 
-    @property
-    def length(self) -> float:
-        """Total length, m."""
-        return float(self.s[-1])
+    def __post_init__(self) -> None:
+        self.length = float(self.s[-1])  #: Total length, m.
+        # plain Python copies: a step touches a few points, where numpy's call overhead
+        # would cost more than the arithmetic
+        self._pts: list[tuple[float, float]] = [(float(a), float(b)) for a, b in self.points]
+        self._s: list[float] = [float(v) for v in self.s]
 
-    def point_at(self, s: float) -> FloatArray:
-        """Point at arc length ``s`` (clamped to the path), m."""
+    def point_at(self, s: float) -> tuple[float, float]:
+        """Point ``(x, y)`` at arc length ``s`` (clamped to the path), m."""
         s = min(max(s, 0.0), self.length)
-        i = int(np.searchsorted(self.s, s, side="right")) - 1
-        i = min(max(i, 0), len(self.s) - 2)
-        f = (s - self.s[i]) / max(self.s[i + 1] - self.s[i], 1e-12)
-        out: FloatArray = self.points[i] + f * (self.points[i + 1] - self.points[i])
-        return out
+        i = bisect.bisect_right(self._s, s) - 1
+        i = min(max(i, 0), len(self._s) - 2)
+        f = (s - self._s[i]) / max(self._s[i + 1] - self._s[i], 1e-12)
+        (ax, ay), (bx, by) = self._pts[i], self._pts[i + 1]
+        return ax + f * (bx - ax), ay + f * (by - ay)
 
-    def project(self, xy: FloatArray, start: int = 0, window: int = 6) -> tuple[float, int]:
-        """Arc length of the foot point of ``xy`` searched from segment ``start`` onward.
+    def project(self, x: float, y: float, start: int = 0, window: int = 6) -> tuple[float, int]:
+        """Arc length of the foot point of ``(x, y)`` searched from segment ``start`` onward.
 
         Only ``window`` segments from ``start`` are searched (the simulated car moves
         forward), so a step costs O(1). Returns the arc length and the segment index.
         """
-        i0 = min(start, len(self.points) - 2)
-        i1 = min(i0 + window, len(self.points) - 1)
-        a = self.points[i0:i1]
-        b = self.points[i0 + 1 : i1 + 1]
-        d = b - a
-        l2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
-        t = np.clip(np.einsum("ij,ij->i", xy - a, d) / l2, 0.0, 1.0)
-        foot = a + t[:, None] * d
-        k = int(np.argmin(np.sum((foot - xy) ** 2, axis=1)))
-        return float(self.s[i0 + k] + t[k] * math.sqrt(l2[k])), i0 + k
+        pts, cum = self._pts, self._s
+        last = len(pts) - 2
+        i0 = min(start, last)
+        best_d, best_s, best_i = math.inf, 0.0, i0
+        for i in range(i0, min(i0 + window, last + 1)):
+            (ax, ay), (bx, by) = pts[i], pts[i + 1]
+            dx, dy = bx - ax, by - ay
+            l2 = dx * dx + dy * dy
+            t = ((x - ax) * dx + (y - ay) * dy) / l2 if l2 > 1e-12 else 0.0
+            t = min(max(t, 0.0), 1.0)
+            fx, fy = ax + t * dx - x, ay + t * dy - y
+            d = fx * fx + fy * fy
+            if d < best_d:
+                best_d, best_s, best_i = d, cum[i] + t * math.sqrt(l2), i
+        return best_s, best_i
+
+
+def _wrap(angle: float) -> float:
+    """Wrap one angle (rad) to (-pi, pi]."""
+    out = math.remainder(angle, 2.0 * math.pi)
+    return math.pi if out == -math.pi else out
 
 
 def _straight(origin: FloatArray, heading: float, length: float) -> FloatArray:
@@ -200,7 +220,7 @@ class PolicyLibrary:
         horizon = self.params.horizon
         out: dict[str, Path | None] = {"lane_keep": None, "merge": None}
         if lane.kind in ("entry_connection", "exit_connection"):
-            rest = _lane_from(lane, s)
+            rest = _lane_from(lane, min(s, lane.length - 0.5))
             pts = rest
             cur = lane.id
             while cur in self._via_next and self.road.lane(cur).kind == lane.kind:
@@ -221,7 +241,7 @@ class PolicyLibrary:
             while total < horizon and guard < 64:
                 guard += 1
                 nxt = self._ring_successor(cur)
-                if exit_path is None:
+                if exit_path is None and total <= self.params.merge_reach:
                     exit_path = self._exit_from(cur)
                 if nxt is None:
                     break
@@ -238,7 +258,7 @@ class PolicyLibrary:
         d = rest[-1] - rest[-2]
         tail = _straight(rest[-1], math.atan2(d[1], d[0]), horizon)
         out["lane_keep"] = Path.from_points(np.vstack([rest, tail[1:]]))
-        if lane.kind == "approach":
+        if lane.kind == "approach" and lane.length - s <= self.params.merge_reach:
             for kind, _, via in self._next.get(lane.id, []):
                 if kind == "entry_connection" and via:
                     pts = np.vstack([self.road.lane(v).shape for v in via])
@@ -292,13 +312,12 @@ class PolicyFit:
         self.n += 1
         self.sum_e2 += ex * ex + ey * ey
         self.sum_en += ex * nx + ey * ny
-        eh = float(wrap_angle(heading - self.theta))
+        eh = _wrap(heading - self.theta)
         self.sum_h2 += eh * eh
 
     def _advance(self, speed: float, dt: float) -> None:
         prm = self.params
-        pos = np.array([self.x, self.y])
-        s_here, self.cursor = self.path.project(pos, self.cursor)
+        s_here, self.cursor = self.path.project(self.x, self.y, self.cursor)
         if self.path.stop_at_end and s_here >= self.path.length - 1e-6:
             self.stopped = True
         if self.stopped:
@@ -308,8 +327,9 @@ class PolicyFit:
         if self.path.stop_at_end and s_here + look > self.path.length:
             # aim along the end tangent so the car does not cut the last metres
             extra = s_here + look - self.path.length
-            d = self.path.points[-1] - self.path.points[-2]
-            target = self.path.points[-1] + extra * d / max(float(np.hypot(*d)), 1e-12)
+            (ax, ay), (bx, by) = self.path._pts[-2], self.path._pts[-1]
+            norm = max(math.hypot(bx - ax, by - ay), 1e-12)
+            target = (bx + extra * (bx - ax) / norm, by + extra * (by - ay) / norm)
         alpha = math.atan2(target[1] - self.y, target[0] - self.x) - self.theta
         omega = 2.0 * speed * math.sin(alpha) / look
         omega = min(max(omega, -prm.max_yaw_rate), prm.max_yaw_rate)
@@ -317,7 +337,7 @@ class PolicyFit:
         dist = speed * dt * (math.sin(half) / half if abs(half) > 1e-9 else 1.0)
         self.x += dist * math.cos(self.theta + half)
         self.y += dist * math.sin(self.theta + half)
-        self.theta = float(wrap_angle(self.theta + omega * dt))
+        self.theta = _wrap(self.theta + omega * dt)
 
     def log_likelihood(self) -> float:
         """Max log p(o | policy, offset) of the samples so far (eqs. 44-45)."""
@@ -335,4 +355,4 @@ class PolicyFit:
 
 
 #: Parameters fitted per segment for each policy (BIC penalty of eq. 35): the lateral offset.
-POLICY_K: dict[str, int] = {"lane_keep": 1, "merge": 1}
+POLICY_K: dict[str, int] = {"lane_keep": 1, "merge": 2}

@@ -324,11 +324,17 @@ class RoadMap:
 
     def _segment_offsets(self) -> FloatArray:
         """Arc length at the start of each segment, measured along its own lane."""
+        cached = self.__dict__.get("_offsets_cache")
+        if cached is not None:
+            out: FloatArray = cached
+            return out
         parts = []
         for lane in self.lanes.values():
             seg = np.hypot(*np.diff(lane.shape, axis=0).T)
             parts.append(np.concatenate([[0.0], np.cumsum(seg)[:-1]]))
-        return np.concatenate(parts)
+        offsets = np.concatenate(parts)
+        object.__setattr__(self, "_offsets_cache", offsets)
+        return offsets
 
 
 # ---------------------------------------------------------------------- geometry
