@@ -14,9 +14,12 @@ distribution of the segment length: a Gaussian truncated below at a minimum leng
 
 Units of the segment-length prior. The paper gives mean 50 and minimum 25 samples, at a
 sampling rate it does not state; at 10 Hz that would forbid the merges, which last about
-1.0-2.5 s (10-25 samples) on the shipped scenarios. Here the prior is set in seconds
-(defaults: mean 3 s, std 4 s, minimum 0.5 s) and converted with the data's time step.
-``scripts/evaluate_champ.py`` measures the choice.
+1.0-2.5 s (10-25 samples) on the shipped scenarios. Here the prior is set in seconds and
+converted with the data's time step. Defaults: minimum 0.5 s (shorter than any merge),
+and a broad Gaussian, mean 20 s and std 30 s, because one prior serves both policies and
+lane-keep segments on an approach last 10-30 s: with mean 3 s and std 4 s the prior split
+long approaches and moved merges earlier (clean-track merge F1 0.93 instead of 1.00 on
+50 passages of the paper scenario, ``scripts/evaluate_champ.py``).
 
 Cost per step is bounded: candidate change points ("particles") are pruned to those within
 ``prune_nats`` of the best and at most ``max_particles``, and each particle's policies
@@ -65,8 +68,8 @@ class ChampParams:
             merge segment covering its whole wait (measured on the paper scenario).
     """
 
-    mean_length: float = 3.0
-    std_length: float = 4.0
+    mean_length: float = 20.0
+    std_length: float = 30.0
     min_length: float = 0.5
     max_particles: int = 30
     prune_nats: float = 30.0
