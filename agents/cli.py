@@ -155,6 +155,32 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_segment(args: argparse.Namespace) -> int:
+    """``roundabout segment``: CHAMP policy and change points of every row."""
+    import numpy as np
+
+    from predictor.roadmap import load_map
+    from predictor.segmentation import Source, segment_tracks
+    from predictor.tracks import check_writable, read_tracks, write_tracks
+
+    check_writable(args.out)
+    tracks = read_tracks(args.input)
+    road = load_map(args.map)
+    source: Source = "none" if args.no_filter else ("causal" if args.causal else "smooth")
+    try:
+        seg = segment_tracks(tracks, road, source=source, online=args.online)
+    except ValueError as exc:
+        raise CliError(f"{args.input}: {exc}") from None
+    write_tracks(seg, args.out)
+    changes = int(seg.extra["changepoint"].sum())
+    merges = int(np.sum((seg.policy == "merge") & (seg.extra["changepoint"] == 1)))
+    print(
+        f"segmented {len(seg.track_ids())} tracks ({source}): {changes} segments, {merges} "
+        f"merges -> {args.out}"
+    )
+    return 0
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     """``roundabout plot``: the net and the tracks, coloured by policy."""
     from predictor.roadmap import load_map
@@ -249,6 +275,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="imm: the tuned IMM of CTRV UKFs (default); ukf: the paper's single CTRV UKF",
     )  # fmt: skip
     p.set_defaults(func=cmd_estimate)
+
+    p = sub.add_parser("segment", help="CHAMP policy (lane_keep/merge) and change points per row")
+    p.add_argument("input", help="trajectory CSV (raw measurements unless --no-filter)")
+    p.add_argument("--map", required=True, help="SUMO .net.xml or JSON geometry")
+    p.add_argument("--out", required=True, help="output CSV: the input rows + policy, changepoint")
+    p.add_argument("--no-filter", action="store_true", help="segment the input as it is")
+    p.add_argument("--causal", action="store_true", help="causal map-aided filter, not smoothed")
+    p.add_argument("--online", action="store_true", help="add online_policy/online_probability")
+    p.set_defaults(func=cmd_segment)
 
     p = sub.add_parser("plot", help="draw the net and the tracks coloured by policy")
     p.add_argument("input", help="trajectory CSV")

@@ -5,8 +5,10 @@ Records a scenario, keeps the complete passages, and segments every one of them 
 - ``clean``: the ground-truth positions, headings and speeds;
 - ``raw noisy``: the paper's measurement noise (eq. 14) added, speed from the position
   differences, no filter (the paper's Figure 8 case);
-- ``UKF-filtered``: the noisy measurements through the tracker (causal IMM of CTRV UKFs),
-  then segmented on the estimates (the paper's Figure 9 case).
+- ``UKF causal``: the noisy measurements through the tracker (causal IMM of CTRV UKFs),
+  then segmented on the estimates (the paper's Figure 9 case); ``UKF causal + map``: the
+  same with the map-aided tracker; ``UKF smoothed``: the RTS-smoothed estimates (offline,
+  what ``roundabout segment`` uses by default).
 
 For each it prints the merge-segment F1 (a found segment matches a true one when they
 overlap by at least half of their union), the median change-point timing error, the
@@ -33,9 +35,12 @@ from roundabout_env.recorder import complete_passages, record
 from roundabout_env.scenarios import get_scenario
 
 #: Residual model per input: clean data, UKF estimates, raw noisy measurements.
+FILTERED = PolicyParams(xy_std=0.45, heading_std=0.25)
 RESIDUALS = {
     "clean": PolicyParams(),
-    "UKF-filtered": PolicyParams(xy_std=0.45, heading_std=0.25),
+    "UKF causal": FILTERED,
+    "UKF causal + map": FILTERED,
+    "UKF smoothed": FILTERED,
     "raw noisy": PolicyParams(xy_std=0.6, heading_std=0.55),
 }
 
@@ -55,12 +60,16 @@ def main() -> None:
         ids = ids[: args.limit]
     truth = truth.select(np.isin(truth.track_id, ids))
     noisy = noisify(truth, 0.5, 0.5, rng=np.random.default_rng(args.seed))
-    est = run_filter(noisy)
+    estimates = {
+        "UKF causal": run_filter(noisy),
+        "UKF causal + map": run_filter(noisy, road=road),
+        "UKF smoothed": run_filter(noisy, smooth=True),
+    }
     dt = truth.time_step()
     groups = dict(truth.groups())
     print(f"{args.scenario}, {args.seconds:g} s, seed {args.seed}: {len(ids)} complete passages")
     params = ChampParams()
-    for label in ("clean", "UKF-filtered", "raw noisy"):
+    for label in RESIDUALS:
         score = SegmentScore()
         t0 = time.perf_counter()
         steps = 0
@@ -69,7 +78,8 @@ def main() -> None:
             if label == "clean":
                 xy = np.column_stack([truth.x[idx], truth.y[idx]])
                 heading, speed = truth.heading[idx], truth.speed[idx]
-            elif label == "UKF-filtered":
+            elif label in estimates:
+                est = estimates[label]
                 xy, heading, speed = est.x[idx, :2], est.x[idx, 2], est.x[idx, 3]
             else:
                 xy = np.column_stack([noisy.x[idx], noisy.y[idx]])
@@ -83,7 +93,7 @@ def main() -> None:
             score.add(list(truth.policy[idx]), found, online, dt)
             steps += len(idx)
         elapsed = time.perf_counter() - t0
-        print(f"{label:13s} {score.summary()}  [{elapsed / steps * 1e3:.2f} ms per sample]")
+        print(f"{label:17s} {score.summary()}  [{elapsed / steps * 1e3:.2f} ms per sample]")
 
 
 if __name__ == "__main__":
