@@ -1,0 +1,180 @@
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from predictor.champ import ChampParams, LengthPrior, OnlineChamp, SegmentationError, segment_track
+from predictor.policies import PolicyError, PolicyLibrary, PolicyParams, check_policy
+from predictor.roadmap import RoadMap, synthesize_map
+from predictor.segment_metrics import SegmentScore, runs
+from predictor.segmentation import merge_runs, segment_tracks
+from predictor.tracks import Tracks
+
+DT = 0.1
+
+
+def _map(radius: float = 25.0, angles: tuple[float, ...] = (0.0, 1.6, 3.1, 4.7)) -> RoadMap:
+    return synthesize_map(
+        np.array([50.0, -20.0]),
+        ring_radius=radius,
+        lane_width=3.5,
+        arm_angles=list(angles),
+        approach_length=80.0,
+        junction_radius=6.0,
+    )
+
+
+def drive(road: RoadMap, origin: int, dest: int, speed: float = 7.0):  # type: ignore[no-untyped-def]
+    """A car driving the lane centrelines from arm ``origin`` to arm ``dest``.
+
+    Returns (xy (K, 2), heading (K,), true policy per sample) at constant speed.
+    """
+    nxt = {}
+    for c in road.connections:
+        nxt.setdefault(c.from_lane, []).append(c)
+    lane = road.lanes[f"a{origin}_in_0"].id
+    chain = [lane]
+    while True:
+        conns = nxt[chain[-1]]
+        if road.lane(chain[-1]).kind == "ring":
+            out = [
+                c for c in conns if c.kind == "exit_connection" and c.to_lane == f"a{dest}_out_0"
+            ]
+            c = out[0] if out else next(c for c in conns if c.kind == "ring_connection")
+        else:
+            c = conns[0]
+        chain += [*c.via, c.to_lane]
+        if road.lane(c.to_lane).kind == "exit":
+            break
+    pts, pol = [], []
+    for lid in chain:
+        lane = road.lane(lid)
+        shape = lane.shape if not pts else lane.shape[1:]
+        pts.extend(shape)
+        pol.extend([lane.policy] * len(shape))
+    pts = np.array(pts)
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.arange(0.0, cum[-1], speed * DT)
+    xy = np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
+    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+    d = pts[k + 1] - pts[k]
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    policy = [pol[i + 1] for i in k]  # segment i..i+1 belongs to the lane of point i+1
+    return xy, heading, policy
+
+
+@pytest.mark.parametrize(
+    ("radius", "angles", "origin", "dest"),
+    [
+        (25.0, (0.0, 1.6, 3.1, 4.7), 0, 2),
+        (18.0, (0.3, 2.4, 4.4), 1, 0),
+        (35.0, (0.0, 1.2, 2.5, 3.8, 5.0), 3, 1),
+    ],
+)
+def test_synthetic_passage_gives_the_papers_sequence_with_known_change_points(
+    radius: float, angles: tuple[float, ...], origin: int, dest: int
+) -> None:
+    road = _map(radius, angles)
+    xy, heading, truth = drive(road, origin, dest)
+    segs, online, prob = segment_track(xy, heading, np.full(len(xy), 7.0), DT, road)
+    joined = merge_runs(segs)
+    assert [s.policy for s in joined] == ["lane_keep", "merge", "lane_keep", "merge", "lane_keep"]
+    found = ["lane_keep"] * len(xy)
+    for s in joined:
+        found[s.start : s.end + 1] = [s.policy] * (s.end - s.start + 1)
+    true_runs, found_runs = runs(truth), runs(found)
+    assert len(true_runs) == len(found_runs) == 2
+    for (ta, tb), (fa, fb) in zip(true_runs, found_runs, strict=True):
+        assert abs(ta - fa) * DT <= 0.3 and abs(tb - fb) * DT <= 0.3
+    score = SegmentScore()
+    score.add(truth, found, online, DT)
+    assert score.f1 == 1.0
+    assert score.online_agree / score.online_rows > 0.9
+    assert np.all((prob >= 0) & (prob <= 1.0 + 1e-12))
+
+
+def test_online_policy_is_confident_on_a_straight_approach() -> None:
+    road = _map()
+    xy, heading, _ = drive(road, 0, 2)
+    champ = OnlineChamp(PolicyLibrary(road), DT)
+    for i in range(60):  # the first 6 s: the approach
+        pol, p = champ.update(xy[i], float(heading[i]), 7.0)
+    assert pol == "lane_keep" and p > 0.9
+    assert champ.samples == 60
+
+
+def test_cost_per_step_is_bounded_on_a_long_track() -> None:
+    road = _map()
+    params = ChampParams(max_particles=20)
+    champ = OnlineChamp(PolicyLibrary(road), DT, params)
+    # circle the ring for 2000 samples (about 9 laps)
+    r = road.ring_lane_radii[0]
+    for k in range(2000):
+        a = 7.0 / r * DT * k
+        xy = road.centre + r * np.array([math.cos(a), math.sin(a)])
+        champ.update(xy, a + math.pi / 2, 7.0)
+        assert champ.particles <= 20
+    assert champ.segments()[0].start == 0
+
+
+def test_length_prior_is_a_truncated_distribution() -> None:
+    prior = LengthPrior(ChampParams(mean_length=2.0, std_length=1.0, min_length=0.5), DT)
+    assert prior.min_n == 5
+    assert prior.log_g(4) == -math.inf
+    total = sum(math.exp(prior.log_g(n)) for n in range(1, 400))
+    assert total == pytest.approx(1.0, abs=1e-6)
+    surv = [prior.log_survival(n) for n in range(0, 60)]
+    assert all(a >= b for a, b in itertools.pairwise(surv))
+    assert math.exp(prior.log_survival(20)) == pytest.approx(
+        1 - sum(math.exp(prior.log_g(n)) for n in range(1, 21)), abs=1e-9
+    )
+
+
+def test_standing_samples_join_the_segment_before() -> None:
+    road = _map()
+    xy, heading, _ = drive(road, 0, 2)
+    stop = 40
+    xy2 = np.vstack([xy[:stop], np.repeat(xy[stop : stop + 1], 50, axis=0), xy[stop:]])
+    h2 = np.concatenate([heading[:stop], np.repeat(heading[stop], 50), heading[stop:]])
+    v2 = np.concatenate([np.full(stop, 7.0), np.zeros(50), np.full(len(xy) - stop, 7.0)])
+    segs, _, _ = segment_track(xy2, h2, v2, DT, road)
+    joined = merge_runs(segs)
+    assert joined[0].policy == "lane_keep" and joined[0].end >= stop + 49
+    assert sum(s.end - s.start + 1 for s in segs) == len(xy2)
+
+
+def test_bad_input() -> None:
+    road = _map()
+    with pytest.raises(PolicyError, match="unknown policy 'turn'"):
+        check_policy("turn")
+    assert check_policy("merge") == "merge"
+    with pytest.raises(SegmentationError, match="at least 2 samples"):
+        segment_track(np.zeros((1, 2)), np.zeros(1), np.ones(1), DT, road)
+    champ = OnlineChamp(PolicyLibrary(road), DT)
+    with pytest.raises(SegmentationError, match="non-finite"):
+        champ.update(np.array([np.nan, 0.0]), 0.0, 5.0)
+    with pytest.raises(SegmentationError, match="no observation"):
+        champ.current()
+    with pytest.raises(ValueError, match="policy_prior"):
+        ChampParams(policy_prior=(1.0,))
+    with pytest.raises(ValueError, match="min_length"):
+        ChampParams(min_length=0.0)
+    with pytest.raises(ValueError, match="xy_std"):
+        PolicyParams(xy_std=-1.0)
+
+
+def test_segment_tracks_adds_policy_and_changepoints_and_keeps_the_truth() -> None:
+    road = _map()
+    xy, heading, truth = drive(road, 1, 3)
+    n = len(xy)
+    tracks = Tracks(np.array(["7"] * n), np.arange(n) * DT, xy[:, 0], xy[:, 1], heading,
+                    speed=np.full(n, 7.0), policy=np.array(truth))  # fmt: skip
+    seg = segment_tracks(tracks, road, source="none")
+    assert "true_policy" in seg.extra and list(seg.extra["true_policy"]) == truth
+    cp = np.flatnonzero(seg.extra["changepoint"])
+    assert cp[0] == 0 and len(cp) == 5
+    assert all(seg.policy[i] != seg.policy[i - 1] for i in cp[1:])
+    with pytest.raises(SegmentationError, match="unknown source"):
+        segment_tracks(tracks, road, source="magic")  # type: ignore[arg-type]
