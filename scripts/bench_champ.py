@@ -51,7 +51,8 @@ def main() -> None:
     road = load_sumo_net(get_scenario("paper").net_file)
     time_track(road, 5.0)  # warm up caches
     print(
-        f"{'track':>8s} {'us/update (all)':>16s} {'us/update (last 10 s, median)':>30s} {'particles':>10s}"
+        f"{'track':>8s} {'us/update (all)':>16s} {'us/update (last 10 s, median)':>30s}"
+        f" {'particles':>10s}"
     )
     results = {}
     for seconds in (10.0, 60.0, 600.0):
