@@ -1,0 +1,206 @@
+"""Exit intent (beyond the paper): will a car on the ring leave at the next exit?
+
+This is what an ego car waiting to enter needs most: whether the car coming round the ring
+will leave before reaching it. :class:`ExitIntentModel` gives the probability from
+
+- geometry: the arm the car entered from and the exits it has passed. With no U-turns and
+  destinations spread over the other arms, a car that has passed ``k`` exits leaves at the
+  next with probability ``1 / (n_arms - 1 - k)`` (1 at the last exit before its own arm,
+  0 at its own arm);
+- evidence: how the car moves in the second before the junction, as naive-Bayes Gaussian
+  likelihoods per outcome: its longitudinal acceleration (m/s^2; cars slow down for the
+  tighter exit curve), its speed relative to the ring's typical speed, and its lateral
+  offset from the ring lane (m, outward positive; cars drift out to exit);
+- policy evidence: once the car is within reach of the exit connection, CHAMP's merge
+  probability (:meth:`ExitIntentModel.combine`).
+
+The likelihoods are fitted (:meth:`ExitIntentModel.fit`, scikit-learn style) on tracks
+with ground-truth lanes, e.g. recordings of other scenarios; ``scripts/evaluate_exit_intent.py``
+trains on two geometries and tests on a third.
+
+Decision point: the exit's junction is reached when the car's centre enters a junction
+lane (``exit_connection`` or ``ring_connection``) of that arm; predictions are made
+``horizon`` seconds (default 1 s) before.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from predictor.roadmap import RoadMap
+from predictor.tracks import Tracks
+
+FloatArray = NDArray[np.float64]
+FEATURES = ("acceleration", "speed_ratio", "lateral")
+
+
+@dataclass(frozen=True)
+class ExitSample:
+    """One approach of a car to an exit junction.
+
+    Attributes:
+        track_id: The car.
+        row: Row of the table at the decision time (``horizon`` s before the junction).
+        arm: Index of the exit's arm.
+        prior: Geometric probability of leaving there.
+        features: (3,) acceleration m/s^2, speed ratio, lateral offset m.
+        left: Whether the car left there (ground truth, when known).
+    """
+
+    track_id: str
+    row: int
+    arm: int
+    prior: float
+    features: FloatArray
+    left: bool | None
+
+
+def geometric_prior(n_arms: int, entry_arm: int | None, exit_arm: int, passed: int) -> float:
+    """P(leave at ``exit_arm``) for a car from ``entry_arm`` that has passed ``passed`` exits."""
+    if entry_arm is None:
+        return 1.0 / max(n_arms - 1, 1)
+    if exit_arm == entry_arm:
+        return 0.0  # no U-turns
+    remaining = n_arms - 1 - passed
+    return 1.0 / remaining if remaining > 0 else 1.0
+
+
+def _junction_arm(road: RoadMap, lane_id: str) -> tuple[int | None, str]:
+    """Arm of a ring junction lane (by its nearest arm) and the lane's kind."""
+    lane = road.lane(lane_id)
+    if lane.kind not in ("exit_connection", "ring_connection"):
+        return None, lane.kind
+    mid = lane.shape[len(lane.shape) // 2]
+    angle = math.atan2(mid[1] - road.centre[1], mid[0] - road.centre[0])
+    return road.arm_of_angle(angle), lane.kind
+
+
+def exit_samples(
+    tracks: Tracks,
+    road: RoadMap,
+    state: FloatArray,
+    horizon: float = 1.0,
+    lanes: NDArray[np.str_] | None = None,
+) -> list[ExitSample]:
+    """Every approach of every car to an exit junction, with features at the decision time.
+
+    Args:
+        tracks: The table (rows of each track in time order); its ``lane_id`` column (or
+            ``lanes``) gives the ground truth of where each car was.
+        road: The roundabout.
+        state: (N, 5) estimated (or clean) states of the rows ``[x, y, theta, v, omega]``.
+        horizon: Seconds before the junction at which to predict.
+        lanes: Lane ids per row, if not ``tracks.lane_id``.
+    """
+    lane_ids = lanes if lanes is not None else tracks.lane_id
+    if lane_ids is None:
+        raise ValueError("exit_samples needs lane ids (the lane_id column) to find the junctions")
+    dt = tracks.time_step()
+    back = max(1, round(horizon / dt))
+    n_arms = len(road.arms)
+    ring_speed = float(
+        np.median(state[[road.lane(str(lid)).kind == "ring" for lid in lane_ids], 3])
+    )
+    out: list[ExitSample] = []
+    for tid, idx in tracks.groups():
+        entry_arm = None
+        passed = 0
+        prev_arm = None
+        for pos, row in enumerate(idx):
+            lane = road.lane(str(lane_ids[row]))
+            if lane.kind == "approach" and entry_arm is None:
+                entry_arm = lane.arm
+            arm, kind = _junction_arm(road, str(lane_ids[row]))
+            if arm is None:
+                prev_arm = None
+                continue
+            if arm == prev_arm:
+                continue
+            prev_arm = arm
+            if pos < back + round(1.0 / dt):
+                continue  # not enough history before the junction
+            d_row = idx[pos - back]
+            if road.lane(str(lane_ids[d_row])).kind not in ("ring", "ring_connection"):
+                continue  # it was not on the ring at the decision time
+            before = idx[pos - back - round(1.0 / dt)]
+            accel = (state[d_row, 3] - state[before, 3]) / 1.0
+            r = float(np.hypot(*(state[d_row, :2] - road.centre)))
+            lane_r = road.ring_lane_radii[0]
+            feats = np.array([accel, state[d_row, 3] / max(ring_speed, 0.1), r - lane_r])
+            prior = geometric_prior(n_arms, entry_arm, arm, passed)
+            out.append(ExitSample(tid, int(d_row), arm, prior, feats, kind == "exit_connection"))
+            if kind == "ring_connection":
+                passed += 1
+            else:
+                break
+    return out
+
+
+@dataclass
+class ExitIntentModel:
+    """Naive-Bayes exit intent: geometric prior times Gaussian feature likelihoods.
+
+    Args:
+        min_std: Floor of each fitted feature std, for robustness.
+
+    Attributes:
+        means_: (2, 3) feature means for stay (row 0) and leave (row 1).
+        stds_: (2, 3) feature stds.
+    """
+
+    min_std: tuple[float, ...] = (0.2, 0.03, 0.1)
+    means_: FloatArray = field(default_factory=lambda: np.zeros((2, 3)))
+    stds_: FloatArray = field(default_factory=lambda: np.ones((2, 3)))
+    fitted_: bool = False
+
+    def fit(self, samples: list[ExitSample]) -> ExitIntentModel:
+        """Fit the per-outcome feature Gaussians from labelled samples; returns self."""
+        labels = np.array([s.left for s in samples], dtype=object)
+        if not np.any(labels == True) or not np.any(labels == False):  # noqa: E712
+            raise ValueError("exit intent needs training samples of cars that left and that stayed")
+        x = np.array([s.features for s in samples])
+        for k, val in enumerate((False, True)):
+            rows = x[labels == val]
+            self.means_[k] = rows.mean(axis=0)
+            self.stds_[k] = np.maximum(rows.std(axis=0), np.array(self.min_std))
+        self.fitted_ = True
+        return self
+
+    def predict_proba(self, samples: list[ExitSample], use_prior: bool = True) -> FloatArray:
+        """P(leave) per sample (N,)."""
+        if not self.fitted_:
+            raise ValueError("ExitIntentModel is not fitted: call fit() first")
+        x = np.array([s.features for s in samples]).reshape(-1, 3)
+        ll = -0.5 * ((x[:, None, :] - self.means_[None]) / self.stds_[None]) ** 2 - np.log(
+            self.stds_[None]
+        )
+        log_lik = ll.sum(axis=2)  # (N, 2): stay, leave
+        prior = np.array([s.prior for s in samples]) if use_prior else np.full(len(samples), 0.5)
+        prior = np.clip(prior, 1e-6, 1 - 1e-6)
+        logit = np.log(prior) - np.log1p(-prior) + log_lik[:, 1] - log_lik[:, 0]
+        out: FloatArray = 1.0 / (1.0 + np.exp(-logit))
+        # a certain prior stays certain (the last exit before the car's own arm, or its own arm)
+        out = np.where(np.array([s.prior for s in samples]) >= 1.0, 1.0, out) if use_prior else out
+        out = np.where(np.array([s.prior for s in samples]) <= 0.0, 0.0, out) if use_prior else out
+        return out
+
+    @staticmethod
+    def combine(p_leave: float, merge_probability: float, prior_merge: float = 0.5) -> float:
+        """Fold CHAMP's merge posterior (near the exit connection) into ``p_leave``.
+
+        CHAMP's posterior assumes ``prior_merge`` for merge; its likelihood ratio replaces
+        that prior by ``p_leave``.
+        """
+        eps = 1e-9
+        m = min(max(merge_probability, eps), 1 - eps)
+        p = min(max(p_leave, eps), 1 - eps)
+        logit = (
+            math.log(p / (1 - p))
+            + math.log(m / (1 - m))
+            - math.log(prior_merge / (1 - prior_merge))
+        )
+        return 1.0 / (1.0 + math.exp(-logit))
