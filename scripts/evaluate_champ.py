@@ -13,7 +13,8 @@ Records a scenario, keeps the complete passages, and segments every one of them 
 For each it prints the merge-segment F1 (a found segment matches a true one when they
 overlap by at least half of their union), the median change-point timing error, the
 share of rows where the online policy (from data up to that row) equals the truth, and
-the mean delay with which a merge is recognised online. Usage::
+the mean delay with which a merge is recognised online. The online figures are causal for
+every input but ``UKF smoothed`` (the smoother has seen the whole track). Usage::
 
     python scripts/evaluate_champ.py [--scenario paper] [--seconds 600] [--seed 1]
 """

@@ -197,3 +197,37 @@ def test_estimate_bad_input_is_one_line(tmp_path: Path, body: str, words: list[s
     out = tmp_path / "est.csv"
     _one_error_line(run("estimate", str(bad), "--out", str(out)), "bad.csv", *words)
     assert not out.exists()
+
+
+def test_segment_writes_policy_and_changepoints(recorded: Path, tmp_path: Path) -> None:
+    noisy, seg = tmp_path / "noisy.csv", tmp_path / "seg.csv"
+    assert run("noisify", str(recorded), "--seed", "5", "--out", str(noisy)).returncode == 0
+    net = str(get_scenario("paper").net_file)
+    res = run("segment", str(noisy), "--map", net, "--out", str(seg))
+    assert res.returncode == 0, res.stderr
+    header = seg.read_text().splitlines()[0].split(",")
+    assert header[:5] == ["track_id", "time", "x", "y", "heading"]
+    assert {"policy", "changepoint", "true_policy"} <= set(header)
+    out = read_tracks(seg)
+    agree = np.mean(out.policy == out.extra["true_policy"])
+    assert agree > 0.9
+    first_rows = [idx[0] for _, idx in out.groups()]
+    assert np.all(out.extra["changepoint"][first_rows].astype(float) == 1)
+    res = run("segment", str(recorded), "--map", net, "--out", str(tmp_path / "s2.csv"),
+              "--no-filter", "--online")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "online_probability" in (tmp_path / "s2.csv").read_text().splitlines()[0]
+
+
+def test_segment_bad_input(recorded: Path, tmp_path: Path) -> None:
+    out = tmp_path / "seg.csv"
+    plain = _plain_net(tmp_path)
+    _one_error_line(
+        run("segment", str(recorded), "--map", str(plain), "--out", str(out)), "no roundabout"
+    )
+    short = tmp_path / "short.csv"
+    short.write_text("track_id,time,x,y,heading\n1,0.0,1,2,0.1\n")
+    net = str(get_scenario("paper").net_file)
+    _one_error_line(run("segment", str(short), "--map", net, "--out", str(out), "--no-filter"),
+                    "short.csv")  # fmt: skip
+    assert not out.exists()
