@@ -42,6 +42,7 @@ from scipy import stats
 
 from predictor.policies import POLICY_K, POLICY_NAMES, PolicyFit, PolicyLibrary, PolicyParams
 from predictor.roadmap import RoadMap
+from predictor.validation import require_positive
 
 FloatArray = NDArray[np.float64]
 NEG_INF = -math.inf
@@ -77,10 +78,9 @@ class ChampParams:
     stop_speed: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("mean_length", "std_length", "min_length", "prune_nats"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"ChampParams.{name} must be a positive number, got {value!r}")
+        require_positive(self, "mean_length", "std_length", "min_length", "prune_nats")
+        if not (math.isfinite(self.stop_speed) and self.stop_speed >= 0):
+            raise ValueError(f"ChampParams.stop_speed must be >= 0 m/s, got {self.stop_speed!r}")
         if not isinstance(self.max_particles, int) or self.max_particles < 2:
             raise ValueError(
                 f"ChampParams.max_particles must be an int >= 2, got {self.max_particles!r}"

@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from predictor.roadmap import Lane, RoadMap
+from predictor.validation import require_positive
 
 FloatArray = NDArray[np.float64]
 
@@ -94,12 +95,9 @@ class PolicyParams:
     merge_reach: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("xy_std", "heading_std", "lookahead_time", "lookahead_min",
-                     "lookahead_max", "max_yaw_rate", "max_angle", "horizon",
-                     "merge_reach"):  # fmt: skip
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"PolicyParams.{name} must be a positive number, got {value!r}")
+        require_positive(self, "xy_std", "heading_std", "lookahead_time", "lookahead_min",
+                         "lookahead_max", "max_yaw_rate", "max_angle", "horizon",
+                         "merge_reach")  # fmt: skip
 
 
 @dataclass

@@ -66,6 +66,7 @@ from predictor.ctrv import STATE_DIM, ctrv_transition, process_covariance
 from predictor.roadmap import RoadMap
 from predictor.tracks import wrap_angle
 from predictor.ukf import BatchUKF, MerweSigmaPoints, symmetrise
+from predictor.validation import require_positive
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -125,17 +126,18 @@ class FilterParams:
     lane_bias_limit: float = 0.6
 
     def __post_init__(self) -> None:
-        for name in ("xy_std", "heading_std", "lane_std", "lane_heading_std", "lane_gate",
-                     "max_missed", "lane_max_angle", "lane_margin", "lane_consistency",
-                     "lane_hold", "lane_bias_limit"):  # fmt: skip
-            _positive(name, getattr(self, name))
+        require_positive(self, "xy_std", "heading_std", "lane_std", "lane_heading_std",
+                         "lane_gate", "max_missed", "lane_max_angle", "lane_margin",
+                         "lane_consistency", "lane_hold", "lane_bias_limit")  # fmt: skip
         if not self.modes:
             raise ValueError("FilterParams.modes needs at least one (accel_std, yaw_accel_std)")
         for i, mode in enumerate(self.modes):
             if len(mode) != 2:
                 raise ValueError(f"FilterParams.modes[{i}] must be (accel_std, yaw_accel_std)")
-            _positive(f"modes[{i}][0]", mode[0])
-            _positive(f"modes[{i}][1]", mode[1])
+            if not all(isinstance(v, (int, float)) and np.isfinite(v) and v > 0 for v in mode):
+                raise ValueError(
+                    f"FilterParams.modes[{i}] must be two positive numbers, got {mode!r}"
+                )
         m = len(self.modes)
         if len(self.mode_switch) != m or len(self.mode_prior) != m:
             raise ValueError(
@@ -184,11 +186,6 @@ class FilterParams:
         for j, (a, w) in enumerate(self.modes):
             out[:, j] = process_covariance(theta[:, j], dt, a, w)
         return out
-
-
-def _positive(name: str, value: object) -> None:
-    if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
-        raise ValueError(f"FilterParams.{name} must be a positive number, got {value!r}")
 
 
 #: The paper's filter (one CTRV UKF), with the single process noise that did best on the
