@@ -4,10 +4,12 @@ A policy, started from a car's state at the beginning of a segment, is a referen
 the map and a controller: the CTRV model (eqs. 7-8) driven by pure pursuit along the path,
 at the speed the car was observed to drive (so only the path, not the speed profile,
 distinguishes the policies). The simulated trajectory is compared with the observations
-(eqs. 44-45: independent Gaussians on x, y and heading), with one fitted parameter, the
-car's constant lateral offset from the path (``k = 1`` for both policies; its maximum
-likelihood value is the mean lateral residual, so it is fitted incrementally with running
-sums).
+(eqs. 44-45: independent Gaussians on x, y and heading), with one fitted continuous
+parameter, the car's constant lateral offset from the path (its maximum likelihood value
+is the mean lateral residual, so it is fitted incrementally with running sums). BIC
+(eq. 35) counts ``k = 1`` for lane keep and ``k = 2`` for merge, whose connection is a
+second, discrete choice; that extra half log n is also what breaks the ties of a standing
+or barely moving car in favour of lane keep.
 
 Reference paths, from the lane matched at the segment start (nearest centreline within
 ``max_angle`` of the heading), for any roundabout map:
