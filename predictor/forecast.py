@@ -1,0 +1,397 @@
+"""Trajectory forecasts: UKF state + policy prediction -> route hypotheses (paper section 4).
+
+For each tracked car, :class:`Forecaster` lists the routes it may take from where it is
+(on an approach: enter and leave at exit k, for every other arm; on the ring: leave at
+the next exit, or stay on the ring; on an exit: keep the lane), gives each a probability
+(summing to one), and forward-simulates each from the UKF estimate: the CTRV model at the
+estimated speed, steered by pure pursuit along the route's centreline (the policies of
+:mod:`predictor.policies`), for every sigma point of the state's covariance. The sigma
+points' spread, plus the future accelerations the car may make (``accel_std``, an along
+-track variance growing as ``(accel_std t^2 / 2)^2``, and ``lateral_std`` across it), give
+each hypothesis a position mean and covariance at every future step.
+
+Probabilities. On an approach the exits are equally likely (no U-turns). On the ring, the
+next exit is taken with the geometric probability of :func:`predictor.exit_intent.geometric_prior`
+(entry arm and exits passed), combined with CHAMP's merge posterior when it is given
+(:meth:`~predictor.exit_intent.ExitIntentModel.combine`).
+
+Everything is batched: all cars, hypotheses and sigma points are simulated together in
+one array program (no Python loop over cars in the simulation), on route centrelines
+resampled every ``ds`` metres so that a lookahead point is one index away.
+
+Baselines in the same API (``model=``): ``"cv"`` (constant velocity along the estimated
+heading) and ``"ctrv"`` (the UKF state rolled forward with constant yaw rate, no map),
+each one hypothesis with probability 1.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from predictor.exit_intent import ExitIntentModel, geometric_prior
+from predictor.roadmap import RoadMap
+from predictor.ukf import MerweSigmaPoints
+from predictor.validation import require_positive
+
+FloatArray = NDArray[np.float64]
+Model = Literal["policy", "ctrv", "cv"]
+
+
+@dataclass(frozen=True)
+class ForecastParams:
+    """Settings of the forecaster.
+
+    Attributes:
+        horizon: How far ahead, s (up to 5 s).
+        dt: Step of the forecast, s.
+        accel_std: Std of the car's future acceleration, m/s^2 (along-track spread).
+        lateral_std: Std of the lateral deviation from the route, m (added at every step).
+        lookahead_time: Pure-pursuit lookahead, s of travel.
+        lookahead_min: Shortest lookahead, m.
+        ds: Spacing of the resampled route centrelines, m.
+        max_angle: Largest heading difference to a lane that can be matched, rad.
+        accel_decay: Time constant with which a car's recent acceleration fades in the
+            forecast, s (speed ``v0 + a tau (1 - exp(-t / tau))``, never negative).
+    """
+
+    horizon: float = 3.0
+    dt: float = 0.1
+    accel_std: float = 1.0
+    lateral_std: float = 0.3
+    lookahead_time: float = 0.6
+    lookahead_min: float = 4.0
+    ds: float = 0.5
+    max_angle: float = 1.0
+    accel_decay: float = 2.0
+
+    def __post_init__(self) -> None:
+        require_positive(self, "horizon", "dt", "accel_std", "lateral_std", "lookahead_time",
+                         "lookahead_min", "ds", "max_angle", "accel_decay")  # fmt: skip
+        if self.horizon > 5.0 + 1e-9:
+            raise ValueError(f"ForecastParams.horizon must be at most 5 s, got {self.horizon!r}")
+
+    @property
+    def steps(self) -> int:
+        """Number of forecast steps."""
+        return round(self.horizon / self.dt)
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """One route a car may take, with its forecast.
+
+    Attributes:
+        name: ``exit <arm>``, ``stay``, ``lane_keep`` or the baseline's name.
+        exit_arm: Arm of the exit the route leaves by, if any.
+        probability: Probability of the route.
+        mean: (H, 2) forecast positions at ``t0 + dt, ..., t0 + horizon``, m.
+        cov: (H, 2, 2) their covariances, m^2.
+    """
+
+    name: str
+    exit_arm: int | None
+    probability: float
+    mean: FloatArray
+    cov: FloatArray
+
+
+@dataclass(frozen=True)
+class CarContext:
+    """What the forecaster knows about a car beyond its state.
+
+    Attributes:
+        entry_arm: Arm it came from (None if unknown).
+        exits_passed: Exits it has passed on the ring.
+        merge_probability: CHAMP's current merge posterior, if known.
+        acceleration: The car's recent longitudinal acceleration (e.g. the change of the
+            estimated speed over the last second), m/s^2; the forecast lets it fade with
+            time constant ``ForecastParams.accel_decay``.
+    """
+
+    entry_arm: int | None = None
+    exits_passed: int = 0
+    merge_probability: float | None = None
+    acceleration: float = 0.0
+
+
+class Forecaster:
+    """Forecast every car's route hypotheses in one batched simulation.
+
+    Args:
+        road: The roundabout.
+        params: Settings.
+        model: ``"policy"`` (route hypotheses on the map), ``"ctrv"`` or ``"cv"``.
+    """
+
+    def __init__(
+        self, road: RoadMap, params: ForecastParams | None = None, model: Model = "policy"
+    ) -> None:
+        if model not in ("policy", "ctrv", "cv"):
+            raise ValueError(f"unknown forecast model {model!r}; use policy, ctrv or cv")
+        self.road = road
+        self.params = params or ForecastParams()
+        self.model = model
+        # symmetric points with equal positive weights (alpha 1, beta 0, kappa 0): the
+        # routes are strongly nonlinear, and a negative central weight (the filter's
+        # alpha 0.5, kappa -2) turned small divergences of the outer points into a mean
+        # far off the road
+        self._points = MerweSigmaPoints(5, 1.0, 0.0, 0.0)
+        self._wm, self._wc = self._points.weights()
+        self._next: dict[str, list[tuple[str, str, tuple[str, ...]]]] = {}
+        for c in road.connections:
+            self._next.setdefault(c.from_lane, []).append((c.kind, c.to_lane, c.via))
+        self._continue: dict[str, str] = {}
+        for c in road.connections:
+            chain = [*c.via, c.to_lane]
+            for a, b in itertools.pairwise(chain):
+                self._continue[a] = b
+
+    # ------------------------------------------------------------------ routes
+    def routes(
+        self, xy: FloatArray, heading: float, context: CarContext
+    ) -> list[tuple[str, int | None, float, FloatArray]]:
+        """Route hypotheses of one car: (name, exit arm, probability, resampled centreline)."""
+        ids, _, along = self.road.nearest_lane(
+            np.asarray(xy, dtype=np.float64)[None], np.array([heading]), self.params.max_angle
+        )
+        lane = self.road.lane(ids[0])
+        start = np.asarray(xy, dtype=np.float64)
+        length = 60.0 + 25.0 * self.params.horizon
+        n_arms = len(self.road.arms)
+        out: list[tuple[str, int | None, float, FloatArray]] = []
+        if lane.kind in ("approach", "entry_connection"):
+            entry = lane.arm if context.entry_arm is None else context.entry_arm
+            dests = [a.index for a in self.road.arms if a.index != entry and a.exit_edges]
+            for d in dests:
+                pts = self._follow(lane.id, float(along[0]), d, length)
+                out.append((f"exit {d}", d, 1.0 / len(dests), pts))
+        elif lane.kind in ("ring", "ring_connection"):
+            nxt_exit = self._next_exit_arm(lane.id)
+            if nxt_exit is not None:
+                p = geometric_prior(n_arms, context.entry_arm, nxt_exit, context.exits_passed)
+                if context.merge_probability is not None and 0.0 < p < 1.0:
+                    p = ExitIntentModel.combine(p, context.merge_probability)
+                leave = self._follow(lane.id, float(along[0]), nxt_exit, length)
+                stay = self._follow(lane.id, float(along[0]), None, length)
+                if p > 0:
+                    out.append((f"exit {nxt_exit}", nxt_exit, p, leave))
+                if p < 1:
+                    out.append(("stay", None, 1.0 - p, stay))
+            else:
+                out.append(
+                    ("stay", None, 1.0, self._follow(lane.id, float(along[0]), None, length))
+                )
+        else:
+            out.append(
+                ("lane_keep", lane.arm, 1.0, self._follow(lane.id, float(along[0]), None, length))
+            )
+        return [(n, a, p, self._resample(np.vstack([start, pts]))) for n, a, p, pts in out]
+
+    def _next_exit_arm(self, lane_id: str) -> int | None:
+        cur, guard = lane_id, 0
+        while guard < 64:
+            guard += 1
+            for kind, to_lane, _ in self._next.get(cur, []):
+                if kind == "exit_connection":
+                    return self.road.lane(to_lane).arm
+            nxt = self._continue.get(cur)
+            if nxt is None:
+                ring = [(t, v) for k, t, v in self._next.get(cur, []) if k == "ring_connection"]
+                if not ring:
+                    return None
+                to_lane, via = ring[0]
+                nxt = via[0] if via else to_lane
+            cur = nxt
+        return None
+
+    def _follow(self, lane_id: str, s: float, exit_arm: int | None, length: float) -> FloatArray:
+        """Centreline from arc position ``s`` on ``lane_id`` along a route, ``length`` m long.
+
+        At the ring the route leaves by ``exit_arm`` (or stays on the ring when None); after
+        the last lane it goes straight on.
+        """
+        lane = self.road.lane(lane_id)
+        shape = lane.shape
+        seg = np.hypot(*np.diff(shape, axis=0).T)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        keep = cum > s
+        pts = [shape[keep]]
+        total = float(cum[-1] - s)
+        cur = lane_id
+        guard = 0
+        while total < length and guard < 64:
+            guard += 1
+            nxt = self._continue.get(cur)
+            if nxt is None:
+                options = self._next.get(cur, [])
+                chosen = None
+                if self.road.lane(cur).kind == "ring":
+                    for kind, to_lane, via in options:
+                        if kind == "exit_connection" and self.road.lane(to_lane).arm == exit_arm:
+                            chosen = (*via, to_lane)
+                    if chosen is None:
+                        for kind, to_lane, via in options:
+                            if kind == "ring_connection":
+                                chosen = (*via, to_lane)
+                elif options:
+                    kind, to_lane, via = options[0]
+                    chosen = (*via, to_lane)
+                if chosen is None:
+                    break
+                nxt = chosen[0]
+            shape = self.road.lane(nxt).shape
+            pts.append(shape[1:])
+            total += float(np.sum(np.hypot(*np.diff(shape, axis=0).T)))
+            cur = nxt
+        ahead = [p for p in pts if len(p)]
+        last = self.road.lane(cur).shape
+        d = last[-1] - last[-2]  # straight on along the last lane's last segment
+        d = d / max(float(np.hypot(*d)), 1e-9)
+        end = ahead[-1][-1] if ahead else last[-1]
+        tail = end + max(length - total, 5.0) * d
+        return np.vstack([*ahead, tail[None]])
+
+    def _resample(self, pts: FloatArray) -> FloatArray:
+        seg = np.hypot(*np.diff(pts, axis=0).T)
+        keep = np.concatenate([[True], seg > 1e-6])
+        pts = pts[keep]
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        s = np.arange(0.0, cum[-1], self.params.ds)
+        return np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
+
+    # ------------------------------------------------------------------ forecasting
+    def forecast(
+        self,
+        states: FloatArray,
+        covs: FloatArray,
+        contexts: Sequence[CarContext] | None = None,
+    ) -> list[list[Hypothesis]]:
+        """Hypotheses of every car.
+
+        Args:
+            states: (N, 5) UKF states ``[x m, y m, theta rad, v m/s, omega rad/s]``.
+            covs: (N, 5, 5) their covariances.
+            contexts: Per car, what is known beyond the state (default: nothing).
+
+        Returns:
+            Per car, its hypotheses (probabilities summing to 1), most likely first.
+        """
+        states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
+        covs = np.asarray(covs, dtype=np.float64).reshape(-1, 5, 5)
+        n = len(states)
+        if n == 0:
+            return []
+        if not np.all(np.isfinite(states)):
+            raise ValueError("forecast: a state is not finite")
+        ctx = list(contexts) if contexts is not None else [CarContext()] * n
+        if len(ctx) != n:
+            raise ValueError(f"{n} states but {len(ctx)} contexts")
+        if self.model == "policy":
+            routes = [self.routes(states[i, :2], float(states[i, 2]), ctx[i]) for i in range(n)]
+        else:
+            routes = [[(self.model, None, 1.0, np.zeros((0, 2)))] for _ in range(n)]
+        sig = self._sigma_points(states, covs)  # (N, S, 5)
+        owner = np.array([i for i in range(n) for _ in routes[i]])
+        paths = [r[3] for i in range(n) for r in routes[i]]
+        accel = np.array([ctx[i].acceleration for i in owner], dtype=np.float64)
+        traj = self._simulate(sig[owner], paths, accel)  # (R, S, H, 3): x, y, theta
+        mean = np.einsum("s,rshd->rhd", self._wm, traj[..., :2])
+        dev = traj[..., :2] - mean[:, None]
+        cov = np.einsum("s,rshi,rshj->rhij", self._wc, dev, dev)
+        cov = cov + self._growth(traj)
+        out: list[list[Hypothesis]] = []
+        k = 0
+        for i in range(n):
+            hyps = []
+            for name, arm, p, _ in routes[i]:
+                hyps.append(Hypothesis(name, arm, p, mean[k], cov[k]))
+                k += 1
+            total = sum(h.probability for h in hyps)
+            hyps = [
+                Hypothesis(h.name, h.exit_arm, h.probability / total, h.mean, h.cov) for h in hyps
+            ]
+            out.append(sorted(hyps, key=lambda h: -h.probability))
+        return out
+
+    def _sigma_points(self, x: FloatArray, p: FloatArray) -> FloatArray:
+        pts = self._points
+        a = 0.5 * (p + np.swapaxes(p, 1, 2)) * (pts.n + pts.lambda_)
+        w, v = np.linalg.eigh(a)
+        root = v * np.sqrt(np.maximum(w, 0.0))[:, None, :]  # columns: scaled eigenvectors
+        rows = np.swapaxes(root, 1, 2)
+        sig = np.empty((len(x), pts.num_points, 5))
+        sig[:, 0] = x
+        sig[:, 1:6] = x[:, None] + rows
+        sig[:, 6:] = x[:, None] - rows
+        sig[..., 3] = np.maximum(sig[..., 3], 0.0)
+        return sig
+
+    def _simulate(self, sig: FloatArray, paths: list[FloatArray], accel: FloatArray) -> FloatArray:
+        """Roll every (route, sigma point) forward: (R, S, H, 3)."""
+        prm = self.params
+        r, s = sig.shape[:2]
+        h = prm.steps
+        x, y, th, v0, om = (sig[..., i].copy() for i in range(5))
+        fade = np.exp(-prm.dt / prm.accel_decay)
+        a = np.broadcast_to(accel[:, None], (r, s)).copy()
+        v = v0
+        out = np.empty((r, s, h, 3))
+        if self.model in ("cv", "ctrv"):
+            if self.model == "cv":
+                om = np.zeros_like(om)
+            for k in range(h):
+                v = np.maximum(v + a * prm.dt, 0.0)
+                a *= fade
+                half = 0.5 * om * prm.dt
+                dist = v * prm.dt * np.sinc(half / np.pi)
+                x += dist * np.cos(th + half)
+                y += dist * np.sin(th + half)
+                th = th + om * prm.dt
+                out[:, :, k] = np.stack([x, y, th], axis=-1)
+            return out
+        m = max(len(p) for p in paths)
+        pad = np.empty((r, m, 2))
+        lengths = np.empty(r, dtype=np.intp)
+        for i, p in enumerate(paths):
+            pad[i, : len(p)] = p
+            pad[i, len(p) :] = p[-1]
+            lengths[i] = len(p)
+        rows = np.arange(r)[:, None]
+        prog = np.zeros((r, s))  # arc length travelled along the route, m
+        for k in range(h):
+            v = np.maximum(v + a * prm.dt, 0.0)
+            a *= fade
+            look = np.maximum(v * prm.lookahead_time, prm.lookahead_min)
+            idx = np.minimum(((prog + look) / prm.ds).astype(np.intp), (lengths - 1)[:, None])
+            target = pad[rows, idx]  # (R, S, 2)
+            alpha = np.arctan2(target[..., 1] - y, target[..., 0] - x) - th
+            omega = 2.0 * v * np.sin(alpha) / look
+            half = 0.5 * omega * prm.dt
+            dist = v * prm.dt * np.sinc(half / np.pi)
+            x += dist * np.cos(th + half)
+            y += dist * np.sin(th + half)
+            th = th + omega * prm.dt
+            prog += v * prm.dt
+            out[:, :, k] = np.stack([x, y, th], axis=-1)
+        return out
+
+    def _growth(self, traj: FloatArray) -> FloatArray:
+        """Covariance of future accelerations and lateral wandering, (R, H, 2, 2)."""
+        prm = self.params
+        t = prm.dt * np.arange(1, prm.steps + 1)
+        along = (0.5 * prm.accel_std * t**2) ** 2  # (H,)
+        across = prm.lateral_std**2 * np.minimum(t, 1.0)
+        th = traj[:, 0, :, 2]  # the central sigma point's heading, (R, H)
+        c, s = np.cos(th), np.sin(th)
+        u = np.stack([c, s], axis=-1)
+        nrm = np.stack([-s, c], axis=-1)
+        out: FloatArray = along[None, :, None, None] * np.einsum("rhi,rhj->rhij", u, u) + across[
+            None, :, None, None
+        ] * np.einsum("rhi,rhj->rhij", nrm, nrm)
+        return out

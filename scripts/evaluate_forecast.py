@@ -1,0 +1,165 @@
+"""Evaluate trajectory forecasts against SUMO ground truth (issue: forecasting).
+
+Records a scenario, adds the paper's measurement noise, runs the causal tracker and the
+online CHAMP over each complete passage, and every ``--every`` seconds forecasts each car
+``--horizon`` seconds ahead with three models: constant velocity (``cv``), the UKF state
+rolled forward without the map (``ctrv``) and the policy-aware forecaster (``policy``).
+Prints, overall and by where the car is at t0 (approach, ring, exit, or on a junction
+connection):
+
+- ADE and FDE at 1, 2 and 3 s of the most likely hypothesis, and minADE/minFDE over the
+  hypotheses;
+- the miss rate (INTERACTION's definition: at the final time, lateral error above 1 m or
+  longitudinal error above 1 m at low speed, rising linearly to 2 m at 11 m/s, in the
+  true car's frame);
+- on the ring within 2 s of an exit, how often the most likely hypothesis names the way the
+  car actually went (that exit, or on);
+- calibration: the share of true future positions inside the 95% ellipse of the
+  hypothesis that followed the true route (the closest at the final time).
+
+Usage::
+
+    python scripts/evaluate_forecast.py [--scenario paper] [--seconds 600] [--every 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+
+import numpy as np
+
+from predictor.champ import segment_track
+from predictor.estimation import run_filter
+from predictor.forecast import CarContext, Forecaster, ForecastParams
+from predictor.policies import PolicyParams
+from predictor.roadmap import load_sumo_net
+from predictor.tracks import noisify
+from roundabout_env.recorder import complete_passages, record
+from roundabout_env.scenarios import get_scenario
+
+FILTERED = PolicyParams(xy_std=0.45, heading_std=0.25)
+ZONES = {"approach": "approach", "ring": "ring", "ring_connection": "ring", "exit": "exit",
+         "entry_connection": "junction", "exit_connection": "junction"}  # fmt: skip
+
+
+def miss(pred: np.ndarray, true: np.ndarray, heading: float, speed: float) -> bool:
+    d = pred - true
+    lon = abs(d[0] * np.cos(heading) + d[1] * np.sin(heading))
+    lat = abs(-d[0] * np.sin(heading) + d[1] * np.cos(heading))
+    lon_thr = 1.0 + (np.clip(speed, 1.4, 11.0) - 1.4) / (11.0 - 1.4)
+    return bool(lat > 1.0 or lon > lon_thr)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="paper")
+    ap.add_argument("--seconds", type=float, default=600.0)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--horizon", type=float, default=3.0)
+    ap.add_argument("--every", type=float, default=1.0)
+    args = ap.parse_args()
+    sc = get_scenario(args.scenario)
+    road = load_sumo_net(sc.net_file)
+    truth = record(sc, args.seconds, seed=args.seed, road=road)
+    ids = complete_passages(truth, road, args.seconds)
+    truth = truth.select(np.isin(truth.track_id, ids))
+    noisy = noisify(truth, 0.5, 0.5, rng=np.random.default_rng(args.seed))
+    est = run_filter(noisy, road=road)
+    dt = truth.time_step()
+    groups = dict(truth.groups())
+    params = ForecastParams(horizon=args.horizon)
+    h = params.steps
+    every = max(1, round(args.every / dt))
+    marks = [round(s / dt) - 1 for s in (1.0, 2.0, 3.0) if s <= args.horizon + 1e-9]
+    # online CHAMP on the causal estimates: the merge posterior at every row
+    merge_p = np.zeros(len(truth))
+    for tid in ids:
+        idx = groups[tid]
+        _, online, prob = segment_track(
+            est.x[idx, :2], est.x[idx, 2], est.x[idx, 3], dt, road, None, FILTERED
+        )
+        merge_p[idx] = np.where(np.array(online) == "merge", prob, 1.0 - prob)
+    cases = []  # (track, k) forecast origins
+    for tid in ids:
+        idx = groups[tid]
+        cases += [(tid, k) for k in range(8, len(idx) - h, every)]
+    print(f"{args.scenario}, {args.seconds:g} s: {len(ids)} passages, {len(cases)} forecasts of "
+          f"{args.horizon:g} s from the causal map-aided UKF (paper noise)")  # fmt: skip
+    for model in ("cv", "ctrv", "policy"):
+        fc = Forecaster(road, params, model)  # type: ignore[arg-type]
+        rows = [groups[t][k] for t, k in cases]
+        ctx = []
+        for t, k in cases:
+            idx = groups[t]
+            entry = road.lane(str(truth.lane_id[idx[0]])).arm
+            kinds = [road.lane(str(truth.lane_id[j])).kind for j in idx[: k + 1]]
+            passed = sum(
+                1
+                for a, b in itertools.pairwise(kinds)
+                if b == "ring_connection" and a != "ring_connection"
+            )
+            ctx.append(CarContext(entry_arm=entry, exits_passed=passed,
+                                  merge_probability=float(merge_p[idx[k]])))  # fmt: skip
+        t0 = time.perf_counter()
+        hyps = []
+        for a in range(0, len(rows), 200):  # batched calls of 200 cars
+            sl = rows[a : a + 200]
+            hyps += fc.forecast(est.x[sl], est.P[sl], ctx[a : a + 200])
+        elapsed = time.perf_counter() - t0
+        stats: dict[str, dict[str, list[float]]] = {}
+        choice, inside = [], []
+        for (t, k), hy in zip(cases, hyps, strict=True):
+            idx = groups[t]
+            fut = np.column_stack(
+                [truth.x[idx[k + 1 : k + 1 + h]], truth.y[idx[k + 1 : k + 1 + h]]]
+            )
+            zone = ZONES.get(road.lane(str(truth.lane_id[idx[k]])).kind, "other")
+            best = hy[0]
+            err = np.hypot(*(best.mean - fut).T)
+            errs = [np.hypot(*(x.mean - fut).T) for x in hy]
+            last = idx[k + h]
+            rec = {f"ADE{(m + 1) * dt:g}s": float(err[: m + 1].mean()) for m in marks}
+            rec |= {f"FDE{(m + 1) * dt:g}s": float(err[m]) for m in marks}
+            rec["minADE"] = float(min(e.mean() for e in errs))
+            rec["minFDE"] = float(min(e[-1] for e in errs))
+            rec["miss"] = float(
+                miss(best.mean[-1], fut[-1], truth.heading[last], truth.speed[last])
+            )
+            for z in ("all", zone):
+                for key, val in rec.items():
+                    stats.setdefault(z, {}).setdefault(key, []).append(val)
+            if model == "policy":
+                closest = min(hy, key=lambda x: float(np.hypot(*(x.mean[-1] - fut[-1]))))
+                d = fut - closest.mean
+                md = np.einsum("hi,hi->h", d, np.linalg.solve(closest.cov, d[..., None])[..., 0])
+                inside.append(float(np.mean(md < 5.991)))
+                lane = road.lane(str(truth.lane_id[idx[k]]))
+                if lane.kind in ("ring", "ring_connection"):
+                    later = [road.lane(str(truth.lane_id[j])) for j in idx[k : k + round(2.0 / dt)]]
+                    near_exit = any(
+                        x.kind in ("exit_connection", "ring_connection") for x in later[1:]
+                    )
+                    if near_exit and len(hy) > 1:
+                        left = [x.arm for x in later if x.kind == "exit_connection"]
+                        actual = left[0] if left else None
+                        choice.append(float(best.exit_arm == actual if actual is not None
+                                            else best.name == "stay"))  # fmt: skip
+        print(f"\n== {model}  ({elapsed / len(cases) * 1e3:.2f} ms per car forecast)")
+        keys = [f"ADE{(m + 1) * dt:g}s" for m in marks] + [f"FDE{(m + 1) * dt:g}s" for m in marks]
+        keys += ["minADE", "minFDE", "miss"]
+        print(f"{'zone':10s} {'n':>6s} " + " ".join(f"{k:>7s}" for k in keys))
+        for zone in ("all", "approach", "junction", "ring", "exit"):
+            if zone in stats:
+                s = stats[zone]
+                n = len(s["miss"])
+                print(f"{zone:10s} {n:6d} " + " ".join(f"{np.mean(s[k]):7.2f}" for k in keys))
+        if model == "policy":
+            print(f"exit choice on the ring within 2 s of an exit: {np.mean(choice):.3f} "
+                  f"({len(choice)} forecasts)")  # fmt: skip
+            print(f"calibration: {np.mean(inside):.3f} of true positions inside the 95% region")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,115 @@
+import math
+
+import numpy as np
+import pytest
+
+from predictor.forecast import CarContext, Forecaster, ForecastParams
+from predictor.roadmap import synthesize_map
+
+from .test_champ import _map, drive
+
+DT = 0.1
+
+
+def _state(xy: np.ndarray, heading: float, v: float, omega: float = 0.0) -> np.ndarray:
+    return np.array([[xy[0], xy[1], heading, v, omega]])
+
+
+COV = np.diag([0.04, 0.04, 0.003, 0.1, 0.003])[None]
+
+
+def test_a_car_on_the_ring_is_forecast_along_the_circle() -> None:
+    road = _map()
+    r = road.ring_lane_radii[0]
+    a0 = 0.8  # between two arms
+    xy = road.centre + r * np.array([math.cos(a0), math.sin(a0)])
+    fc = Forecaster(road)
+    hyps = fc.forecast(_state(xy, a0 + math.pi / 2, 7.0, 7.0 / r), COV, [CarContext(entry_arm=0)])[
+        0
+    ]
+    assert {h.name for h in hyps} >= {"stay"}
+    stay = next(h for h in hyps if h.name == "stay")
+    # a car on a circle: every forecast point is close to the ring lane
+    radius = np.hypot(*(stay.mean - road.centre).T)
+    assert np.all(np.abs(radius - r) < 0.6)
+    travelled = np.hypot(*(stay.mean[-1] - xy))
+    assert travelled == pytest.approx(2 * r * math.sin(7.0 * 3.0 / (2 * r)), rel=0.1)
+    assert sum(h.probability for h in hyps) == pytest.approx(1.0)
+
+
+def test_on_an_approach_every_other_exit_is_a_hypothesis() -> None:
+    road = _map()
+    xy, heading, _ = drive(road, 0, 2)
+    fc = Forecaster(road)
+    hyps = fc.forecast(_state(xy[40], float(heading[40]), 7.0), COV)[0]
+    assert sorted(h.exit_arm for h in hyps) == [1, 2, 3]
+    assert [h.probability for h in hyps] == pytest.approx([1 / 3] * 3)
+
+
+def test_forecast_follows_a_driven_passage_better_than_the_baselines() -> None:
+    road = _map()
+    xy, heading, _ = drive(road, 0, 2)
+    k = 60  # shortly before the entry junction
+    st = _state(xy[k], float(heading[k]), 7.0)
+    truth_end = xy[k + 30]
+    errs = {}
+    for model in ("policy", "ctrv", "cv"):
+        hyps = Forecaster(road, model=model).forecast(st, COV, [CarContext(entry_arm=0)])[0]
+        errs[model] = min(float(np.hypot(*(h.mean[-1] - truth_end))) for h in hyps)
+    assert errs["policy"] < 0.5 * errs["cv"] and errs["policy"] < 0.5 * errs["ctrv"]
+    assert errs["policy"] < 1.5
+
+
+def test_exit_probability_uses_geometry_and_champ() -> None:
+    road = _map()
+    r = road.ring_lane_radii[0]
+    a0 = 0.8
+    xy = road.centre + r * np.array([math.cos(a0), math.sin(a0)])
+    st = _state(xy, a0 + math.pi / 2, 7.0, 7.0 / r)
+    fc = Forecaster(road)
+    prior = fc.forecast(st, COV, [CarContext(entry_arm=3, exits_passed=0)])[0]
+    leave = next(h for h in prior if h.exit_arm is not None)
+    assert leave.probability == pytest.approx(1 / 3)
+    sure = fc.forecast(st, COV, [CarContext(entry_arm=3, merge_probability=0.99)])[0]
+    assert sure[0].exit_arm is not None and sure[0].probability > 0.9
+
+
+def test_batched_forecast_equals_one_at_a_time() -> None:
+    road = _map()
+    xy, heading, _ = drive(road, 1, 3)
+    rows = [20, 80, 140, 200]
+    states = np.vstack([_state(xy[i], float(heading[i]), 7.0) for i in rows])
+    covs = np.repeat(COV, len(rows), axis=0)
+    fc = Forecaster(road)
+    batch = fc.forecast(states, covs)
+    for i, hyps in enumerate(batch):
+        single = fc.forecast(states[i : i + 1], covs[i : i + 1])[0]
+        assert [h.name for h in hyps] == [h.name for h in single]
+        for a, b in zip(hyps, single, strict=True):
+            np.testing.assert_allclose(a.mean, b.mean, atol=1e-9)
+            np.testing.assert_allclose(a.cov, b.cov, atol=1e-9)
+
+
+def test_spread_grows_with_time_and_is_positive_definite() -> None:
+    road = synthesize_map(np.zeros(2), ring_radius=20.0, lane_width=3.5, arm_angles=[0.0, 2.0, 4.0])
+    xy, heading, _ = drive(road, 0, 1)
+    hyps = Forecaster(road).forecast(_state(xy[10], float(heading[10]), 7.0), COV)[0]
+    for h in hyps:
+        eig = np.linalg.eigvalsh(h.cov)
+        assert np.all(eig > 0)
+        area = np.sqrt(np.linalg.det(h.cov))
+        assert np.all(np.diff(area) > -1e-9)
+
+
+def test_bad_input() -> None:
+    road = _map()
+    with pytest.raises(ValueError, match="unknown forecast model"):
+        Forecaster(road, model="lstm")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="at most 5 s"):
+        ForecastParams(horizon=6.0)
+    fc = Forecaster(road)
+    with pytest.raises(ValueError, match="not finite"):
+        fc.forecast(np.full((1, 5), np.nan), COV)
+    with pytest.raises(ValueError, match="contexts"):
+        fc.forecast(np.zeros((2, 5)), np.repeat(COV, 2, axis=0), [CarContext()])
+    assert fc.forecast(np.zeros((0, 5)), np.zeros((0, 5, 5))) == []
