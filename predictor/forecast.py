@@ -146,6 +146,7 @@ class Forecaster:
         self._next: dict[str, list[tuple[str, str, tuple[str, ...]]]] = {}
         for c in road.connections:
             self._next.setdefault(c.from_lane, []).append((c.kind, c.to_lane, c.via))
+        self._routes: dict[tuple[str, int | None], FloatArray] = {}
         self._continue: dict[str, str] = {}
         for c in road.connections:
             chain = [*c.via, c.to_lane]
@@ -154,44 +155,59 @@ class Forecaster:
 
     # ------------------------------------------------------------------ routes
     def routes(
-        self, xy: FloatArray, heading: float, context: CarContext
+        self,
+        xy: FloatArray,
+        heading: float,
+        context: CarContext,
+        match: tuple[str, float] | None = None,
     ) -> list[tuple[str, int | None, float, FloatArray]]:
-        """Route hypotheses of one car: (name, exit arm, probability, resampled centreline)."""
-        ids, _, along = self.road.nearest_lane(
-            np.asarray(xy, dtype=np.float64)[None], np.array([heading]), self.params.max_angle
-        )
-        lane = self.road.lane(ids[0])
-        start = np.asarray(xy, dtype=np.float64)
-        length = 60.0 + 25.0 * self.params.horizon
+        """Route hypotheses of one car: (name, exit arm, probability, resampled centreline).
+
+        ``match`` is the car's lane and arc position on it, if already known.
+        """
+        if match is None:
+            ids, _, along = self.road.nearest_lane(
+                np.asarray(xy, dtype=np.float64)[None], np.array([heading]), self.params.max_angle
+            )
+            match = (ids[0], float(along[0]))
+        lane = self.road.lane(match[0])
+        s = match[1]
         n_arms = len(self.road.arms)
-        out: list[tuple[str, int | None, float, FloatArray]] = []
+        out: list[tuple[str, int | None, float]] = []
         if lane.kind in ("approach", "entry_connection"):
             entry = lane.arm if context.entry_arm is None else context.entry_arm
             dests = [a.index for a in self.road.arms if a.index != entry and a.exit_edges]
-            for d in dests:
-                pts = self._follow(lane.id, float(along[0]), d, length)
-                out.append((f"exit {d}", d, 1.0 / len(dests), pts))
+            out = [(f"exit {d}", d, 1.0 / len(dests)) for d in dests]
         elif lane.kind in ("ring", "ring_connection"):
             nxt_exit = self._next_exit_arm(lane.id)
+            p = 0.0
             if nxt_exit is not None:
                 p = geometric_prior(n_arms, context.entry_arm, nxt_exit, context.exits_passed)
                 if context.merge_probability is not None and 0.0 < p < 1.0:
                     p = ExitIntentModel.combine(p, context.merge_probability)
-                leave = self._follow(lane.id, float(along[0]), nxt_exit, length)
-                stay = self._follow(lane.id, float(along[0]), None, length)
                 if p > 0:
-                    out.append((f"exit {nxt_exit}", nxt_exit, p, leave))
-                if p < 1:
-                    out.append(("stay", None, 1.0 - p, stay))
-            else:
-                out.append(
-                    ("stay", None, 1.0, self._follow(lane.id, float(along[0]), None, length))
-                )
+                    out.append((f"exit {nxt_exit}", nxt_exit, p))
+            if p < 1:
+                out.append(("stay", None, 1.0 - p))
         else:
-            out.append(
-                ("lane_keep", lane.arm, 1.0, self._follow(lane.id, float(along[0]), None, length))
-            )
-        return [(n, a, p, self._resample(np.vstack([start, pts]))) for n, a, p, pts in out]
+            out.append(("lane_keep", lane.arm, 1.0))
+        start = np.asarray(xy, dtype=np.float64)[None]
+        result = []
+        for name, arm, prob in out:
+            route = self._cached_route(lane.id, arm if name != "stay" else None)
+            first = min(int(s / self.params.ds) + 1, len(route) - 1)
+            result.append((name, arm, prob, np.vstack([start, route[first:]])))
+        return result
+
+    def _cached_route(self, lane_id: str, exit_arm: int | None) -> FloatArray:
+        """The route from the start of ``lane_id`` leaving by ``exit_arm``, every ``ds`` m."""
+        key = (lane_id, exit_arm)
+        route = self._routes.get(key)
+        if route is None:
+            length = 60.0 + 25.0 * self.params.horizon + self.road.lane(lane_id).length
+            route = self._resample(self._follow(lane_id, -1.0, exit_arm, length))
+            self._routes[key] = route
+        return route
 
     def _next_exit_arm(self, lane_id: str) -> int | None:
         cur, guard = lane_id, 0
@@ -293,7 +309,13 @@ class Forecaster:
         if len(ctx) != n:
             raise ValueError(f"{n} states but {len(ctx)} contexts")
         if self.model == "policy":
-            routes = [self.routes(states[i, :2], float(states[i, 2]), ctx[i]) for i in range(n)]
+            ids, _, along = self.road.nearest_lane(
+                states[:, :2], states[:, 2], self.params.max_angle
+            )
+            routes = [
+                self.routes(states[i, :2], float(states[i, 2]), ctx[i], (ids[i], float(along[i])))
+                for i in range(n)
+            ]
         else:
             routes = [[(self.model, None, 1.0, np.zeros((0, 2)))] for _ in range(n)]
         sig = self._sigma_points(states, covs)  # (N, S, 5)
@@ -301,9 +323,10 @@ class Forecaster:
         paths = [r[3] for i in range(n) for r in routes[i]]
         accel = np.array([ctx[i].acceleration for i in owner], dtype=np.float64)
         traj = self._simulate(sig[owner], paths, accel)  # (R, S, H, 3): x, y, theta
-        mean = np.einsum("s,rshd->rhd", self._wm, traj[..., :2])
-        dev = traj[..., :2] - mean[:, None]
-        cov = np.einsum("s,rshi,rshj->rhij", self._wc, dev, dev)
+        xy = traj[..., :2]  # (R, S, H, 2)
+        mean = np.tensordot(self._wm, xy, axes=(0, 1))  # (R, H, 2)
+        dev = (xy - mean[:, None]).transpose(0, 2, 1, 3)  # (R, H, S, 2)
+        cov = np.matmul((dev * self._wc[None, None, :, None]).transpose(0, 1, 3, 2), dev)
         cov = cov + self._growth(traj)
         out: list[list[Hypothesis]] = []
         k = 0
@@ -348,12 +371,8 @@ class Forecaster:
             for k in range(h):
                 v = np.maximum(v + a * prm.dt, 0.0)
                 a *= fade
-                half = 0.5 * om * prm.dt
-                dist = v * prm.dt * np.sinc(half / np.pi)
-                x += dist * np.cos(th + half)
-                y += dist * np.sin(th + half)
-                th = th + om * prm.dt
-                out[:, :, k] = np.stack([x, y, th], axis=-1)
+                x, y, th = _ctrv_step(x, y, th, v, om, prm.dt)
+                out[:, :, k, 0], out[:, :, k, 1], out[:, :, k, 2] = x, y, th
             return out
         m = max(len(p) for p in paths)
         pad = np.empty((r, m, 2))
@@ -372,13 +391,9 @@ class Forecaster:
             target = pad[rows, idx]  # (R, S, 2)
             alpha = np.arctan2(target[..., 1] - y, target[..., 0] - x) - th
             omega = 2.0 * v * np.sin(alpha) / look
-            half = 0.5 * omega * prm.dt
-            dist = v * prm.dt * np.sinc(half / np.pi)
-            x += dist * np.cos(th + half)
-            y += dist * np.sin(th + half)
-            th = th + omega * prm.dt
+            x, y, th = _ctrv_step(x, y, th, v, omega, prm.dt)
             prog += v * prm.dt
-            out[:, :, k] = np.stack([x, y, th], axis=-1)
+            out[:, :, k, 0], out[:, :, k, 1], out[:, :, k, 2] = x, y, th
         return out
 
     def _growth(self, traj: FloatArray) -> FloatArray:
@@ -389,9 +404,20 @@ class Forecaster:
         across = prm.lateral_std**2 * np.minimum(t, 1.0)
         th = traj[:, 0, :, 2]  # the central sigma point's heading, (R, H)
         c, s = np.cos(th), np.sin(th)
-        u = np.stack([c, s], axis=-1)
-        nrm = np.stack([-s, c], axis=-1)
-        out: FloatArray = along[None, :, None, None] * np.einsum("rhi,rhj->rhij", u, u) + across[
-            None, :, None, None
-        ] * np.einsum("rhi,rhj->rhij", nrm, nrm)
+        a, b = along[None, :], across[None, :]
+        out: FloatArray = np.empty((*th.shape, 2, 2))
+        out[..., 0, 0] = a * c * c + b * s * s
+        out[..., 1, 1] = a * s * s + b * c * c
+        out[..., 0, 1] = out[..., 1, 0] = (a - b) * c * s
         return out
+
+
+def _ctrv_step(
+    x: FloatArray, y: FloatArray, th: FloatArray, v: FloatArray, omega: FloatArray, dt: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """One CTRV step (eqs. 7-8), sinc by its series (relative error < 2e-8 for |omega dt| < 0.4)."""
+    half = 0.5 * omega * dt
+    h2 = half * half
+    dist = v * dt * (1.0 - h2 / 6.0 + h2 * h2 / 120.0)
+    mid = th + half
+    return x + dist * np.cos(mid), y + dist * np.sin(mid), th + omega * dt
