@@ -181,6 +181,38 @@ def cmd_segment(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_forecast(args: argparse.Namespace) -> int:
+    """``roundabout forecast``: route hypotheses with probabilities, every ``--every`` s."""
+    from predictor.forecast import ForecastParams, forecast_table
+    from predictor.roadmap import load_map
+    from predictor.tracks import atomic_output, check_writable, read_tracks
+
+    check_writable(args.out)
+    tracks = read_tracks(args.input)
+    road = load_map(args.map)
+    if args.horizon > 5.0:
+        raise CliError(f"--horizon must be at most 5 s, got {args.horizon:g}")
+    try:
+        rows = forecast_table(
+            tracks, road, params=ForecastParams(horizon=args.horizon), every=args.every,
+            model=args.model, filtered=not args.no_filter,
+        )  # fmt: skip
+    except ValueError as exc:
+        raise CliError(f"{args.input}: {exc}") from None
+    cols = "track_id,t0,hypothesis,probability,time,x,y"
+    with atomic_output(args.out) as handle:
+        handle.write(cols + (",std_x,std_y,cov_xy" if args.spread else "") + "\n")
+        for r in rows:
+            line = f"{r.track_id},{r.t0:.3f},{r.hypothesis},{r.probability:.6f},{r.time:.3f},"
+            line += f"{r.x:.4f},{r.y:.4f}"
+            if args.spread:
+                line += f",{r.std_x:.4f},{r.std_y:.4f},{r.cov_xy:.6f}"
+            handle.write(line + "\n")
+    origins = len({(r.track_id, r.t0) for r in rows})
+    print(f"forecast {origins} (track, t0) pairs, {len(rows)} rows ({args.model}) -> {args.out}")
+    return 0
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     """``roundabout plot``: the net and the tracks, coloured by policy."""
     from predictor.roadmap import load_map
@@ -284,6 +316,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--causal", action="store_true", help="causal map-aided filter, not smoothed")
     p.add_argument("--online", action="store_true", help="add online_policy/online_probability")
     p.set_defaults(func=cmd_segment)
+
+    p = sub.add_parser("forecast", help="future route hypotheses of every track")
+    p.add_argument("input", help="trajectory CSV of measurements (estimates with --no-filter)")
+    p.add_argument("--map", required=True, help="SUMO .net.xml or JSON geometry")
+    p.add_argument("--horizon", type=_positive_float, default=3.0, help="s ahead (<= 5)")
+    p.add_argument("--every", type=_positive_float, default=1.0, help="s between forecasts")
+    p.add_argument("--out", required=True, help="track_id,t0,hypothesis,probability,time,x,y")
+    p.add_argument("--model", choices=["policy", "ctrv", "cv"], default="policy")
+    p.add_argument("--no-filter", action="store_true", help="input holds estimates already")
+    p.add_argument("--spread", action="store_true", help="add std_x, std_y, cov_xy columns")
+    p.set_defaults(func=cmd_forecast)
 
     p = sub.add_parser("plot", help="draw the net and the tracks coloured by policy")
     p.add_argument("input", help="trajectory CSV")

@@ -27,6 +27,7 @@ each one hypothesis with probability 1.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -36,6 +37,7 @@ from numpy.typing import NDArray
 
 from predictor.exit_intent import ExitIntentModel, geometric_prior
 from predictor.roadmap import RoadMap
+from predictor.tracks import Tracks
 from predictor.ukf import MerweSigmaPoints
 from predictor.validation import require_positive
 
@@ -421,3 +423,90 @@ def _ctrv_step(
     dist = v * dt * (1.0 - h2 / 6.0 + h2 * h2 / 120.0)
     mid = th + half
     return x + dist * np.cos(mid), y + dist * np.sin(mid), th + omega * dt
+
+
+@dataclass(frozen=True)
+class ForecastRow:
+    """One row of the ``forecast`` CSV (positions in m, times in s)."""
+
+    track_id: str
+    t0: float
+    hypothesis: str
+    probability: float
+    time: float
+    x: float
+    y: float
+    std_x: float
+    std_y: float
+    cov_xy: float
+
+
+def forecast_table(
+    tracks: Tracks,
+    road: RoadMap,
+    *,
+    params: ForecastParams | None = None,
+    every: float = 1.0,
+    model: Model = "policy",
+    filtered: bool = True,
+) -> list[ForecastRow]:
+    """Forecasts of every track every ``every`` seconds, from data up to each t0 (causal).
+
+    The measurements go through the causal map-aided tracker (unless ``filtered`` is
+    False: the input already holds estimates, with ``speed`` and ``yaw_rate`` columns),
+    and online CHAMP gives each car's merge posterior; the entry arm and the exits passed
+    come from the lanes the estimates matched so far.
+    """
+    from predictor.champ import segment_track
+    from predictor.estimation import run_filter
+    from predictor.policies import PolicyParams
+    from predictor.tracker import FilterParams
+
+    params = params or ForecastParams()
+    if not (math.isfinite(every) and every > 0):
+        raise ValueError(f"every must be a positive number of seconds, got {every!r}")
+    dt = tracks.time_step()
+    if filtered:
+        est = run_filter(tracks, road=road)
+        states, covs = est.x, est.P
+    else:
+        if tracks.speed is None or tracks.yaw_rate is None:
+            raise ValueError("unfiltered forecasts need speed and yaw_rate columns")
+        states = np.column_stack(
+            [tracks.x, tracks.y, tracks.heading, tracks.speed, tracks.yaw_rate]
+        )
+        small = np.diag([0.01, 0.01, 1e-4, 0.01, 1e-4])
+        covs = np.repeat(small[None], len(tracks), axis=0)
+    step = max(1, round(every / dt))
+    fc = Forecaster(road, params, model)
+    residuals = PolicyParams(xy_std=0.45, heading_std=0.25)
+    rows: list[ForecastRow] = []
+    for tid, idx in tracks.groups():
+        ids, _, _ = road.nearest_lane(states[idx, :2], states[idx, 2], params.max_angle)
+        kinds = [road.lane(i).kind for i in ids]
+        _, online, prob = segment_track(
+            states[idx, :2], states[idx, 2], states[idx, 3], dt, road, None, residuals
+        )
+        entry = next((road.lane(i).arm for i in ids if road.lane(i).kind == "approach"), None)
+        # the tracker's first init_samples - 1 estimates are fitted after the fact: skip them
+        first = FilterParams().init_samples - 1 if filtered else 0
+        origins = list(range(first, len(idx), step))
+        ctx = []
+        for k in origins:
+            passed = sum(1 for a, b in itertools.pairwise(kinds[: k + 1])
+                         if b == "ring_connection" and a != "ring_connection")  # fmt: skip
+            merge = prob[k] if online[k] == "merge" else 1.0 - prob[k]
+            ctx.append(CarContext(entry_arm=entry, exits_passed=passed, merge_probability=merge))
+        sel = idx[origins]
+        hyps = fc.forecast(states[sel], covs[sel], ctx)
+        for row, hy in zip(sel, hyps, strict=True):
+            t0 = float(tracks.time[row])
+            for h in hy:
+                for j in range(params.steps):
+                    c = h.cov[j]
+                    rows.append(ForecastRow(
+                        str(tid), t0, h.name, h.probability, t0 + (j + 1) * params.dt,
+                        float(h.mean[j, 0]), float(h.mean[j, 1]), math.sqrt(c[0, 0]),
+                        math.sqrt(c[1, 1]), float(c[0, 1]),
+                    ))  # fmt: skip
+    return rows

@@ -231,3 +231,28 @@ def test_segment_bad_input(recorded: Path, tmp_path: Path) -> None:
     _one_error_line(run("segment", str(short), "--map", net, "--out", str(out), "--no-filter"),
                     "short.csv")  # fmt: skip
     assert not out.exists()
+
+
+def test_forecast_writes_hypotheses_whose_probabilities_sum_to_one(
+    recorded: Path, tmp_path: Path
+) -> None:
+    noisy, fc = tmp_path / "noisy.csv", tmp_path / "fc.csv"
+    assert run("noisify", str(recorded), "--seed", "6", "--out", str(noisy)).returncode == 0
+    net = str(get_scenario("paper").net_file)
+    res = run(
+        "forecast", str(noisy), "--map", net, "--horizon", "2", "--every", "1", "--out", str(fc)
+    )
+    assert res.returncode == 0, res.stderr
+    lines = fc.read_text().splitlines()
+    assert lines[0] == "track_id,t0,hypothesis,probability,time,x,y"
+    sums: dict[tuple[str, str], dict[str, float]] = {}
+    for line in lines[1:]:
+        tid, t0, hyp, p, t, _x, _y = line.split(",")
+        sums.setdefault((tid, t0), {})[hyp] = float(p)
+        assert 0 < float(t) - float(t0) <= 2.0 + 1e-9
+    assert sums and all(abs(sum(v.values()) - 1) < 1e-5 for v in sums.values())
+    bad = run(
+        "forecast", str(noisy), "--map", net, "--horizon", "9", "--out", str(tmp_path / "x.csv")
+    )
+    _one_error_line(bad, "at most 5 s")
+    assert not (tmp_path / "x.csv").exists()
