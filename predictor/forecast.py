@@ -60,6 +60,12 @@ class ForecastParams:
         max_angle: Largest heading difference to a lane that can be matched, rad.
         accel_decay: Time constant with which a car's recent acceleration fades in the
             forecast, s (speed ``v0 + a tau (1 - exp(-t / tau))``, never negative).
+        comfort_decel: Deceleration with which drivers slow for a lower limit ahead (the
+            route's allowed speed profile), m/s^2.
+        speed_tau: Time constant of a driver's speed toward the allowed speed times the
+            driver's own factor (its speed over the allowed speed at t0), s.
+        max_accel: Largest acceleration in the forecast, m/s^2.
+        max_decel: Largest deceleration in the forecast, m/s^2.
     """
 
     horizon: float = 3.0
@@ -71,10 +77,15 @@ class ForecastParams:
     ds: float = 0.5
     max_angle: float = 1.0
     accel_decay: float = 2.0
+    comfort_decel: float = 2.0
+    speed_tau: float = 1.5
+    max_accel: float = 2.0
+    max_decel: float = 3.5
 
     def __post_init__(self) -> None:
         require_positive(self, "horizon", "dt", "accel_std", "lateral_std", "lookahead_time",
-                         "lookahead_min", "ds", "max_angle", "accel_decay")  # fmt: skip
+                         "lookahead_min", "ds", "max_angle", "accel_decay", "comfort_decel",
+                         "speed_tau", "max_accel", "max_decel")  # fmt: skip
         if self.horizon > 5.0 + 1e-9:
             raise ValueError(f"ForecastParams.horizon must be at most 5 s, got {self.horizon!r}")
 
@@ -148,7 +159,7 @@ class Forecaster:
         self._next: dict[str, list[tuple[str, str, tuple[str, ...]]]] = {}
         for c in road.connections:
             self._next.setdefault(c.from_lane, []).append((c.kind, c.to_lane, c.via))
-        self._routes: dict[tuple[str, int | None], FloatArray] = {}
+        self._routes: dict[tuple[str, int | None], tuple[FloatArray, FloatArray]] = {}
         self._continue: dict[str, str] = {}
         for c in road.connections:
             chain = [*c.via, c.to_lane]
@@ -163,7 +174,10 @@ class Forecaster:
         context: CarContext,
         match: tuple[str, float] | None = None,
     ) -> list[tuple[str, int | None, float, FloatArray]]:
-        """Route hypotheses of one car: (name, exit arm, probability, resampled centreline).
+        """Route hypotheses of one car: (name, exit arm, probability, route).
+
+        A route is (M, 3): the centreline every ``ds`` m from the car on, and the speed the
+        car may drive at each point (m/s, NaN without speed limits in the map).
 
         ``match`` is the car's lane and arc position on it, if already known.
         """
@@ -196,18 +210,31 @@ class Forecaster:
         start = np.asarray(xy, dtype=np.float64)[None]
         result = []
         for name, arm, prob in out:
-            route = self._cached_route(lane.id, arm if name != "stay" else None)
+            route, allow = self._cached_route(lane.id, arm if name != "stay" else None)
             first = min(int(s / self.params.ds) + 1, len(route) - 1)
-            result.append((name, arm, prob, np.vstack([start, route[first:]])))
+            pts = np.vstack([start, route[first:]])
+            speeds = np.concatenate([allow[first : first + 1], allow[first:]])
+            result.append((name, arm, prob, np.column_stack([pts, speeds])))
         return result
 
-    def _cached_route(self, lane_id: str, exit_arm: int | None) -> FloatArray:
-        """The route from the start of ``lane_id`` leaving by ``exit_arm``, every ``ds`` m."""
+    def _cached_route(self, lane_id: str, exit_arm: int | None) -> tuple[FloatArray, FloatArray]:
+        """The route from the start of ``lane_id`` leaving by ``exit_arm``, every ``ds`` m.
+
+        Returns the points (M, 2) and the speed a car may have at each (M,), m/s: the
+        lowest of the limits ahead, each reachable with ``comfort_decel`` (NaN where the
+        map has no speed limits).
+        """
         key = (lane_id, exit_arm)
         route = self._routes.get(key)
         if route is None:
             length = 60.0 + 25.0 * self.params.horizon + self.road.lane(lane_id).length
-            route = self._resample(self._follow(lane_id, -1.0, exit_arm, length))
+            pts, limits = self._follow(lane_id, -1.0, exit_arm, length)
+            xy, vmax = self._resample(pts, limits)
+            allow = vmax.copy()
+            two_b_ds = 2.0 * self.params.comfort_decel * self.params.ds
+            for i in range(len(allow) - 2, -1, -1):
+                allow[i] = min(allow[i], math.sqrt(allow[i + 1] ** 2 + two_b_ds))
+            route = (xy, allow)
             self._routes[key] = route
         return route
 
@@ -228,11 +255,14 @@ class Forecaster:
             cur = nxt
         return None
 
-    def _follow(self, lane_id: str, s: float, exit_arm: int | None, length: float) -> FloatArray:
+    def _follow(
+        self, lane_id: str, s: float, exit_arm: int | None, length: float
+    ) -> tuple[FloatArray, FloatArray]:
         """Centreline from arc position ``s`` on ``lane_id`` along a route, ``length`` m long.
 
         At the ring the route leaves by ``exit_arm`` (or stays on the ring when None); after
-        the last lane it goes straight on.
+        the last lane it goes straight on. Also returns the speed limit of the segment that
+        ends at each point (NaN where unknown).
         """
         lane = self.road.lane(lane_id)
         shape = lane.shape
@@ -240,6 +270,8 @@ class Forecaster:
         cum = np.concatenate([[0.0], np.cumsum(seg)])
         keep = cum > s
         pts = [shape[keep]]
+        limit = lane.speed if lane.speed is not None else math.nan
+        speeds = [np.full(int(np.sum(keep)), limit)]
         total = float(cum[-1] - s)
         cur = lane_id
         guard = 0
@@ -263,8 +295,11 @@ class Forecaster:
                 if chosen is None:
                     break
                 nxt = chosen[0]
-            shape = self.road.lane(nxt).shape
+            nxt_lane = self.road.lane(nxt)
+            shape = nxt_lane.shape
             pts.append(shape[1:])
+            limit = nxt_lane.speed if nxt_lane.speed is not None else math.nan
+            speeds.append(np.full(len(shape) - 1, limit))
             total += float(np.sum(np.hypot(*np.diff(shape, axis=0).T)))
             cur = nxt
         ahead = [p for p in pts if len(p)]
@@ -273,15 +308,19 @@ class Forecaster:
         d = d / max(float(np.hypot(*d)), 1e-9)
         end = ahead[-1][-1] if ahead else last[-1]
         tail = end + max(length - total, 5.0) * d
-        return np.vstack([*ahead, tail[None]])
+        spd = [v for v in speeds if len(v)]
+        tail_speed = spd[-1][-1:] if spd else np.array([limit])
+        return np.vstack([*ahead, tail[None]]), np.concatenate([*spd, tail_speed])
 
-    def _resample(self, pts: FloatArray) -> FloatArray:
+    def _resample(self, pts: FloatArray, limits: FloatArray) -> tuple[FloatArray, FloatArray]:
         seg = np.hypot(*np.diff(pts, axis=0).T)
         keep = np.concatenate([[True], seg > 1e-6])
-        pts = pts[keep]
+        pts, limits = pts[keep], limits[keep]
         cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         s = np.arange(0.0, cum[-1], self.params.ds)
-        return np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
+        xy = np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
+        seg_of = np.clip(np.searchsorted(cum, s, side="right"), 1, len(limits) - 1)
+        return xy, limits[seg_of]
 
     # ------------------------------------------------------------------ forecasting
     def forecast(
@@ -319,7 +358,7 @@ class Forecaster:
                 for i in range(n)
             ]
         else:
-            routes = [[(self.model, None, 1.0, np.zeros((0, 2)))] for _ in range(n)]
+            routes = [[(self.model, None, 1.0, np.zeros((0, 3)))] for _ in range(n)]
         sig = self._sigma_points(states, covs)  # (N, S, 5)
         owner = np.array([i for i in range(n) for _ in routes[i]])
         paths = [r[3] for i in range(n) for r in routes[i]]
@@ -377,7 +416,7 @@ class Forecaster:
                 out[:, :, k, 0], out[:, :, k, 1], out[:, :, k, 2] = x, y, th
             return out
         m = max(len(p) for p in paths)
-        pad = np.empty((r, m, 2))
+        pad = np.empty((r, m, 3))
         lengths = np.empty(r, dtype=np.intp)
         for i, p in enumerate(paths):
             pad[i, : len(p)] = p
@@ -385,12 +424,23 @@ class Forecaster:
             lengths[i] = len(p)
         rows = np.arange(r)[:, None]
         prog = np.zeros((r, s))  # arc length travelled along the route, m
+        allow = pad[..., 2]  # (R, M) speed the route allows, m/s
+        # each driver's own speed relative to what the road allows (SUMO's speedFactor);
+        # a car slower than 2 m/s (queued, yielding) is assumed to keep its speed
+        known = np.isfinite(allow[:, :1]) & (v0 > 2.0)
+        factor = np.clip(v0 / np.where(np.isfinite(allow[:, :1]), allow[:, :1], 1.0), 0.6, 1.4)
+        last = (lengths - 1)[:, None]
         for k in range(h):
+            if np.any(known):
+                here = allow[rows, np.minimum((prog / prm.ds).astype(np.intp), last)]
+                want = (factor * here - v) / prm.speed_tau
+                acc = np.clip(want, -prm.max_decel, prm.max_accel)
+                v = np.where(known, np.maximum(v + acc * prm.dt, 0.0), v)
             v = np.maximum(v + a * prm.dt, 0.0)
             a *= fade
             look = np.maximum(v * prm.lookahead_time, prm.lookahead_min)
-            idx = np.minimum(((prog + look) / prm.ds).astype(np.intp), (lengths - 1)[:, None])
-            target = pad[rows, idx]  # (R, S, 2)
+            idx = np.minimum(((prog + look) / prm.ds).astype(np.intp), last)
+            target = pad[rows, idx, :2]  # (R, S, 2)
             alpha = np.arctan2(target[..., 1] - y, target[..., 0] - x) - th
             omega = 2.0 * v * np.sin(alpha) / look
             x, y, th = _ctrv_step(x, y, th, v, omega, prm.dt)

@@ -74,6 +74,7 @@ class Lane:
         width: Lane width, m.
         arm: Index of the arm this lane belongs to (approach, exit and their junction
             connections), or None for ring and other lanes.
+        speed: Speed limit, m/s (SUMO nets: the lane's ``speed``), or None if unknown.
     """
 
     id: str
@@ -83,6 +84,7 @@ class Lane:
     shape: FloatArray
     width: float
     arm: int | None = None
+    speed: float | None = None
 
     @property
     def policy(self) -> Policy:
@@ -537,6 +539,7 @@ def load_sumo_net(path: str | Path) -> RoadMap:
                 np.array(ln.getShape(), dtype=np.float64),
                 float(ln.getWidth()),
                 arm_of_edge.get(e.getID()),
+                float(ln.getSpeed()),
             )
     conn_arm: dict[str, int | None] = {}
     for c in connections:
@@ -559,6 +562,7 @@ def load_sumo_net(path: str | Path) -> RoadMap:
                 shape,
                 float(ln.getWidth()),
                 conn_arm.get(lid),
+                float(ln.getSpeed()),
             )
 
     radii = _ring_lane_radii(centre, [lanes[lid] for lid in lanes if lanes[lid].kind == "ring"])
