@@ -154,12 +154,15 @@ class Forecaster:
         # routes are strongly nonlinear, and a negative central weight (the filter's
         # alpha 0.5, kappa -2) turned small divergences of the outer points into a mean
         # far off the road
-        self._points = MerweSigmaPoints(5, 1.0, 0.0, 0.0)
+        # Policy routes steer by pure pursuit, so the yaw rate does not enter: their sigma
+        # points span x, y, heading and speed only (9 points, not 11).
+        self._dims = 4 if model == "policy" else 5
+        self._points = MerweSigmaPoints(self._dims, 1.0, 0.0, 0.0)
         self._wm, self._wc = self._points.weights()
         self._next: dict[str, list[tuple[str, str, tuple[str, ...]]]] = {}
         for c in road.connections:
             self._next.setdefault(c.from_lane, []).append((c.kind, c.to_lane, c.via))
-        self._routes: dict[tuple[str, int | None], tuple[FloatArray, FloatArray]] = {}
+        self._routes: dict[tuple[str, int | None], FloatArray] = {}
         self._continue: dict[str, str] = {}
         for c in road.connections:
             chain = [*c.via, c.to_lane]
@@ -207,22 +210,20 @@ class Forecaster:
                 out.append(("stay", None, 1.0 - p))
         else:
             out.append(("lane_keep", lane.arm, 1.0))
-        start = np.asarray(xy, dtype=np.float64)[None]
         result = []
         for name, arm, prob in out:
-            route, allow = self._cached_route(lane.id, arm if name != "stay" else None)
+            route = self._cached_route(lane.id, arm if name != "stay" else None)
             first = min(int(s / self.params.ds) + 1, len(route) - 1)
-            pts = np.vstack([start, route[first:]])
-            speeds = np.concatenate([allow[first : first + 1], allow[first:]])
-            result.append((name, arm, prob, np.column_stack([pts, speeds])))
+            head = np.array([[xy[0], xy[1], route[first, 2]]])
+            result.append((name, arm, prob, np.concatenate([head, route[first:]])))
         return result
 
-    def _cached_route(self, lane_id: str, exit_arm: int | None) -> tuple[FloatArray, FloatArray]:
+    def _cached_route(self, lane_id: str, exit_arm: int | None) -> FloatArray:
         """The route from the start of ``lane_id`` leaving by ``exit_arm``, every ``ds`` m.
 
-        Returns the points (M, 2) and the speed a car may have at each (M,), m/s: the
-        lowest of the limits ahead, each reachable with ``comfort_decel`` (NaN where the
-        map has no speed limits).
+        Returns (M, 3): the points and the speed a car may have at each, m/s: the lowest
+        of the limits ahead, each reachable with ``comfort_decel`` (NaN where the map has
+        no speed limits).
         """
         key = (lane_id, exit_arm)
         route = self._routes.get(key)
@@ -234,7 +235,7 @@ class Forecaster:
             two_b_ds = 2.0 * self.params.comfort_decel * self.params.ds
             for i in range(len(allow) - 2, -1, -1):
                 allow[i] = min(allow[i], math.sqrt(allow[i + 1] ** 2 + two_b_ds))
-            route = (xy, allow)
+            route = np.column_stack([xy, allow])
             self._routes[key] = route
         return route
 
@@ -384,15 +385,16 @@ class Forecaster:
         return out
 
     def _sigma_points(self, x: FloatArray, p: FloatArray) -> FloatArray:
-        pts = self._points
-        a = 0.5 * (p + np.swapaxes(p, 1, 2)) * (pts.n + pts.lambda_)
+        """Symmetric sigma points (N, 2d+1, 5) over the first ``d`` state components."""
+        pts, d = self._points, self._dims
+        sub = p[:, :d, :d]
+        a = 0.5 * (sub + np.swapaxes(sub, 1, 2)) * (pts.n + pts.lambda_)
         w, v = np.linalg.eigh(a)
         root = v * np.sqrt(np.maximum(w, 0.0))[:, None, :]  # columns: scaled eigenvectors
-        rows = np.swapaxes(root, 1, 2)
-        sig = np.empty((len(x), pts.num_points, 5))
-        sig[:, 0] = x
-        sig[:, 1:6] = x[:, None] + rows
-        sig[:, 6:] = x[:, None] - rows
+        rows = np.swapaxes(root, 1, 2)  # (N, d, d)
+        sig = np.repeat(x[:, None, :], pts.num_points, axis=1)
+        sig[:, 1 : d + 1, :d] += rows
+        sig[:, d + 1 :, :d] -= rows
         sig[..., 3] = np.maximum(sig[..., 3], 0.0)
         return sig
 
@@ -404,6 +406,7 @@ class Forecaster:
         x, y, th, v0, om = (sig[..., i].copy() for i in range(5))
         fade = np.exp(-prm.dt / prm.accel_decay)
         a = np.broadcast_to(accel[:, None], (r, s)).copy()
+        use_accel = bool(np.any(accel != 0.0))
         v = v0
         out = np.empty((r, s, h, 3))
         if self.model in ("cv", "ctrv"):
@@ -415,33 +418,32 @@ class Forecaster:
                 x, y, th = _ctrv_step(x, y, th, v, om, prm.dt)
                 out[:, :, k, 0], out[:, :, k, 1], out[:, :, k, 2] = x, y, th
             return out
-        m = max(len(p) for p in paths)
-        pad = np.empty((r, m, 3))
-        lengths = np.empty(r, dtype=np.intp)
-        for i, p in enumerate(paths):
-            pad[i, : len(p)] = p
-            pad[i, len(p) :] = p[-1]
-            lengths[i] = len(p)
-        rows = np.arange(r)[:, None]
+        # all routes end to end in flat arrays: a lookup is one np.take with an offset
+        lengths = np.array([len(p) for p in paths], dtype=np.intp)
+        start = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        flat = np.concatenate(paths)  # (sum M, 3)
+        px, py, allow = flat[:, 0].copy(), flat[:, 1].copy(), flat[:, 2].copy()
+        base = np.repeat(start, s).reshape(r, s)
+        last = np.repeat(lengths - 1, s).reshape(r, s)
+        inv_ds = 1.0 / prm.ds
         prog = np.zeros((r, s))  # arc length travelled along the route, m
-        allow = pad[..., 2]  # (R, M) speed the route allows, m/s
         # each driver's own speed relative to what the road allows (SUMO's speedFactor);
         # a car slower than 2 m/s (queued, yielding) is assumed to keep its speed
-        known = np.isfinite(allow[:, :1]) & (v0 > 2.0)
-        factor = np.clip(v0 / np.where(np.isfinite(allow[:, :1]), allow[:, :1], 1.0), 0.6, 1.4)
-        last = (lengths - 1)[:, None]
+        allow0 = allow[start][:, None]
+        known = np.isfinite(allow0) & (v0 > 2.0)
+        factor = np.clip(v0 / np.where(np.isfinite(allow0), allow0, 1.0), 0.6, 1.4)
+        use_speed = bool(np.any(known))
         for k in range(h):
-            if np.any(known):
-                here = allow[rows, np.minimum((prog / prm.ds).astype(np.intp), last)]
-                want = (factor * here - v) / prm.speed_tau
-                acc = np.clip(want, -prm.max_decel, prm.max_accel)
+            if use_speed:
+                here = np.take(allow, base + np.minimum((prog * inv_ds).astype(np.intp), last))
+                acc = np.clip((factor * here - v) / prm.speed_tau, -prm.max_decel, prm.max_accel)
                 v = np.where(known, np.maximum(v + acc * prm.dt, 0.0), v)
-            v = np.maximum(v + a * prm.dt, 0.0)
-            a *= fade
+            if use_accel:
+                v = np.maximum(v + a * prm.dt, 0.0)
+                a *= fade
             look = np.maximum(v * prm.lookahead_time, prm.lookahead_min)
-            idx = np.minimum(((prog + look) / prm.ds).astype(np.intp), last)
-            target = pad[rows, idx, :2]  # (R, S, 2)
-            alpha = np.arctan2(target[..., 1] - y, target[..., 0] - x) - th
+            idx = base + np.minimum(((prog + look) * inv_ds).astype(np.intp), last)
+            alpha = np.arctan2(np.take(py, idx) - y, np.take(px, idx) - x) - th
             omega = 2.0 * v * np.sin(alpha) / look
             x, y, th = _ctrv_step(x, y, th, v, omega, prm.dt)
             prog += v * prm.dt

@@ -60,7 +60,8 @@ def main() -> None:
         lambda: [fc.forecast(states[i : i + 1], covs[i : i + 1]) for i in range(args.cars)]
     )
     print(
-        f"{args.cars} cars, {hyps} hypotheses, {args.horizon:g} s horizon at 0.1 s, 11 sigma points"
+        f"{args.cars} cars, {hyps} hypotheses, {args.horizon:g} s at 0.1 s, "
+        f"{fc._points.num_points} sigma points each"
     )
     print(f"batched, one call      : {batched * 1e3:7.2f} ms per call")
     slower = loop / batched
