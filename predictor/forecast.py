@@ -60,6 +60,9 @@ class ForecastParams:
         max_angle: Largest heading difference to a lane that can be matched, rad.
         accel_decay: Time constant with which a car's recent acceleration fades in the
             forecast, s (speed ``v0 + a tau (1 - exp(-t / tau))``, never negative).
+        merge_evidence_reach: CHAMP's merge posterior counts as evidence about the next
+            exit only this close to it (m along the ring; CHAMP starts a merge at most
+            2 m before a connection, see ``PolicyParams.merge_reach``).
         comfort_decel: Deceleration with which drivers slow for a lower limit ahead (the
             route's allowed speed profile), m/s^2.
         speed_tau: Time constant of a driver's speed toward the allowed speed times the
@@ -77,6 +80,7 @@ class ForecastParams:
     ds: float = 0.5
     max_angle: float = 1.0
     accel_decay: float = 2.0
+    merge_evidence_reach: float = 3.0
     comfort_decel: float = 2.0
     speed_tau: float = 1.5
     max_accel: float = 2.0
@@ -85,6 +89,7 @@ class ForecastParams:
     def __post_init__(self) -> None:
         require_positive(self, "horizon", "dt", "accel_std", "lateral_std", "lookahead_time",
                          "lookahead_min", "ds", "max_angle", "accel_decay", "comfort_decel",
+                         "merge_evidence_reach",
                          "speed_tau", "max_accel", "max_decel")  # fmt: skip
         if self.horizon > 5.0 + 1e-9:
             raise ValueError(f"ForecastParams.horizon must be at most 5 s, got {self.horizon!r}")
@@ -202,7 +207,10 @@ class Forecaster:
             p = 0.0
             if nxt_exit is not None:
                 p = geometric_prior(n_arms, context.entry_arm, nxt_exit, context.exits_passed)
-                if context.merge_probability is not None and 0.0 < p < 1.0:
+                near = self._distance_to_exit(lane.id, s) <= self.params.merge_evidence_reach
+                if context.merge_probability is not None and near and 0.0 < p < 1.0:
+                    # CHAMP's merge posterior says whether the car is merging now: evidence
+                    # about this exit only where a merge into it can have begun
                     p = ExitIntentModel.combine(p, context.merge_probability)
                 if p > 0:
                     out.append((f"exit {nxt_exit}", nxt_exit, p))
@@ -238,6 +246,25 @@ class Forecaster:
             route = np.column_stack([xy, allow])
             self._routes[key] = route
         return route
+
+    def _distance_to_exit(self, lane_id: str, s: float) -> float:
+        """Distance (m, along the ring) from arc position ``s`` on a ring lane to the next exit."""
+        dist = self.road.lane(lane_id).length - s
+        cur, guard = lane_id, 0
+        while guard < 64:
+            guard += 1
+            if any(kind == "exit_connection" for kind, _, _ in self._next.get(cur, [])):
+                return max(dist, 0.0)
+            nxt = self._continue.get(cur)
+            if nxt is None:
+                ring = [(t, v) for k, t, v in self._next.get(cur, []) if k == "ring_connection"]
+                if not ring:
+                    return math.inf
+                to_lane, via = ring[0]
+                nxt = via[0] if via else to_lane
+            cur = nxt
+            dist += self.road.lane(cur).length
+        return math.inf
 
     def _next_exit_arm(self, lane_id: str) -> int | None:
         cur, guard = lane_id, 0

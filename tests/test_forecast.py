@@ -70,8 +70,15 @@ def test_exit_probability_uses_geometry_and_champ() -> None:
     prior = fc.forecast(st, COV, [CarContext(entry_arm=3, exits_passed=0)])[0]
     leave = next(h for h in prior if h.exit_arm is not None)
     assert leave.probability == pytest.approx(1 / 3)
-    sure = fc.forecast(st, COV, [CarContext(entry_arm=3, merge_probability=0.99)])[0]
-    assert sure[0].exit_arm is not None and sure[0].probability > 0.9
+    # far from the exit CHAMP's "not merging now" says nothing about it: the prior stands
+    far = fc.forecast(st, COV, [CarContext(entry_arm=3, merge_probability=0.01)])[0]
+    assert next(h for h in far if h.exit_arm is not None).probability == pytest.approx(1 / 3)
+    # 1.25 m before the exit connection of the arm at 1.6 rad (it starts 0.38 rad earlier)
+    a1 = 1.6 - (3.5 + 6.0) / 25.0 - 0.05
+    xy1 = road.centre + r * np.array([math.cos(a1), math.sin(a1)])
+    st1 = _state(xy1, a1 + math.pi / 2, 7.0, 7.0 / r)
+    sure = fc.forecast(st1, COV, [CarContext(entry_arm=3, merge_probability=0.99)])[0]
+    assert sure[0].exit_arm == 2 and sure[0].probability > 0.9  # arms sorted by angle
 
 
 def test_batched_forecast_equals_one_at_a_time() -> None:

@@ -1,0 +1,104 @@
+"""Reproduce the paper's Figures 11 and 12: forecast trajectories of one car.
+
+Records the paper scenario, adds the paper's measurement noise, filters it (causal
+map-aided UKF) and forecasts a car 3 s ahead twice: just after it left the ring
+(``figure11_after_exit.png``) and while it drives inside the ring
+(``figure12_in_ring.png``). Each hypothesis is drawn with its 95% position ellipses, its
+colour and width by probability; the observed past is blue and the true future green.
+Usage::
+
+    python scripts/reproduce_forecast_figures.py [--seed 1] [--out out]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+from pathlib import Path
+
+import numpy as np
+from matplotlib import cm
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Ellipse
+
+from predictor.champ import segment_track
+from predictor.estimation import run_filter
+from predictor.forecast import CarContext, Forecaster
+from predictor.policies import PolicyParams
+from predictor.roadmap import load_sumo_net
+from predictor.tracks import noisify
+from roundabout_env.plotting import draw_map, save_figure
+from roundabout_env.recorder import complete_passages, record
+from roundabout_env.scenarios import get_scenario
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--out", default="out")
+    args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    sc = get_scenario("paper")
+    road = load_sumo_net(sc.net_file)
+    truth = record(sc, 120, seed=args.seed, road=road)
+    tid = complete_passages(truth, road, 120)[0]
+    truth = truth.select(truth.track_id == tid)
+    noisy = noisify(truth, 0.5, 0.5, rng=np.random.default_rng(args.seed))
+    est = run_filter(noisy, road=road)
+    kinds = [road.lane(str(lane)).kind for lane in truth.lane_id]
+    _, online, prob = segment_track(est.x[:, :2], est.x[:, 2], est.x[:, 3], 0.1, road, None,
+                                    PolicyParams(xy_std=0.45, heading_std=0.25))  # fmt: skip
+    entry = road.lane(str(truth.lane_id[0])).arm
+    exit_row = kinds.index("exit") + 10
+    ring_rows = [i for i, k in enumerate(kinds) if k == "ring"]
+    ring_row = ring_rows[len(ring_rows) // 3]
+    fc = Forecaster(road)
+    views = (
+        (exit_row, "figure11_after_exit.png", "Figure 11: after the exit"),
+        (ring_row, "figure12_in_ring.png", "Figure 12: inside the ring"),
+    )
+    for row, name, title in views:
+        merge = prob[row] if online[row] == "merge" else 1.0 - prob[row]
+        pairs = itertools.pairwise(kinds[: row + 1])
+        passed = sum(1 for a, b in pairs if b == "ring_connection" and a != "ring_connection")
+        ctx = CarContext(entry_arm=entry, exits_passed=passed, merge_probability=merge)
+        hyps = fc.forecast(est.x[row : row + 1], est.P[row : row + 1], [ctx])[0]
+        fig = Figure(figsize=(6.5, 6.5), dpi=110)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        span = 2.4 * road.ring_radius + 10.0
+        ax.set_xlim(road.centre[0] - span, road.centre[0] + span)
+        ax.set_ylim(road.centre[1] - span, road.centre[1] + span)
+        ax.set_aspect("equal")
+        fig.tight_layout()
+        draw_map(ax, road, centrelines=False)
+        past = slice(max(0, row - 40), row + 1)
+        ax.plot(noisy.x[past], noisy.y[past], ".", ms=2, color="#7fa7d9", label="measured past")
+        ax.plot(est.x[past, 0], est.x[past, 1], color="#1f77b4", lw=1.5, label="UKF estimate")
+        fut = slice(row + 1, row + 31)
+        ax.plot(truth.x[fut], truth.y[fut], color="#2ca02c", lw=2.0, label="true future (3 s)")
+        for h in hyps:
+            colour = cm.plasma(0.85 * (1.0 - h.probability))
+            ax.plot(h.mean[:, 0], h.mean[:, 1], color=colour, lw=1.0 + 3.0 * h.probability,
+                    label=f"{h.name}: p = {h.probability:.2f}")  # fmt: skip
+            for j in range(4, len(h.mean), 5):
+                w, v = np.linalg.eigh(h.cov[j])
+                angle = np.degrees(np.arctan2(v[1, 1], v[0, 1]))
+                size = 2.0 * np.sqrt(5.991 * np.maximum(w, 0.0))
+                ax.add_patch(Ellipse(tuple(h.mean[j]), size[1], size[0], angle=angle,
+                                     fill=False, color=colour, lw=0.6))  # fmt: skip
+        ax.set_title(title)
+        ax.legend(loc="lower left", fontsize=7)
+        fig.tight_layout()
+        save_figure(fig, out / name)
+        print(
+            f"{title}: "
+            + ", ".join(f"{h.name} p={h.probability:.2f}" for h in hyps)
+            + f" -> {out / name}"
+        )
+
+
+if __name__ == "__main__":
+    main()
