@@ -538,7 +538,7 @@ def forecast_table(
     """
     from predictor.champ import segment_track
     from predictor.estimation import run_filter
-    from predictor.policies import PolicyParams
+    from predictor.policies import ESTIMATE_RESIDUALS
     from predictor.tracker import FilterParams
 
     params = params or ForecastParams()
@@ -558,7 +558,7 @@ def forecast_table(
         covs = np.repeat(small[None], len(tracks), axis=0)
     step = max(1, round(every / dt))
     fc = Forecaster(road, params, model)
-    residuals = PolicyParams(xy_std=0.45, heading_std=0.25)
+    residuals = ESTIMATE_RESIDUALS
     rows: list[ForecastRow] = []
     for tid, idx in tracks.groups():
         ids, _, _ = road.nearest_lane(states[idx, :2], states[idx, 2], params.max_angle)

@@ -354,5 +354,13 @@ class PolicyFit:
         )
 
 
+#: Residual model for tracker estimates (filtered or smoothed) rather than clean tracks:
+#: their errors (0.2-0.35 m, 0.05-0.1 rad) add to the policies' own residuals. Chosen on
+#: the paper scenario with ``scripts/evaluate_champ.py``.
+ESTIMATE_RESIDUALS = PolicyParams(xy_std=0.45, heading_std=0.25)
+
+#: Residual model for raw noisy measurements (the paper's eq. 14 noise added).
+RAW_RESIDUALS = PolicyParams(xy_std=0.6, heading_std=0.55)
+
 #: Parameters fitted per segment for each policy (BIC penalty of eq. 35): the lateral offset.
 POLICY_K: dict[str, int] = {"lane_keep": 1, "merge": 2}

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from predictor.champ import ChampParams, Segment, SegmentationError, segment_track
 from predictor.estimation import run_filter
-from predictor.policies import PolicyParams
+from predictor.policies import ESTIMATE_RESIDUALS, PolicyParams
 from predictor.roadmap import RoadMap
 from predictor.tracker import FilterParams
 from predictor.tracks import Tracks
@@ -34,8 +34,8 @@ Source = Literal["smooth", "causal", "none"]
 #: Residual model of the policies per source (clean data is tighter than estimates).
 RESIDUALS: dict[str, PolicyParams] = {
     "none": PolicyParams(),
-    "smooth": PolicyParams(xy_std=0.45, heading_std=0.25),
-    "causal": PolicyParams(xy_std=0.45, heading_std=0.25),
+    "smooth": ESTIMATE_RESIDUALS,
+    "causal": ESTIMATE_RESIDUALS,
 }
 
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from predictor.champ import ChampParams, segment_track
 from predictor.estimation import run_filter
-from predictor.policies import PolicyParams
+from predictor.policies import ESTIMATE_RESIDUALS, RAW_RESIDUALS, PolicyParams
 from predictor.roadmap import load_sumo_net
 from predictor.segment_metrics import SegmentScore
 from predictor.tracks import noisify
@@ -36,13 +36,13 @@ from roundabout_env.recorder import complete_passages, record
 from roundabout_env.scenarios import get_scenario
 
 #: Residual model per input: clean data, UKF estimates, raw noisy measurements.
-FILTERED = PolicyParams(xy_std=0.45, heading_std=0.25)
+FILTERED = ESTIMATE_RESIDUALS
 RESIDUALS = {
     "clean": PolicyParams(),
     "UKF causal": FILTERED,
     "UKF causal + map": FILTERED,
     "UKF smoothed": FILTERED,
-    "raw noisy": PolicyParams(xy_std=0.6, heading_std=0.55),
+    "raw noisy": RAW_RESIDUALS,
 }
 
 

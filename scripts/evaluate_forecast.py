@@ -33,13 +33,13 @@ import numpy as np
 from predictor.champ import segment_track
 from predictor.estimation import run_filter
 from predictor.forecast import CarContext, Forecaster, ForecastParams
-from predictor.policies import PolicyParams
+from predictor.policies import ESTIMATE_RESIDUALS
 from predictor.roadmap import load_sumo_net
 from predictor.tracks import noisify
 from roundabout_env.recorder import complete_passages, record
 from roundabout_env.scenarios import get_scenario
 
-FILTERED = PolicyParams(xy_std=0.45, heading_std=0.25)
+FILTERED = ESTIMATE_RESIDUALS
 ZONES = {"approach": "approach", "ring": "ring", "ring_connection": "ring", "exit": "exit",
          "entry_connection": "junction", "exit_connection": "junction"}  # fmt: skip
 

@@ -25,7 +25,7 @@ from matplotlib.patches import Ellipse
 from predictor.champ import segment_track
 from predictor.estimation import run_filter
 from predictor.forecast import CarContext, Forecaster
-from predictor.policies import PolicyParams
+from predictor.policies import ESTIMATE_RESIDUALS
 from predictor.roadmap import load_sumo_net
 from predictor.tracks import noisify
 from roundabout_env.plotting import draw_map, save_figure
@@ -49,7 +49,7 @@ def main() -> None:
     est = run_filter(noisy, road=road)
     kinds = [road.lane(str(lane)).kind for lane in truth.lane_id]
     _, online, prob = segment_track(est.x[:, :2], est.x[:, 2], est.x[:, 3], 0.1, road, None,
-                                    PolicyParams(xy_std=0.45, heading_std=0.25))  # fmt: skip
+                                    ESTIMATE_RESIDUALS)  # fmt: skip
     entry = road.lane(str(truth.lane_id[0])).arm
     exit_row = kinds.index("exit") + 10
     ring_rows = [i for i, k in enumerate(kinds) if k == "ring"]

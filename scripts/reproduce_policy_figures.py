@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 
 from predictor.champ import segment_track
 from predictor.estimation import run_filter
-from predictor.policies import PolicyParams
+from predictor.policies import ESTIMATE_RESIDUALS, RAW_RESIDUALS, PolicyParams
 from predictor.roadmap import RoadMap, load_sumo_net
 from predictor.segmentation import merge_runs
 from predictor.tracks import noisify
@@ -68,7 +68,7 @@ def main() -> None:
     noisy = noisify(truth, 0.5, 0.5, rng=np.random.default_rng(args.seed))
     causal, smooth = run_filter(noisy, road=road), run_filter(noisy, smooth=True)
     groups = dict(truth.groups())
-    clean_p, est_p, raw_p = PolicyParams(), PolicyParams(0.45, 0.25), PolicyParams(0.6, 0.55)
+    clean_p, est_p, raw_p = PolicyParams(), ESTIMATE_RESIDUALS, RAW_RESIDUALS
 
     fig = Figure(figsize=(10, 5), dpi=110)
     FigureCanvasAgg(fig)
