@@ -12,8 +12,8 @@ connection):
 - the miss rate (INTERACTION's definition: at the final time, lateral error above 1 m or
   longitudinal error above 1 m at low speed, rising linearly to 2 m at 11 m/s, in the
   true car's frame);
-- on the ring within 2 s of an exit, how often the most likely hypothesis names the way the
-  car actually went (that exit, or on);
+- on a ring lane within 2 s of the next exit's junction, how often the most likely
+  hypothesis names the way the car actually went (leaves at that exit, or stays on);
 - calibration: the share of true future positions inside the 95% ellipse of the
   hypothesis that followed the true route (the closest at the final time).
 
@@ -136,16 +136,16 @@ def main() -> None:
                 md = np.einsum("hi,hi->h", d, np.linalg.solve(closest.cov, d[..., None])[..., 0])
                 inside.append(float(np.mean(md < 5.991)))
                 lane = road.lane(str(truth.lane_id[idx[k]]))
-                if lane.kind in ("ring", "ring_connection"):
-                    later = [road.lane(str(truth.lane_id[j])) for j in idx[k : k + round(2.0 / dt)]]
-                    near_exit = any(
-                        x.kind in ("exit_connection", "ring_connection") for x in later[1:]
-                    )
-                    if near_exit and len(hy) > 1:
-                        left = [x.arm for x in later if x.kind == "exit_connection"]
-                        actual = left[0] if left else None
-                        choice.append(float(best.exit_arm == actual if actual is not None
-                                            else best.name == "stay"))  # fmt: skip
+                if lane.kind == "ring" and len(hy) > 1:
+                    # the car reaches the next junction (its next exit) within 2 s
+                    soon = [road.lane(str(truth.lane_id[j])) for j in idx[k : k + round(2.0 / dt)]]
+                    near_exit = any(x.kind in ("exit_connection", "ring_connection") for x in soon)
+                    rest = [road.lane(str(truth.lane_id[j])) for j in idx[k:]]
+                    taken = next(x.arm for x in rest if x.kind == "exit_connection")
+                    leave = next(x for x in hy if x.exit_arm is not None)
+                    if near_exit:
+                        said_leave = best is leave
+                        choice.append(float(said_leave == (leave.exit_arm == taken)))
         print(f"\n== {model}  ({elapsed / len(cases) * 1e3:.2f} ms per car forecast)")
         keys = [f"ADE{(m + 1) * dt:g}s" for m in marks] + [f"FDE{(m + 1) * dt:g}s" for m in marks]
         keys += ["minADE", "minFDE", "miss"]
