@@ -392,23 +392,27 @@ class Forecaster:
         paths = [r[3] for i in range(n) for r in routes[i]]
         accel = np.array([ctx[i].acceleration for i in owner], dtype=np.float64)
         traj = self._simulate(sig[owner], paths, accel)  # (R, S, H, 3): x, y, theta
-        xy = traj[..., :2]  # (R, S, H, 2)
-        mean = np.tensordot(self._wm, xy, axes=(0, 1))  # (R, H, 2)
-        dev = (xy - mean[:, None]).transpose(0, 2, 1, 3)  # (R, H, S, 2)
-        cov = np.matmul((dev * self._wc[None, None, :, None]).transpose(0, 1, 3, 2), dev)
-        cov = cov + self._growth(traj)
+        px, py = traj[..., 0], traj[..., 1]  # (R, S, H)
+        mx = np.tensordot(self._wm, px, axes=(0, 1))  # (R, H)
+        my = np.tensordot(self._wm, py, axes=(0, 1))
+        dx, dy = px - mx[:, None], py - my[:, None]
+        cov = self._growth(traj)
+        cov[..., 0, 0] += np.tensordot(self._wc, dx * dx, axes=(0, 1))
+        cov[..., 1, 1] += np.tensordot(self._wc, dy * dy, axes=(0, 1))
+        cxy = np.tensordot(self._wc, dx * dy, axes=(0, 1))
+        cov[..., 0, 1] += cxy
+        cov[..., 1, 0] += cxy
+        mean = np.stack([mx, my], axis=-1)
         out: list[list[Hypothesis]] = []
         k = 0
         for i in range(n):
+            total = sum(r[2] for r in routes[i])
             hyps = []
             for name, arm, p, _ in routes[i]:
-                hyps.append(Hypothesis(name, arm, p, mean[k], cov[k]))
+                hyps.append(Hypothesis(name, arm, p / total, mean[k], cov[k]))
                 k += 1
-            total = sum(h.probability for h in hyps)
-            hyps = [
-                Hypothesis(h.name, h.exit_arm, h.probability / total, h.mean, h.cov) for h in hyps
-            ]
-            out.append(sorted(hyps, key=lambda h: -h.probability))
+            hyps.sort(key=lambda h: -h.probability)
+            out.append(hyps)
         return out
 
     def _sigma_points(self, x: FloatArray, p: FloatArray) -> FloatArray:

@@ -220,7 +220,8 @@ class RoadMap:
         dist2 = np.sum((pts[:, None, :] - foot) ** 2, axis=2)
         if heading is not None and max_angle < math.pi:
             seg_heading = np.arctan2(seg[:, 1], seg[:, 0])
-            diff = np.angle(np.exp(1j * (np.asarray(heading)[:, None] - seg_heading[None, :])))
+            diff = np.asarray(heading)[:, None] - seg_heading[None, :]
+            diff = (diff + math.pi) % (2.0 * math.pi) - math.pi
             masked = np.where(np.abs(diff) <= max_angle, dist2, np.inf)
             dist2 = np.where(np.isfinite(masked).any(axis=1, keepdims=True), masked, dist2)
         best = np.argmin(dist2, axis=1)
