@@ -100,3 +100,21 @@ def test_bad_arguments() -> None:
     for bad in (0, -5, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="seconds"):
             record(sc, bad, seed=1)
+
+
+def test_an_unshipped_geometry_built_from_a_spec_is_labelled_from_its_topology(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from roundabout_env.scenarios import Scenario
+    from roundabout_env.scenarios.build import RoundaboutSpec, build_scenario
+
+    spec = RoundaboutSpec("five", "test", radius=33.0, arm_angles=(20.0, 95.0, 170.0, 230.0, 310.0),
+                          approach_length=90.0)  # fmt: skip
+    build_scenario(spec, tmp_path)
+    sc = Scenario.from_net(tmp_path / "five.net.xml", tmp_path / "five.dense.rou.xml")
+    road = load_sumo_net(sc.net_file)
+    assert len(road.arms) == 5 and road.ring_radius == pytest.approx(33.0, abs=0.05)
+    tracks = record(sc, 150, seed=5, road=road)
+    passages = complete_passages(tracks, road, end_time=150)
+    assert len(passages) >= 15
+    groups = dict(tracks.groups())
+    for tid in passages:
+        assert policy_sequence(tracks.policy[groups[tid]]) == PASSAGE_SEQUENCE
