@@ -213,6 +213,20 @@ def cmd_forecast(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_demo(args: argparse.Namespace) -> int:
+    """``roundabout demo``: SUMO traffic through the whole prediction stack."""
+    from predictor.tracks import check_writable
+    from roundabout_env.demo import run_demo
+    from roundabout_env.scenarios import get_scenario
+
+    check_writable(args.out)
+    summary = run_demo(get_scenario(args.scenario), args.seconds, args.seed, args.out)
+    for line in summary.lines():
+        print(line)
+    print(f"picture of t = {summary.picture_time:.1f} s -> {args.out}")
+    return 0
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     """``roundabout plot``: the net and the tracks, coloured by policy."""
     from predictor.roadmap import load_map
@@ -327,6 +341,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-filter", action="store_true", help="input holds estimates already")
     p.add_argument("--spread", action="store_true", help="add std_x, std_y, cov_xy columns")
     p.set_defaults(func=cmd_forecast)
+
+    p = sub.add_parser("demo", help="traffic through tracker, CHAMP and forecasts; a picture")
+    p.add_argument("--scenario", default="paper", help="shipped scenario (default paper)")
+    p.add_argument("--seconds", type=_positive_float, default=120.0, help="simulated time, s")
+    p.add_argument("--seed", type=_seed, default=1)
+    p.add_argument("--out", default="out/demo.png", help="picture file (default out/demo.png)")
+    p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("plot", help="draw the net and the tracks coloured by policy")
     p.add_argument("input", help="trajectory CSV")

@@ -256,3 +256,17 @@ def test_forecast_writes_hypotheses_whose_probabilities_sum_to_one(
     )
     _one_error_line(bad, "at most 5 s")
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_demo_prints_the_stack_summary_and_writes_a_picture(tmp_path: Path) -> None:
+    pic = tmp_path / "demo.png"
+    res = run("demo", "--seconds", "40", "--seed", "3", "--out", str(pic))
+    assert res.returncode == 0, res.stderr
+    assert "tracker (map-aided IMM of CTRV UKFs): mean position error" in res.stdout
+    assert "CHAMP" in res.stdout and "forecasts:" in res.stdout
+    err = float(res.stdout.split("mean position error ")[1].split(" m")[0])
+    assert 0.05 < err < 0.5
+    assert pic.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    _one_error_line(
+        run("demo", "--seconds", "10", "--out", str(tmp_path / "no" / "x.png")), "does not exist"
+    )

@@ -1,0 +1,169 @@
+"""The demo: SUMO traffic through the whole prediction stack, a summary and a picture.
+
+:func:`run_demo` records a scenario, adds the paper's measurement noise, and runs what an
+automated car would run, step by step and causally: the map-aided tracker (IMM of CTRV
+UKFs), online CHAMP per car, and the forecaster every second. It returns the summary
+(estimation error, merge-segment F1 of the online policies, forecast error against the
+truth) and draws one moment of it: each car's measurements, estimate with its 95% ellipse,
+CHAMP's current policy (green lane keep, red merge) and forecast hypotheses.
+
+This is the demo of the prediction library; the Gymnasium environment's episode demo
+comes with the environment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Ellipse
+
+from predictor.champ import OnlineChamp
+from predictor.forecast import CarContext, Forecaster, Hypothesis
+from predictor.policies import ESTIMATE_RESIDUALS, PolicyLibrary
+from predictor.roadmap import load_sumo_net
+from predictor.segment_metrics import SegmentScore
+from predictor.tracker import Tracker
+from predictor.tracks import noisify
+from roundabout_env.plotting import POLICY_COLOURS, draw_map, save_figure
+from roundabout_env.recorder import record
+from roundabout_env.scenarios import Scenario
+
+
+@dataclass(frozen=True)
+class DemoSummary:
+    """What the demo measured (errors against SUMO ground truth)."""
+
+    scenario: str
+    seconds: float
+    cars: int
+    estimation_error: float
+    online_policy_agreement: float
+    merge_f1: float
+    forecast_fde: float
+    forecasts: int
+    picture_time: float
+
+    def lines(self) -> list[str]:
+        """The summary, one finding per line."""
+        return [
+            f"{self.seconds:g} s of '{self.scenario}' traffic, {self.cars} cars, observed with "
+            "the paper's noise (0.5 m, 0.5 rad) and run through the prediction stack causally:",
+            "  tracker (map-aided IMM of CTRV UKFs): mean position error "
+            f"{self.estimation_error:.3f} m",
+            f"  CHAMP: current policy right on {100 * self.online_policy_agreement:.1f}% of rows "
+            f"online; merge segments of each car's history F1 {self.merge_f1:.3f}",
+            f"  forecasts: {self.forecasts} of 3 s, most likely hypothesis off by "
+            f"{self.forecast_fde:.2f} m at 3 s on average",
+        ]
+
+
+def run_demo(
+    scenario: Scenario, seconds: float, seed: int, picture: str | Path | None = None
+) -> DemoSummary:
+    """Run the demo (see the module docstring); write the picture if a path is given."""
+    road = load_sumo_net(scenario.net_file)
+    truth = record(scenario, seconds, seed, road=road)
+    noisy = noisify(truth, 0.5, 0.5, rng=np.random.default_rng(seed))
+    dt = truth.time_step()
+    tick = np.rint(truth.time / dt).astype(np.int64)
+    tracker = Tracker(dt, road=road)
+    library = PolicyLibrary(road, ESTIMATE_RESIDUALS)
+    forecaster = Forecaster(road)
+    champ: dict[str, OnlineChamp] = {}
+    online: dict[int, str] = {}
+    sample_rows: dict[str, list[int | None]] = {}  # per car: the row of each CHAMP sample
+    errors: list[float] = []
+    fde: list[float] = []
+    row_of = {(str(truth.track_id[i]), int(tick[i])): i for i in range(len(truth))}
+    picture_tick = int(tick.min() + (tick.max() - tick.min()) // 2)
+    scene: tuple[FloatArrays, list[list[Hypothesis]], list[str]] | None = None
+    every = round(1.0 / dt)
+    for k in range(int(tick.min()), int(tick.max()) + 1):
+        rows = np.flatnonzero(tick == k)
+        z = np.column_stack([noisy.x[rows], noisy.y[rows], noisy.heading[rows]])
+        est = tracker.step(k * dt, [str(t) for t in noisy.track_id[rows]], z)
+        contexts, policies = [], []
+        for i, car in enumerate(est.ids):
+            cham = champ.setdefault(car, OnlineChamp(library, dt))
+            policy, p = cham.update(est.x[i, :2], float(est.x[i, 2]), float(est.x[i, 3]))
+            policies.append(policy)
+            contexts.append(CarContext(merge_probability=p if policy == "merge" else 1.0 - p))
+            row = row_of.get((car, k))
+            sample_rows.setdefault(car, []).append(row if est.measured[i] else None)
+            if row is not None and est.measured[i]:
+                online[row] = policy
+                errors.append(
+                    float(np.hypot(est.x[i, 0] - truth.x[row], est.x[i, 1] - truth.y[row]))
+                )
+        if (k % every == 0 or k == picture_tick) and len(est.ids):
+            hyps = forecaster.forecast(est.x, est.P, contexts)
+            for i, car in enumerate(est.ids):
+                later = row_of.get((car, k + forecaster.params.steps))
+                if later is not None and k % every == 0:
+                    end = hyps[i][0].mean[-1]
+                    fde.append(float(np.hypot(end[0] - truth.x[later], end[1] - truth.y[later])))
+            if k == picture_tick:
+                scene = ((est.x, est.P, rows), hyps, policies)
+    labels = truth.policy
+    assert labels is not None  # the recorder writes the ground-truth policy
+    score = SegmentScore()
+    for car, cham in champ.items():  # CHAMP's MAP segmentation of each car's whole history
+        found: dict[int, str] = {}
+        for seg in cham.segments():
+            for r in sample_rows[car][seg.start : seg.end + 1]:
+                if r is not None:
+                    found[r] = seg.policy
+        seen = sorted(found)
+        if len(seen) > 1:
+            score.add([str(labels[i]) for i in seen], [found[i] for i in seen],
+                      [online[i] for i in seen], dt)  # fmt: skip
+    agree = np.mean([online[i] == labels[i] for i in online]) if online else float("nan")
+    summary = DemoSummary(
+        scenario.name, seconds, len(truth.track_ids()), float(np.mean(errors)), float(agree),
+        score.f1, float(np.mean(fde)) if fde else float("nan"), len(fde), picture_tick * dt,
+    )  # fmt: skip
+    if picture is not None and scene is not None:
+        _draw(scene, noisy, tick, picture_tick, road, picture, summary)
+    return summary
+
+
+FloatArrays = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def _draw(scene, noisy, tick, k, road, path, summary) -> None:  # type: ignore[no-untyped-def]
+    (x, p, _), hyps, policies = scene
+    fig = Figure(figsize=(8, 8), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    span = 2.6 * road.ring_radius + 12.0
+    ax.set_xlim(road.centre[0] - span, road.centre[0] + span)
+    ax.set_ylim(road.centre[1] - span, road.centre[1] + span)
+    ax.set_aspect("equal")
+    fig.tight_layout()
+    draw_map(ax, road, centrelines=False)
+    recent = (tick > k - 20) & (tick <= k)
+    ax.plot(
+        noisy.x[recent], noisy.y[recent], ".", ms=2, color="#9ab7dd", label="measurements (2 s)"
+    )
+    for i in range(len(x)):
+        colour = POLICY_COLOURS[policies[i]]
+        w, v = np.linalg.eigh(p[i, :2, :2])
+        size = 2.0 * np.sqrt(5.991 * np.maximum(w, 0.0))
+        ax.add_patch(Ellipse(tuple(x[i, :2]), size[1], size[0],
+                             angle=float(np.degrees(np.arctan2(v[1, 1], v[0, 1]))),
+                             fill=False, color=colour, lw=1.2))  # fmt: skip
+        ax.plot(*x[i, :2], "o", ms=4, color=colour)
+        for h in hyps[i]:
+            ax.plot(h.mean[:, 0], h.mean[:, 1], color="#7b3294", alpha=0.25 + 0.75 * h.probability,
+                    lw=0.6 + 2.4 * h.probability)  # fmt: skip
+    ax.plot([], [], "o", color=POLICY_COLOURS["lane_keep"], label="estimate, CHAMP: lane keep")
+    ax.plot([], [], "o", color=POLICY_COLOURS["merge"], label="estimate, CHAMP: merge")
+    ax.plot([], [], color="#7b3294", lw=2, label="3 s forecasts (width: probability)")
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_title(f"{summary.scenario}: the prediction stack at t = {summary.picture_time:.1f} s")
+    fig.tight_layout()
+    save_figure(fig, path)
