@@ -314,7 +314,9 @@ class SumoSimulation:
         """Every vehicle's state now, from the subscriptions (no per-vehicle calls)."""
         api = self._require()
         results = api.vehicle.getAllSubscriptionResults()
-        ids = tuple(sorted(results))
+        # a vehicle added but not yet inserted (its start still blocked) has no lane and
+        # SUMO's invalid value (-2^30) for its position and speed: it is not on the road yet
+        ids = tuple(sorted(v for v, r in results.items() if r.get(VAR_LANE_ID)))
         rows = [results[v] for v in ids]
         return self._make_states(
             float(api.simulation.getTime()),

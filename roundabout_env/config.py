@@ -1,0 +1,174 @@
+"""The environment's one configuration: a frozen, validated dataclass.
+
+``RoundaboutConfig.from_options(**options)`` is what ``gym.make(id, **options)`` calls: an
+unknown key or a value of the wrong type raises :class:`ConfigError` naming the key, so a
+misspelled option never passes silently. Nested reward weights are a dataclass of their
+own; ``reward=`` takes a mapping of the weights to change and keeps the others.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from roundabout_env.scenarios import DENSITIES, scenario_names
+
+ObsMode = Literal["truth", "measured", "predicted"]
+ActionType = Literal["discrete", "continuous"]
+
+
+class ConfigError(ValueError):
+    """An unknown option, or an option with a bad value."""
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the named reward terms (each term is reported in ``info["rewards"]``).
+
+    Attributes:
+        progress: Per metre driven along the route.
+        success: Once, on reaching the end of the exit.
+        collision: Once, on a collision (negative).
+        time: Per second (negative).
+        harsh_braking: Per second of deceleration beyond ``harsh_decel`` (negative).
+        harsh_decel: Deceleration counted as harsh, m/s^2.
+    """
+
+    progress: float = 0.01
+    success: float = 1.0
+    collision: float = -5.0
+    time: float = -0.02
+    harsh_braking: float = -0.2
+    harsh_decel: float = 4.0
+
+
+@dataclass(frozen=True)
+class RoundaboutConfig:
+    """Options of ``Roundabout-v0`` (units SI).
+
+    Attributes:
+        scenario: Shipped scenario name.
+        density: Traffic density (``light``, ``medium``, ``dense``).
+        decision_period: Seconds between agent decisions (a multiple of ``step_length``).
+        step_length: SUMO step, s.
+        warmup: Seconds of traffic before the ego is inserted.
+        sensor_range: Radius around the ego within which cars are observed, m.
+        xy_std: Position measurement noise, m (``measured``, ``predicted``).
+        heading_std: Heading measurement noise, rad.
+        neighbours: Number K of nearest cars in the observation.
+        obs_mode: ``truth``, ``measured`` or ``predicted``.
+        obs_format: ``box`` (one flat vector) or ``dict``.
+        action_type: ``discrete`` (brake hard, brake, keep, accelerate) or ``continuous``.
+        max_accel: Largest commanded acceleration, m/s^2.
+        max_decel: Largest commanded deceleration, m/s^2 (positive).
+        max_speed: Ego speed limit, m/s.
+        ego_route: (entry arm, exit arm), or None for a random route per episode.
+        ego_start: Distance of the ego's start before the ring, m.
+        horizon: Forecast horizon in the observation, s.
+        backend: ``libsumo`` or ``traci``.
+        reward: Reward weights.
+    """
+
+    scenario: str = "paper"
+    density: str = "medium"
+    decision_period: float = 0.5
+    step_length: float = 0.1
+    warmup: float = 60.0
+    sensor_range: float = 60.0
+    xy_std: float = 0.5
+    heading_std: float = 0.5
+    neighbours: int = 6
+    obs_mode: ObsMode = "truth"
+    obs_format: Literal["box", "dict"] = "box"
+    action_type: ActionType = "discrete"
+    max_accel: float = 2.5
+    max_decel: float = 6.0
+    max_speed: float = 13.89
+    ego_route: tuple[int, int] | None = None
+    ego_start: float = 100.0
+    horizon: float = 3.0
+    backend: Literal["libsumo", "traci"] = "libsumo"
+    reward: RewardWeights = field(default_factory=RewardWeights)
+
+    def __post_init__(self) -> None:
+        if self.scenario not in scenario_names():
+            raise ConfigError(
+                f"option 'scenario': unknown {self.scenario!r}; known: {scenario_names()}"
+            )
+        if self.density not in DENSITIES:
+            raise ConfigError(
+                f"option 'density': unknown {self.density!r}; known: {list(DENSITIES)}"
+            )
+        for name in ("decision_period", "step_length", "sensor_range", "max_accel", "max_decel",
+                     "max_speed", "ego_start", "horizon"):  # fmt: skip
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not (math.isfinite(value) and value > 0)
+            ):
+                raise ConfigError(f"option {name!r} must be a positive number, got {value!r}")
+        for name in ("warmup", "xy_std", "heading_std"):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not (math.isfinite(value) and value >= 0)
+            ):
+                raise ConfigError(f"option {name!r} must be a number >= 0, got {value!r}")
+        ratio = self.decision_period / self.step_length
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ConfigError("option 'decision_period' must be a multiple of 'step_length'")
+        if (
+            isinstance(self.neighbours, bool)
+            or not isinstance(self.neighbours, int)
+            or self.neighbours < 1
+        ):
+            raise ConfigError(f"option 'neighbours' must be an int >= 1, got {self.neighbours!r}")
+        choices = {
+            "obs_mode": ("truth", "measured", "predicted"),
+            "obs_format": ("box", "dict"),
+            "action_type": ("discrete", "continuous"),
+            "backend": ("libsumo", "traci"),
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ConfigError(
+                    f"option {name!r} must be one of {allowed}, got {getattr(self, name)!r}"
+                )
+        if self.ego_route is not None and (
+            len(self.ego_route) != 2 or not all(isinstance(a, int) for a in self.ego_route)
+        ):
+            raise ConfigError(
+                f"option 'ego_route' must be (entry arm, exit arm), got {self.ego_route!r}"
+            )
+        if self.horizon > 5.0:
+            raise ConfigError(f"option 'horizon' must be at most 5 s, got {self.horizon!r}")
+
+    @property
+    def substeps(self) -> int:
+        """SUMO steps per decision."""
+        return round(self.decision_period / self.step_length)
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> RoundaboutConfig:
+        """A config from keyword options; unknown keys are an error naming them."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(options) - known)
+        if unknown:
+            raise ConfigError(f"unknown option(s) {unknown}; known: {sorted(known)}")
+        opts = dict(options)
+        if "reward" in opts and isinstance(opts["reward"], Mapping):
+            weights = {f.name for f in dataclasses.fields(RewardWeights)}
+            bad = sorted(set(opts["reward"]) - weights)
+            if bad:
+                raise ConfigError(f"unknown reward weight(s) {bad}; known: {sorted(weights)}")
+            opts["reward"] = dataclasses.replace(RewardWeights(), **opts["reward"])
+        elif "reward" in opts and not isinstance(opts["reward"], RewardWeights):
+            raise ConfigError("option 'reward' must be a mapping of weights or RewardWeights")
+        if "ego_route" in opts and opts["ego_route"] is not None:
+            opts["ego_route"] = tuple(opts["ego_route"])
+        return cls(**opts)

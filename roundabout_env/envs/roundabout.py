@@ -1,0 +1,469 @@
+"""``Roundabout-v0``: drive an ego car through a SUMO roundabout (first version).
+
+## Description
+The ego starts on an approach ``ego_start`` metres before the ring, with a route to an
+exit (random per episode unless ``ego_route`` is given). The agent commands its
+acceleration every ``decision_period`` seconds; SUMO's own safety checks are off for the
+ego, so it can crash. The other cars are SUMO's, with driver imperfection.
+
+## Action Space
+``discrete`` (default): ``Discrete(4)``: 0 brake hard (``-max_decel``), 1 brake
+(``-max_decel / 2``), 2 keep speed, 3 accelerate (``max_accel``). ``continuous``:
+``Box(-1, 1, (1,), float32)``, the normalised acceleration: ``a * max_accel`` m/s^2 for
+``a >= 0``, ``a * max_decel`` for ``a < 0`` (normalised, as stable-baselines3 advises).
+
+## Observation Space
+``Box(-inf, inf, (5 + 15 K,), float32)`` (or a ``Dict`` of ``ego`` and ``neighbours``). The
+layout is the same in every ``obs_mode``, so one agent can be run under each.
+
+| index | ego feature | unit |
+|---|---|---|
+| 0 | speed | m/s |
+| 1 | distance along the route to the ring (negative once past it) | m |
+| 2 | distance along the route to its exit (negative once past it) | m |
+| 3 | 1 on the ring or its junctions, else 0 | - |
+| 4 | exits to pass before its own | - |
+
+Then for each of the K nearest cars within ``sensor_range`` (nearest first, zeros after):
+
+| offset | neighbour feature | unit |
+|---|---|---|
+| 0 | present (1) or padding (0) | - |
+| 1, 2 | position in the ego's frame (x ahead, y left) | m |
+| 3, 4 | cos and sin of its heading relative to the ego's | - |
+| 5 | speed | m/s |
+| 6, 7 | standard deviation of its x and y | m |
+| 8 | probability that it is merging now | - |
+| 9-14 | its most likely positions at horizon/3, 2 horizon/3 and horizon, ego frame | m |
+
+- ``truth``: SUMO's states, std 0, merge probability from the ground-truth lane (1 or 0),
+  future positions at constant velocity.
+- ``measured``: the paper's measurement noise on x, y, heading; speed from the last two
+  measurements; std ``xy_std``; merge probability 0.5 (unknown); constant-velocity future.
+- ``predicted``: the tracker's map-aided UKF estimates and std, CHAMP's merge posterior and
+  the forecaster's most likely hypothesis.
+
+## Rewards
+Named terms times weights (``info["rewards"]``): ``progress`` (m driven), ``success``
+(reaching the exit), ``collision``, ``time`` (s) and ``harsh_braking`` (s of deceleration
+beyond ``harsh_decel``).
+
+## Episode End
+Terminated on a collision (``info["collision"]``) or on reaching 20 m into the exit
+(``info["is_success"]``); truncated by ``max_episode_steps`` in the spec (120 decisions).
+
+## Arguments
+See :class:`roundabout_env.config.RoundaboutConfig`; ``gym.make("Roundabout-v0", **options)``.
+
+## Version History
+- v0: first version: truth, measured and predicted observations, discrete and continuous
+  actions, rgb_array rendering.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from predictor.champ import OnlineChamp
+from predictor.forecast import CarContext, Forecaster, ForecastParams
+from predictor.policies import ESTIMATE_RESIDUALS, PolicyLibrary
+from predictor.roadmap import RoadMap, load_sumo_net
+from predictor.tracker import Tracker
+from roundabout_env.config import RoundaboutConfig
+from roundabout_env.scenarios import get_scenario
+from roundabout_env.sumo_adapter import (
+    SimulationAlreadyRunningError,
+    SumoConfig,
+    SumoSimulation,
+    VehicleStates,
+)
+
+EGO = "ego"
+EGO_FEATURES = 5
+NEIGHBOUR_FEATURES = 15
+RING_KINDS = ("ring", "ring_connection", "entry_connection")
+#: Every observation component is clipped to +-OBS_BOUND (m, m/s): far beyond any
+#: distance in the sensor range or along a route, but finite for the space checks.
+OBS_BOUND = 1000.0
+
+
+class RoundaboutEnv(gym.Env[Any, Any]):
+    """A SUMO roundabout with an ego car (see the module docstring, the user manual)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012 - gymnasium's API
+
+    def __init__(self, render_mode: str | None = None, **options: Any) -> None:
+        self.config = RoundaboutConfig.from_options(options)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        cfg = self.config
+        self._scenario = get_scenario(cfg.scenario)
+        self.road: RoadMap = load_sumo_net(self._scenario.net_file)
+        self._routes = self.road.od_routes()
+        k = cfg.neighbours
+        box = spaces.Box(
+            -OBS_BOUND, OBS_BOUND, (EGO_FEATURES + NEIGHBOUR_FEATURES * k,), np.float32
+        )
+        if cfg.obs_format == "box":
+            self.observation_space: spaces.Space[Any] = box
+        else:
+            self.observation_space = spaces.Dict({
+                "ego": spaces.Box(-OBS_BOUND, OBS_BOUND, (EGO_FEATURES,), np.float32),
+                "neighbours": spaces.Box(
+                    -OBS_BOUND, OBS_BOUND, (k, NEIGHBOUR_FEATURES), np.float32
+                ),
+            })  # fmt: skip
+        if cfg.action_type == "discrete":
+            self.action_space: spaces.Space[Any] = spaces.Discrete(4)
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self._sim: SumoSimulation | None = None
+        self._closed = False
+        self._states: VehicleStates | None = None
+
+    # ------------------------------------------------------------------ episode
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Start a new episode: fresh SUMO, warmed-up traffic, the ego inserted."""
+        super().reset(seed=seed)
+        if self._closed:
+            raise RuntimeError("the environment is closed; make a new one")
+        cfg = self.config
+        if self._sim is not None:
+            self._sim.close()
+        sumo_seed = int(self.np_random.integers(0, 2**31 - 1))
+        routes = (self._scenario.routes(cfg.density),)
+        self._sim = SumoSimulation(
+            SumoConfig(self._scenario.net_file, routes, cfg.step_length, cfg.backend)
+        )
+        try:
+            self._sim.start(seed=sumo_seed)
+        except SimulationAlreadyRunningError:
+            # another environment holds this process's libsumo: run over traci instead,
+            # which gives the same traffic (tests/test_sumo_adapter.py), only slower
+            self._sim = SumoSimulation(
+                SumoConfig(self._scenario.net_file, routes, cfg.step_length, "traci")
+            )
+            self._sim.start(seed=sumo_seed)
+        for _ in range(round(cfg.warmup / cfg.step_length)):
+            self._sim.step_raw()
+        pairs = sorted(self._routes)
+        pair: tuple[int, int]
+        if cfg.ego_route is not None:
+            if cfg.ego_route not in self._routes:
+                raise ValueError(
+                    f"ego_route {cfg.ego_route} is not a route of {cfg.scenario!r}: {pairs}"
+                )
+            pair = cfg.ego_route
+        else:
+            pair = pairs[int(self.np_random.integers(len(pairs)))]
+        self._route_pair = pair
+        edges = self._routes[pair]
+        approach = self.road.lanes[f"{edges[0]}_0"]
+        start = max(0.0, approach.length - cfg.ego_start)
+        self._sim.add_ego(edges, vehicle_id=EGO, depart_pos=start, depart_speed=8.0)
+        states = self._sim.step()
+        for _ in range(100):
+            if EGO in states.ids:
+                break
+            states = self._sim.step()
+        else:
+            raise RuntimeError("SUMO could not insert the ego car (its start stayed blocked)")
+        self._states = states
+        self._speed = float(states.speed[states.index(EGO)])
+        self._progress = 0.0
+        self._to_ring, self._to_exit = self._route_lengths(edges, start)
+        self._steps = 0
+        self._exit_arm = pair[1]
+        self._rng_noise = np.random.default_rng(int(self.np_random.integers(0, 2**31 - 1)))
+        self._last_meas: dict[str, tuple[float, float]] = {}
+        if cfg.obs_mode == "predicted":
+            self._tracker = Tracker(cfg.step_length, road=self.road)
+            self._library = PolicyLibrary(self.road, ESTIMATE_RESIDUALS)
+            self._champ: dict[str, OnlineChamp] = {}
+            self._forecaster = Forecaster(self.road, ForecastParams(horizon=cfg.horizon))
+            self._merge_p: dict[str, float] = {}
+            self._sense(states)
+        return self._observe(), self._info(False, False, {})
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Apply the acceleration for one decision period."""
+        if self._closed:
+            raise RuntimeError("step() after close(); make a new environment")
+        if self._sim is None or self._states is None:
+            raise RuntimeError("call reset() before step()")
+        accel = self._acceleration(action)
+        cfg = self.config
+        collided = False
+        arrived = False
+        driven = 0.0
+        for _ in range(cfg.substeps):
+            self._speed = float(np.clip(self._speed + accel * cfg.step_length, 0.0, cfg.max_speed))
+            self._sim.set_ego_speed(self._speed)
+            states = self._sim.step()
+            if EGO in self._sim.colliding_vehicles():
+                collided = True
+            if EGO not in states.ids:
+                arrived = not collided
+                break
+            self._states = states
+            driven += float(states.speed[states.index(EGO)]) * cfg.step_length
+            if cfg.obs_mode == "predicted":
+                self._sense(states)
+            if collided:
+                break
+        self._progress += driven
+        self._steps += 1
+        success = arrived or (not collided and self._progress >= self._to_exit + 20.0)
+        w = cfg.reward
+        terms = {
+            "progress": w.progress * driven,
+            "success": w.success * float(success),
+            "collision": w.collision * float(collided),
+            "time": w.time * cfg.decision_period,
+            "harsh_braking": w.harsh_braking * cfg.decision_period * float(-accel > w.harsh_decel),
+        }
+        obs = self._observe()
+        return (
+            obs,
+            float(sum(terms.values())),
+            bool(collided or success),
+            False,
+            self._info(success, collided, terms),
+        )
+
+    def close(self) -> None:
+        """End SUMO. The environment cannot be used afterwards."""
+        if self._sim is not None:
+            self._sim.close()
+            self._sim = None
+        self._closed = True
+
+    # ------------------------------------------------------------------ helpers
+    def _acceleration(self, action: Any) -> float:
+        cfg = self.config
+        if cfg.action_type == "discrete":
+            if isinstance(action, np.ndarray) and action.shape == ():
+                action = action.item()
+            if (
+                isinstance(action, bool)
+                or not isinstance(action, (int, np.integer))
+                or not 0 <= int(action) < 4
+            ):
+                raise ValueError(
+                    "action must be an int in 0..3 (brake hard, brake, keep, accelerate), "
+                    f"got {action!r}"
+                )
+            return (-cfg.max_decel, -cfg.max_decel / 2.0, 0.0, cfg.max_accel)[int(action)]
+        arr = np.asarray(action, dtype=np.float64).reshape(-1)
+        if arr.shape != (1,) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"action must be one finite acceleration (shape (1,)), got {action!r}")
+        if not (-1.0 - 1e-6 <= arr[0] <= 1.0 + 1e-6):
+            raise ValueError(f"action {arr[0]:g} is outside [-1, 1] (the normalised acceleration)")
+        a = float(np.clip(arr[0], -1.0, 1.0))
+        return a * cfg.max_accel if a >= 0 else a * cfg.max_decel
+
+    def _route_lengths(self, edges: tuple[str, ...], start: float) -> tuple[float, float]:
+        """Route distance from the ego's start to the ring and to the start of its exit, m."""
+        road = self.road
+        to_ring = road.lanes[f"{edges[0]}_0"].length - start
+        total = to_ring
+        prev = f"{edges[0]}_0"
+        for edge in edges[1:]:
+            nxt = f"{edge}_0"
+            for c in road.connections:
+                if c.from_lane == prev and c.to_lane == nxt:
+                    total += sum(road.lanes[v].length for v in c.via)
+                    break
+            if edge == edges[-1]:
+                break
+            total += road.lanes[nxt].length
+            prev = nxt
+        return to_ring, total
+
+    def _sense(self, states: VehicleStates) -> None:
+        """Feed the tracker and CHAMP with the noisy measurements of the cars in range."""
+        cfg = self.config
+        ego = states.xy[states.index(EGO)]
+        near = [
+            i
+            for i, v in enumerate(states.ids)
+            if v != EGO and np.hypot(*(states.xy[i] - ego)) <= cfg.sensor_range
+        ]
+        noise = self._rng_noise.standard_normal((len(near), 3)) * np.array(
+            [cfg.xy_std, cfg.xy_std, cfg.heading_std]
+        )
+        z = (
+            np.column_stack([states.xy[near], states.heading[near]]) + noise
+            if near
+            else np.zeros((0, 3))
+        )
+        est = self._tracker.step(states.time, [states.ids[i] for i in near], z)
+        for i, car in enumerate(est.ids):
+            cham = self._champ.setdefault(car, OnlineChamp(self._library, cfg.step_length))
+            policy, p = cham.update(est.x[i, :2], float(est.x[i, 2]), float(est.x[i, 3]))
+            self._merge_p[car] = p if policy == "merge" else 1.0 - p
+        self._est = est
+
+    def _observe(self) -> Any:
+        cfg = self.config
+        s = self._states
+        assert s is not None
+        e = s.index(EGO)
+        ex, ey, eh = s.xy[e, 0], s.xy[e, 1], s.heading[e]
+        lane = self.road.lanes.get(s.lane[e])
+        on_ring = float(lane is not None and lane.kind in RING_KINDS)
+        ego = np.array([s.speed[e], self._to_ring - self._progress, self._to_exit - self._progress,
+                        on_ring, self._exits_left(on_ring)], dtype=np.float64)  # fmt: skip
+        feats = self._neighbour_table(s, ex, ey, eh)
+        k = cfg.neighbours
+        table = np.zeros((k, NEIGHBOUR_FEATURES))
+        if len(feats):
+            order = np.argsort(np.hypot(feats[:, 1], feats[:, 2]))[:k]
+            table[: len(order)] = feats[order]
+        ego = np.clip(ego, -OBS_BOUND, OBS_BOUND)
+        table = np.clip(table, -OBS_BOUND, OBS_BOUND)
+        if cfg.obs_format == "box":
+            return np.concatenate([ego, table.ravel()]).astype(np.float32)
+        return {"ego": ego.astype(np.float32), "neighbours": table.astype(np.float32)}
+
+    def _exits_left(self, on_ring: float) -> float:
+        entry, exit_ = self._route_pair
+        n = len(self.road.arms)
+        return (
+            float((exit_ - entry) % n - 1)
+            if not on_ring
+            else float(max(0, (exit_ - entry) % n - 1))
+        )
+
+    def _neighbour_table(
+        self, s: VehicleStates, ex: float, ey: float, eh: float
+    ) -> NDArray[np.float64]:
+        cfg = self.config
+        c, sn = math.cos(eh), math.sin(eh)
+
+        def frame(
+            px: NDArray[np.float64], py: NDArray[np.float64]
+        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+            dx, dy = px - ex, py - ey
+            return c * dx + sn * dy, -sn * dx + c * dy
+
+        times = cfg.horizon * np.array([1.0, 2.0, 3.0]) / 3.0
+        if cfg.obs_mode == "predicted":
+            est = self._est
+            if not len(est.ids):
+                return np.zeros((0, NEIGHBOUR_FEATURES))
+            x, y, h, v = est.x[:, 0], est.x[:, 1], est.x[:, 2], est.x[:, 3]
+            sx, sy = np.sqrt(est.P[:, 0, 0]), np.sqrt(est.P[:, 1, 1])
+            merge = np.array([self._merge_p.get(car, 0.5) for car in est.ids])
+            ctx = [CarContext(merge_probability=self._merge_p.get(car)) for car in est.ids]
+            hyps = self._forecaster.forecast(est.x, est.P, ctx)
+            steps = [max(1, round(t / self._forecaster.params.dt)) - 1 for t in times]
+            fut = np.array([[hy[0].mean[j] for j in steps] for hy in hyps])  # (N, 3, 2)
+        else:
+            idx = [
+                i
+                for i, vid in enumerate(s.ids)
+                if vid != EGO and np.hypot(s.xy[i, 0] - ex, s.xy[i, 1] - ey) <= cfg.sensor_range
+            ]
+            if not idx:
+                return np.zeros((0, NEIGHBOUR_FEATURES))
+            x, y, h, v = (
+                s.xy[idx, 0].copy(),
+                s.xy[idx, 1].copy(),
+                s.heading[idx].copy(),
+                s.speed[idx].copy(),
+            )
+            sx = sy = np.zeros(len(idx))
+            if cfg.obs_mode == "truth":
+                merge = np.array(
+                    [
+                        float(self.road.lanes[s.lane[i]].policy == "merge")
+                        if s.lane[i] in self.road.lanes
+                        else 0.0
+                        for i in idx
+                    ]
+                )
+            else:
+                noise = self._rng_noise.standard_normal((len(idx), 3)) * np.array(
+                    [cfg.xy_std, cfg.xy_std, cfg.heading_std]
+                )
+                x, y, h = x + noise[:, 0], y + noise[:, 1], h + noise[:, 2]
+                for j, i in enumerate(idx):
+                    prev = self._last_meas.get(s.ids[i])
+                    v[j] = (
+                        math.hypot(x[j] - prev[0], y[j] - prev[1]) / cfg.decision_period
+                        if prev
+                        else 0.0
+                    )
+                self._last_meas = {s.ids[i]: (x[j], y[j]) for j, i in enumerate(idx)}
+                sx = sy = np.full(len(idx), cfg.xy_std)
+                merge = np.full(len(idx), 0.5)
+            fut = np.stack(
+                [np.column_stack([x + v * np.cos(h) * t, y + v * np.sin(h) * t]) for t in times],
+                axis=1,
+            )
+        rx, ry = frame(x, y)
+        fx, fy = frame(fut[..., 0], fut[..., 1])
+        rel = h - eh
+        cols = [np.ones(len(x)), rx, ry, np.cos(rel), np.sin(rel), v, sx, sy, merge]
+        cols += [fx[:, 0], fy[:, 0], fx[:, 1], fy[:, 1], fx[:, 2], fy[:, 2]]
+        return np.column_stack(cols)
+
+    def _info(self, success: bool, collision: bool, terms: dict[str, float]) -> dict[str, Any]:
+        s = self._states
+        assert s is not None
+        return {
+            "is_success": bool(success),
+            "collision": bool(collision),
+            "rewards": dict(terms),
+            "ego_speed": float(self._speed),
+            "time": float(s.time),
+            "route": tuple(int(a) for a in self._route_pair),
+        }
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """The scene as an RGB array (H, W, 3): lanes, cars, the ego in blue."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; use render_mode='rgb_array'")
+            return None
+        import io
+
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        from roundabout_env.plotting import draw_map
+
+        s = self._states
+        fig = Figure(figsize=(5, 5), dpi=80)
+        canvas = FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        span = 2.6 * self.road.ring_radius + 10
+        ax.set_xlim(self.road.centre[0] - span, self.road.centre[0] + span)
+        ax.set_ylim(self.road.centre[1] - span, self.road.centre[1] + span)
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+        fig.tight_layout()
+        draw_map(ax, self.road, centrelines=False)
+        if s is not None:
+            others = [i for i, v in enumerate(s.ids) if v != EGO]
+            ax.plot(s.xy[others, 0], s.xy[others, 1], "s", color="#555555", ms=4)
+            if EGO in s.ids:
+                e = s.index(EGO)
+                ax.plot(*s.xy[e], "s", color="#1f77b4", ms=6)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="rgba", dpi=fig.dpi)
+        width, height = canvas.get_width_height()
+        rgba = np.frombuffer(buf.getvalue(), dtype=np.uint8).reshape(height, width, 4)
+        out: NDArray[np.uint8] = rgba[..., :3].copy()
+        return out

@@ -1,0 +1,133 @@
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import roundabout_env
+from roundabout_env.config import ConfigError
+
+MODES = ("truth", "measured", "predicted")
+
+
+@pytest.mark.parametrize("env_id", list(roundabout_env.ENV_IDS))
+@pytest.mark.parametrize("obs_mode", MODES)
+@pytest.mark.parametrize("action_type", ("discrete", "continuous"))
+def test_gymnasium_and_sb3_checkers_pass_without_warnings(
+    env_id: str, obs_mode: str, action_type: str
+) -> None:
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(env_id, obs_mode=obs_mode, action_type=action_type, warmup=20.0)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_env(env.unwrapped, skip_render_check=True)
+            sb3_check_env(env.unwrapped, warn=True)
+    finally:
+        env.close()
+
+
+def test_dict_observations_pass_the_checker() -> None:
+    env = gym.make("Roundabout-v0", obs_format="dict", obs_mode="predicted", warmup=20.0)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_env(env.unwrapped, skip_render_check=True)
+        obs, _ = env.reset(seed=3)
+        assert set(obs) == {"ego", "neighbours"} and obs["neighbours"].shape == (6, 15)
+    finally:
+        env.close()
+
+
+def _rollout(seed: int, steps: int = 200) -> list[tuple[np.ndarray, float, dict]]:
+    env = gym.make("Roundabout-v0", warmup=20.0)
+    out = []
+    try:
+        obs, info = env.reset(seed=seed)
+        actions = np.random.default_rng(0)
+        for _ in range(steps):
+            obs, r, term, trunc, info = env.step(int(actions.integers(4)))
+            out.append((obs.copy(), r, {k: v for k, v in info.items() if k != "rewards"}))
+            if term or trunc:
+                obs, info = env.reset()
+    finally:
+        env.close()
+    return out
+
+
+def test_same_seed_same_episode_other_seed_differs() -> None:
+    a, b, c = _rollout(5), _rollout(5), _rollout(6, steps=20)
+    for (oa, ra, ia), (ob, rb, ib) in zip(a, b, strict=True):
+        np.testing.assert_array_equal(oa, ob)
+        assert ra == rb and ia == ib
+    assert any(not np.array_equal(x[0], y[0]) for x, y in zip(a[:20], c, strict=True))
+
+
+def test_rewards_are_named_terms_and_a_collision_ends_the_episode() -> None:
+    env = gym.make("Roundabout-v0", warmup=30.0, ego_route=(2, 0))
+    try:
+        env.reset(seed=1)
+        for _ in range(120):
+            _, r, term, trunc, info = env.step(3)  # full throttle, never yields
+            assert set(info["rewards"]) == {
+                "progress",
+                "success",
+                "collision",
+                "time",
+                "harsh_braking",
+            }
+            assert r == pytest.approx(sum(info["rewards"].values()))
+            if term or trunc:
+                break
+        assert term and (info["collision"] or info["is_success"])
+    finally:
+        env.close()
+
+
+def test_bad_actions_and_call_order_are_clear_errors() -> None:
+    env = gym.make("Roundabout-v0", warmup=10.0)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.unwrapped.step(0)
+    env.reset(seed=0)
+    for bad in (4, -1, 1.5, "brake", True):
+        with pytest.raises(ValueError, match=r"action must be an int in 0\.\.3"):
+            env.unwrapped.step(bad)
+    env.close()
+    with pytest.raises(RuntimeError, match="close"):
+        env.unwrapped.step(0)
+    cont = gym.make("Roundabout-v0", action_type="continuous", warmup=10.0)
+    cont.reset(seed=0)
+    for bad in (np.array([2.0]), np.array([np.nan]), np.zeros(2)):
+        with pytest.raises(ValueError, match="action"):
+            cont.unwrapped.step(bad)
+    cont.close()
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"obs_mod": "truth"}, "unknown option"),
+        ({"obs_mode": "magic"}, "obs_mode"),
+        ({"neighbours": 0}, "neighbours"),
+        ({"decision_period": 0.25}, "multiple of 'step_length'"),
+        ({"scenario": "nowhere"}, "scenario"),
+        ({"reward": {"speed": 1.0}}, "unknown reward weight"),
+        ({"sensor_range": "far"}, "sensor_range"),
+    ],
+)
+def test_bad_options_name_the_key(options: dict, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        gym.make("Roundabout-v0", **options)
+
+
+def test_render_gives_an_rgb_array() -> None:
+    env = gym.make("Roundabout-v0", render_mode="rgb_array", warmup=10.0)
+    try:
+        env.reset(seed=2)
+        frame = env.render()
+        assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+        assert frame.std() > 0
+    finally:
+        env.close()
