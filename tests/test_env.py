@@ -131,3 +131,24 @@ def test_render_gives_an_rgb_array() -> None:
         assert frame.std() > 0
     finally:
         env.close()
+
+
+@pytest.mark.slow
+def test_soak_1000_resets_leak_no_process_file_or_memory() -> None:
+    import os
+    import resource
+
+    def open_files() -> int:
+        return len(os.listdir(f"/proc/{os.getpid()}/fd"))
+
+    env = gym.make("Roundabout-v0", warmup=2.0)
+    env.reset(seed=0)
+    files0 = open_files()
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    for i in range(1000):
+        env.reset(seed=i)
+        env.step(2)
+    env.close()
+    assert open_files() <= files0 + 2
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    assert rss <= 1.10 * rss0  # peak resident memory grew by at most 10%

@@ -1,0 +1,77 @@
+"""Benchmark: decision steps per second of Roundabout-v0 in each observation mode.
+
+On the paper scenario at medium density, side by side in one run: raw SUMO steps per
+second through the adapter, then the environment's decision steps per second (0.5 s,
+5 SUMO steps each) in ``truth``, ``measured`` and ``predicted`` modes, with random
+actions (resets not timed), and, if ``highway-env`` is installed, its ``roundabout-v0`` as
+the peer a user would otherwise pick. The issue's target: ``predicted`` costs at most 3x
+``truth`` per decision step. Usage::
+
+    python scripts/bench_env.py [--steps 300]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import roundabout_env  # noqa: F401  (registers the ids)
+from roundabout_env.scenarios import get_scenario
+from roundabout_env.sumo_adapter import SumoConfig, SumoSimulation
+
+
+def decision_rate(env: gym.Env, steps: int, seed: int = 0) -> float:  # type: ignore[type-arg]
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    elapsed, done = 0.0, 0
+    while done < steps:
+        action = env.action_space.sample() if rng.random() < 0.5 else 2
+        t0 = time.perf_counter()
+        _, _, term, trunc, _ = env.step(action)
+        elapsed += time.perf_counter() - t0
+        done += 1
+        if term or trunc:
+            env.reset()
+    return done / elapsed
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=300)
+    args = ap.parse_args()
+    sc = get_scenario("paper")
+    sim = SumoSimulation(SumoConfig(sc.net_file, (sc.routes("medium"),)))
+    sim.start(seed=1)
+    for _ in range(600):
+        sim.step()
+    t0 = time.perf_counter()
+    for _ in range(3000):
+        sim.step()
+    raw = 3000 / (time.perf_counter() - t0)
+    sim.close()
+    print(f"raw SUMO (adapter, subscriptions): {raw:9.0f} steps/s")
+    rates = {}
+    for mode in ("truth", "measured", "predicted"):
+        env = gym.make("Roundabout-v0", obs_mode=mode)
+        rates[mode] = decision_rate(env, args.steps)
+        env.close()
+        print(f"Roundabout-v0, {mode:9s}: {rates[mode]:9.1f} decision steps/s")
+    if importlib.util.find_spec("highway_env") is not None:
+        import highway_env  # noqa: F401
+
+        env = gym.make("roundabout-v0")
+        print(f"HighwayEnv roundabout-v0 : {decision_rate(env, args.steps):9.1f} decision steps/s")
+        env.close()
+    else:
+        print("HighwayEnv roundabout-v0 : not installed (pip install highway-env to compare)")
+    ratio = rates["truth"] / rates["predicted"]
+    verdict = "MET" if ratio <= 3.0 else "NOT MET"
+    print(f"predicted costs {ratio:.1f}x truth per decision step (target <= 3x: {verdict})")
+
+
+if __name__ == "__main__":
+    main()
