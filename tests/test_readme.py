@@ -27,3 +27,13 @@ def test_readme_library_example_runs(tmp_path: Path) -> None:
                          check=False)  # fmt: skip
     assert res.returncode == 0, res.stderr
     assert res.stdout.startswith("ok")
+
+
+def test_readme_environment_example_runs() -> None:
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    env_blocks = [b for b in blocks if "gym.make" in b]
+    assert env_blocks, "the README has no environment example"
+    res = subprocess.run([sys.executable, "-c", env_blocks[0]], cwd=ROOT, capture_output=True,
+                         text=True, check=False)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "'progress'" in res.stdout
