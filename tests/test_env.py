@@ -152,3 +152,31 @@ def test_soak_1000_resets_leak_no_process_file_or_memory() -> None:
     assert open_files() <= files0 + 2
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     assert rss <= 1.10 * rss0  # peak resident memory grew by at most 10%
+
+
+def _make_env() -> gym.Env:  # type: ignore[type-arg]
+    import roundabout_env  # noqa: F401  (registers the ids in the subprocess)
+
+    return gym.make("Roundabout-v0", warmup=10.0)
+
+
+def test_vectorised_one_sumo_per_process() -> None:
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    envs = gym.make_vec("Roundabout-v0", num_envs=2, vectorization_mode="async", warmup=10.0)
+    try:
+        obs, _ = envs.reset(seed=[1, 2])
+        assert obs.shape == (2, 95) and not np.array_equal(obs[0], obs[1])
+        obs, reward, *_ = envs.step(np.array([2, 3]))
+        assert reward.shape == (2,)
+    finally:
+        envs.close()
+    vec = SubprocVecEnv([_make_env, _make_env])
+    try:
+        vec.seed(3)
+        obs = vec.reset()
+        obs, reward, done, _ = vec.step(np.array([2, 2]))
+        assert done.shape == (2,)
+        assert obs.shape == (2, 95) and reward.shape == (2,)
+    finally:
+        vec.close()
