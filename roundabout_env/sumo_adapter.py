@@ -379,7 +379,11 @@ class SumoSimulation:
         )
 
     def step_raw(self) -> None:
-        """Advance one step and read nothing (benchmarks)."""
+        """Advance one step and read nothing (benchmarks).
+
+        Cars that depart during raw steps are not subscribed, so :meth:`states` will not
+        see them: use :meth:`step` in anything but a benchmark of the bare simulation.
+        """
         self._require().simulationStep()
 
     # ------------------------------------------------------------------ collisions

@@ -180,3 +180,40 @@ def test_vectorised_one_sumo_per_process() -> None:
         assert obs.shape == (2, 95) and reward.shape == (2,)
     finally:
         vec.close()
+
+
+def test_predicted_render_draws_the_stack() -> None:
+    env = gym.make("Roundabout-v0", obs_mode="predicted", render_mode="rgb_array", warmup=30.0)
+    try:
+        env.reset(seed=4)
+        steps = 0
+        obs, *_ = env.step(2)
+        while obs[5] == 0 and steps < 60:  # until a tracked car is in range
+            obs, *_ = env.step(2)
+            steps += 1
+        assert obs[5] == 1
+        frame = env.render()
+        plain = gym.make("Roundabout-v0", render_mode="rgb_array", warmup=30.0)
+        plain.reset(seed=4)
+        for _ in range(steps + 1):
+            plain.step(2)
+        other = plain.render()
+        plain.close()
+        assert frame.shape == other.shape
+        assert not np.array_equal(frame, other)  # ellipses and forecasts drawn on top
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("obs_mode", MODES)
+def test_cars_already_on_the_road_at_reset_are_observed(obs_mode: str) -> None:
+    env = gym.make("Roundabout-v0", obs_mode=obs_mode, warmup=60.0, sensor_range=200.0)
+    try:
+        obs, _ = env.reset(seed=4)
+        for _ in range(2):
+            obs, *_ = env.step(2)
+        present = obs[5::15][:6]
+        assert present.sum() >= 3  # medium traffic after a minute: cars all around
+        assert len(env.unwrapped._states.ids) > 5
+    finally:
+        env.close()

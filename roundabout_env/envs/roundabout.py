@@ -156,7 +156,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             )
             self._sim.start(seed=sumo_seed)
         for _ in range(round(cfg.warmup / cfg.step_length)):
-            self._sim.step_raw()
+            self._sim.step()  # step(), not step_raw(): it subscribes every departing car
         pairs = sorted(self._routes)
         pair: tuple[int, int]
         if cfg.ego_route is not None:
@@ -368,6 +368,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             merge = np.array([self._merge_p.get(car, 0.5) for car in est.ids])
             ctx = [CarContext(merge_probability=self._merge_p.get(car)) for car in est.ids]
             hyps = self._forecaster.forecast(est.x, est.P, ctx)
+            self._last_forecast = (est.x.copy(), est.P.copy(), hyps, merge)
             steps = [max(1, round(t / self._forecaster.params.dt)) - 1 for t in times]
             fut = np.array([[hy[0].mean[j] for j in steps] for hy in hyps])  # (N, 3, 2)
         else:
@@ -433,7 +434,11 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         }
 
     def render(self) -> NDArray[np.uint8] | None:
-        """The scene as an RGB array (H, W, 3): lanes, cars, the ego in blue."""
+        """The scene as an RGB array (H, W, 3): lanes, cars, the ego in blue.
+
+        In ``predicted`` mode also each tracked car's 95% position ellipse and its forecast
+        hypotheses (width by probability), green for lane keep and red for merge (CHAMP).
+        """
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; use render_mode='rgb_array'")
             return None
@@ -458,6 +463,26 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         if s is not None:
             others = [i for i, v in enumerate(s.ids) if v != EGO]
             ax.plot(s.xy[others, 0], s.xy[others, 1], "s", color="#555555", ms=4)
+            forecast = getattr(self, "_last_forecast", None)
+            if self.config.obs_mode == "predicted" and forecast is not None:
+                from matplotlib.patches import Ellipse
+
+                from roundabout_env.plotting import POLICY_COLOURS
+
+                x, p, hyps, merge = forecast
+                for i in range(len(x)):
+                    colour = POLICY_COLOURS["merge" if merge[i] > 0.5 else "lane_keep"]
+                    w, v = np.linalg.eigh(p[i, :2, :2])
+                    size = 2.0 * np.sqrt(5.991 * np.maximum(w, 0.0))
+                    angle = float(np.degrees(np.arctan2(v[1, 1], v[0, 1])))
+                    centre = (float(x[i, 0]), float(x[i, 1]))
+                    ax.add_patch(
+                        Ellipse(centre, float(size[1]), float(size[0]), angle=angle,
+                                fill=False, color=colour)
+                    )  # fmt: skip
+                    for h in hyps[i]:
+                        alpha, width = 0.3 + 0.7 * h.probability, 0.5 + 2.0 * h.probability
+                        ax.plot(h.mean[:, 0], h.mean[:, 1], color=colour, alpha=alpha, lw=width)
             if EGO in s.ids:
                 e = s.index(EGO)
                 ax.plot(*s.xy[e], "s", color="#1f77b4", ms=6)
