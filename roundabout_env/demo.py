@@ -17,9 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.patches import Ellipse
 
 from predictor.champ import OnlineChamp
 from predictor.forecast import CarContext, Forecaster, Hypothesis
@@ -28,7 +25,13 @@ from predictor.roadmap import load_sumo_net
 from predictor.segment_metrics import SegmentScore
 from predictor.tracker import Tracker
 from predictor.tracks import noisify
-from roundabout_env.plotting import POLICY_COLOURS, draw_map, save_figure
+from roundabout_env.plotting import (
+    POLICY_COLOURS,
+    covariance_ellipse,
+    frame_roundabout,
+    new_figure,
+    save_figure,
+)
 from roundabout_env.recorder import record
 from roundabout_env.scenarios import Scenario
 
@@ -136,26 +139,16 @@ FloatArrays = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 def _draw(scene, noisy, tick, k, road, path, summary) -> None:  # type: ignore[no-untyped-def]
     (x, p, _), hyps, policies = scene
-    fig = Figure(figsize=(8, 8), dpi=110)
-    FigureCanvasAgg(fig)
+    fig = new_figure(8.0)
     ax = fig.add_subplot()
-    span = 2.6 * road.ring_radius + 12.0
-    ax.set_xlim(road.centre[0] - span, road.centre[0] + span)
-    ax.set_ylim(road.centre[1] - span, road.centre[1] + span)
-    ax.set_aspect("equal")
-    fig.tight_layout()
-    draw_map(ax, road, centrelines=False)
+    frame_roundabout(ax, road, 2.6 * road.ring_radius + 12.0, centrelines=False)
     recent = (tick > k - 20) & (tick <= k)
     ax.plot(
         noisy.x[recent], noisy.y[recent], ".", ms=2, color="#9ab7dd", label="measurements (2 s)"
     )
     for i in range(len(x)):
         colour = POLICY_COLOURS[policies[i]]
-        w, v = np.linalg.eigh(p[i, :2, :2])
-        size = 2.0 * np.sqrt(5.991 * np.maximum(w, 0.0))
-        ax.add_patch(Ellipse(tuple(x[i, :2]), size[1], size[0],
-                             angle=float(np.degrees(np.arctan2(v[1, 1], v[0, 1]))),
-                             fill=False, color=colour, lw=1.2))  # fmt: skip
+        ax.add_patch(covariance_ellipse(x[i, :2], p[i, :2, :2], colour, lw=1.2))
         ax.plot(*x[i, :2], "o", ms=4, color=colour)
         for h in hyps[i]:
             ax.plot(h.mean[:, 0], h.mean[:, 1], color="#7b3294", alpha=0.25 + 0.75 * h.probability,

@@ -18,10 +18,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.patches import Ellipse
+from numpy.typing import NDArray
 
 from predictor.roadmap import RoadMap
 from predictor.tracks import Tracks, atomic_output
 
+FloatArray = NDArray[np.float64]
 POLICY_COLOURS = {"lane_keep": "#2ca02c", "merge": "#d62728"}
 
 
@@ -50,6 +53,41 @@ def draw_map(ax: Axes, road: RoadMap, *, centrelines: bool = True) -> None:
     ax.plot(*road.centre, marker="+", color="#7f7f7f", zorder=2)
 
 
+def new_figure(width: float, height: float | None = None, dpi: int = 110) -> Figure:
+    """A matplotlib figure on the Agg canvas (no pyplot, no display), inches."""
+    fig = Figure(figsize=(width, width if height is None else height), dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def frame_roundabout(ax: Axes, road: RoadMap, span: float, *, centrelines: bool = True) -> None:
+    """Frame ``ax`` on the roundabout, ``span`` metres around its centre, and draw the map.
+
+    The figure's layout is settled before the map is drawn, since lane widths are drawn to
+    scale from the axis size.
+    """
+    ax.set_xlim(road.centre[0] - span, road.centre[0] + span)
+    ax.set_ylim(road.centre[1] - span, road.centre[1] + span)
+    ax.set_aspect("equal")
+    fig = ax.get_figure()
+    if isinstance(fig, Figure):
+        fig.tight_layout()
+    draw_map(ax, road, centrelines=centrelines)
+
+
+def covariance_ellipse(
+    mean: FloatArray, cov: FloatArray, colour: str, *, lw: float = 1.0, chi2: float = 5.991
+) -> Ellipse:
+    """The region of a 2-D Gaussian (mean (2,), cov (2, 2), m) below ``chi2`` (5.991: 95%)."""
+    w, v = np.linalg.eigh(np.asarray(cov, dtype=np.float64))
+    size = 2.0 * np.sqrt(chi2 * np.maximum(w, 0.0))
+    angle = float(np.degrees(np.arctan2(v[1, 1], v[0, 1])))  # the major axis
+    centre = (float(mean[0]), float(mean[1]))
+    return Ellipse(
+        centre, float(size[1]), float(size[0]), angle=angle, fill=False, color=colour, lw=lw
+    )
+
+
 def draw_tracks(ax: Axes, tracks: Tracks, *, lw: float = 1.2, alpha: float = 0.8) -> None:
     """Draw each track as a line coloured by its ``policy`` column (grey if absent)."""
     for _, idx in tracks.groups():
@@ -68,15 +106,9 @@ def draw_tracks(ax: Axes, tracks: Tracks, *, lw: float = 1.2, alpha: float = 0.8
 
 def tracks_figure(tracks: Tracks, road: RoadMap, *, title: str = "") -> Figure:
     """A figure of ``road`` with ``tracks`` coloured by policy, zoomed on the roundabout."""
-    fig = Figure(figsize=(7.5, 7.5), dpi=110)
-    FigureCanvasAgg(fig)
+    fig = new_figure(7.5)
     ax = fig.add_subplot()
-    span = road.ring_radius * 3.2 + 20.0
-    ax.set_xlim(road.centre[0] - span, road.centre[0] + span)
-    ax.set_ylim(road.centre[1] - span, road.centre[1] + span)
-    ax.set_aspect("equal")
-    fig.tight_layout()
-    draw_map(ax, road)
+    frame_roundabout(ax, road, road.ring_radius * 3.2 + 20.0)
     draw_tracks(ax, tracks, lw=0.8, alpha=0.6)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")

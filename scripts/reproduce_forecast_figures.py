@@ -18,9 +18,6 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib import cm
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.patches import Ellipse
 
 from predictor.champ import segment_track
 from predictor.estimation import run_filter
@@ -28,7 +25,7 @@ from predictor.forecast import CarContext, Forecaster
 from predictor.policies import ESTIMATE_RESIDUALS
 from predictor.roadmap import load_sumo_net
 from predictor.tracks import noisify
-from roundabout_env.plotting import draw_map, save_figure
+from roundabout_env.plotting import covariance_ellipse, frame_roundabout, new_figure, save_figure
 from roundabout_env.recorder import complete_passages, record
 from roundabout_env.scenarios import get_scenario
 
@@ -65,15 +62,9 @@ def main() -> None:
         passed = sum(1 for a, b in pairs if b == "ring_connection" and a != "ring_connection")
         ctx = CarContext(entry_arm=entry, exits_passed=passed, merge_probability=merge)
         hyps = fc.forecast(est.x[row : row + 1], est.P[row : row + 1], [ctx])[0]
-        fig = Figure(figsize=(6.5, 6.5), dpi=110)
-        FigureCanvasAgg(fig)
+        fig = new_figure(6.5)
         ax = fig.add_subplot()
-        span = 2.4 * road.ring_radius + 10.0
-        ax.set_xlim(road.centre[0] - span, road.centre[0] + span)
-        ax.set_ylim(road.centre[1] - span, road.centre[1] + span)
-        ax.set_aspect("equal")
-        fig.tight_layout()
-        draw_map(ax, road, centrelines=False)
+        frame_roundabout(ax, road, 2.4 * road.ring_radius + 10.0, centrelines=False)
         past = slice(max(0, row - 40), row + 1)
         ax.plot(noisy.x[past], noisy.y[past], ".", ms=2, color="#7fa7d9", label="measured past")
         ax.plot(est.x[past, 0], est.x[past, 1], color="#1f77b4", lw=1.5, label="UKF estimate")
@@ -84,11 +75,7 @@ def main() -> None:
             ax.plot(h.mean[:, 0], h.mean[:, 1], color=colour, lw=1.0 + 3.0 * h.probability,
                     label=f"{h.name}: p = {h.probability:.2f}")  # fmt: skip
             for j in range(4, len(h.mean), 5):
-                w, v = np.linalg.eigh(h.cov[j])
-                angle = np.degrees(np.arctan2(v[1, 1], v[0, 1]))
-                size = 2.0 * np.sqrt(5.991 * np.maximum(w, 0.0))
-                ax.add_patch(Ellipse(tuple(h.mean[j]), size[1], size[0], angle=angle,
-                                     fill=False, color=colour, lw=0.6))  # fmt: skip
+                ax.add_patch(covariance_ellipse(h.mean[j], h.cov[j], colour, lw=0.6))
         ax.set_title(title)
         ax.legend(loc="lower left", fontsize=7)
         fig.tight_layout()

@@ -20,7 +20,6 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from predictor.champ import segment_track
@@ -29,19 +28,14 @@ from predictor.policies import ESTIMATE_RESIDUALS, RAW_RESIDUALS, PolicyParams
 from predictor.roadmap import RoadMap, load_sumo_net
 from predictor.segmentation import merge_runs
 from predictor.tracks import noisify
-from roundabout_env.plotting import POLICY_COLOURS, draw_map, save_figure
+from roundabout_env.plotting import POLICY_COLOURS, frame_roundabout, new_figure, save_figure
 from roundabout_env.recorder import complete_passages, record
 from roundabout_env.scenarios import get_scenario
 
 
 def panel(fig: Figure, pos: int, road: RoadMap, xy, heading, speed, params, title: str) -> str:  # type: ignore[no-untyped-def]
     ax = fig.add_subplot(pos)
-    span = 2.2 * road.ring_radius + 8.0
-    ax.set_xlim(road.centre[0] - span, road.centre[0] + span)
-    ax.set_ylim(road.centre[1] - span, road.centre[1] + span)
-    ax.set_aspect("equal")
-    fig.tight_layout()
-    draw_map(ax, road, centrelines=False)
+    frame_roundabout(ax, road, 2.2 * road.ring_radius + 8.0, centrelines=False)
     segs = merge_runs(segment_track(xy, heading, speed, 0.1, road, None, params)[0])
     for seg in segs:
         rows = slice(seg.start, seg.end + 2)
@@ -70,8 +64,7 @@ def main() -> None:
     groups = dict(truth.groups())
     clean_p, est_p, raw_p = PolicyParams(), ESTIMATE_RESIDUALS, RAW_RESIDUALS
 
-    fig = Figure(figsize=(10, 5), dpi=110)
-    FigureCanvasAgg(fig)
+    fig = new_figure(10.0, 5.0)
     for k, tid in enumerate(ids):
         i = groups[tid]
         xy = np.column_stack([truth.x[i], truth.y[i]])
@@ -82,8 +75,7 @@ def main() -> None:
     save_figure(fig, out / "figure6_7_clean.png")
 
     i = groups[ids[0]]
-    fig = Figure(figsize=(5, 5), dpi=110)
-    FigureCanvasAgg(fig)
+    fig = new_figure(5.0, 5.0)
     xy = np.column_stack([noisy.x[i], noisy.y[i]])
     step = np.hypot(*np.diff(xy, axis=0).T) / 0.1
     seq = panel(fig, 111, road, xy, noisy.heading[i], np.concatenate([[step[0]], step]), raw_p,
@@ -92,8 +84,7 @@ def main() -> None:
     fig.tight_layout()
     save_figure(fig, out / "figure8_noisy.png")
 
-    fig = Figure(figsize=(10, 5), dpi=110)
-    FigureCanvasAgg(fig)
+    fig = new_figure(10.0, 5.0)
     for k, (label, est) in enumerate((("causal map-aided UKF", causal), ("smoothed UKF", smooth))):
         seq = panel(fig, 121 + k, road, est.x[i, :2], est.x[i, 2], est.x[i, 3], est_p,
                     f"Figure 9: {label}")  # fmt: skip

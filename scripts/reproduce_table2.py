@@ -35,15 +35,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from predictor.estimation import run_filter
 from predictor.metrics import nees_interval, position_errors, position_nees, summarise
 from predictor.roadmap import load_sumo_net
 from predictor.tracker import PAPER_UKF, FilterParams
 from predictor.tracks import Tracks, noisify, perturb_process
-from roundabout_env.plotting import draw_map, save_figure
+from roundabout_env.plotting import frame_roundabout, new_figure, save_figure
 from roundabout_env.recorder import complete_passages, record
 from roundabout_env.scenarios import get_scenario
 
@@ -140,16 +138,10 @@ def _col(tracks: Tracks, name: str) -> np.ndarray:
 
 
 def _figures(clean, truth, noisy, est, rows, road, out: Path) -> None:  # type: ignore[no-untyped-def]
-    fig = Figure(figsize=(7, 7), dpi=110)
-    FigureCanvasAgg(fig)
+    fig = new_figure(7.0)
     ax = fig.add_subplot()
-    span = 2.4 * road.ring_radius + 10.0  # the roundabout and the ends of its arms
-    cx, cy = road.centre
-    ax.set_xlim(cx - span, cx + span)
-    ax.set_ylim(cy - span, cy + span)
-    ax.set_aspect("equal")
-    fig.tight_layout()
-    draw_map(ax, road, centrelines=False)
+    # the roundabout and the ends of its arms
+    frame_roundabout(ax, road, 2.4 * road.ring_radius + 10.0, centrelines=False)
     ax.plot(noisy.x[rows], noisy.y[rows], ".", ms=2, color="#1f77b4", label="noisy measurement")
     ax.plot(truth.x[rows], truth.y[rows], color="#2ca02c", lw=1.5, label="ground truth")
     ax.plot(est.x[rows, 0], est.x[rows, 1], color="#d62728", lw=1.2, label="UKF (IMM) estimate")
@@ -159,8 +151,7 @@ def _figures(clean, truth, noisy, est, rows, road, out: Path) -> None:  # type: 
     ax.legend(loc="best")
     save_figure(fig, out / "figure3_trajectory.png")
 
-    fig = Figure(figsize=(8, 6), dpi=110)
-    FigureCanvasAgg(fig)
+    fig = new_figure(8.0, 6.0)
     t = truth.time[rows] - truth.time[rows][0]
     ax1, ax2 = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
     ax1.plot(t, truth.speed[rows], color="#2ca02c", label="SUMO (truth)")

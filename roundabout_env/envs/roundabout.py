@@ -444,42 +444,27 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             return None
         import io
 
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
-        from roundabout_env.plotting import draw_map
+        from roundabout_env.plotting import (
+            POLICY_COLOURS,
+            covariance_ellipse,
+            frame_roundabout,
+            new_figure,
+        )
 
         s = self._states
-        fig = Figure(figsize=(5, 5), dpi=80)
-        canvas = FigureCanvasAgg(fig)
+        fig = new_figure(5.0, dpi=80)
         ax = fig.add_subplot()
-        span = 2.6 * self.road.ring_radius + 10
-        ax.set_xlim(self.road.centre[0] - span, self.road.centre[0] + span)
-        ax.set_ylim(self.road.centre[1] - span, self.road.centre[1] + span)
-        ax.set_aspect("equal")
         ax.set_axis_off()
-        fig.tight_layout()
-        draw_map(ax, self.road, centrelines=False)
+        frame_roundabout(ax, self.road, 2.6 * self.road.ring_radius + 10, centrelines=False)
         if s is not None:
             others = [i for i, v in enumerate(s.ids) if v != EGO]
             ax.plot(s.xy[others, 0], s.xy[others, 1], "s", color="#555555", ms=4)
             forecast = getattr(self, "_last_forecast", None)
             if self.config.obs_mode == "predicted" and forecast is not None:
-                from matplotlib.patches import Ellipse
-
-                from roundabout_env.plotting import POLICY_COLOURS
-
                 x, p, hyps, merge = forecast
                 for i in range(len(x)):
                     colour = POLICY_COLOURS["merge" if merge[i] > 0.5 else "lane_keep"]
-                    w, v = np.linalg.eigh(p[i, :2, :2])
-                    size = 2.0 * np.sqrt(5.991 * np.maximum(w, 0.0))
-                    angle = float(np.degrees(np.arctan2(v[1, 1], v[0, 1])))
-                    centre = (float(x[i, 0]), float(x[i, 1]))
-                    ax.add_patch(
-                        Ellipse(centre, float(size[1]), float(size[0]), angle=angle,
-                                fill=False, color=colour)
-                    )  # fmt: skip
+                    ax.add_patch(covariance_ellipse(x[i, :2], p[i, :2, :2], colour))
                     for h in hyps[i]:
                         alpha, width = 0.3 + 0.7 * h.probability, 0.5 + 2.0 * h.probability
                         ax.plot(h.mean[:, 0], h.mean[:, 1], color=colour, alpha=alpha, lw=width)
@@ -488,7 +473,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
                 ax.plot(*s.xy[e], "s", color="#1f77b4", ms=6)
         buf = io.BytesIO()
         fig.savefig(buf, format="rgba", dpi=fig.dpi)
-        width, height = canvas.get_width_height()
+        width, height = fig.canvas.get_width_height()
         rgba = np.frombuffer(buf.getvalue(), dtype=np.uint8).reshape(height, width, 4)
         out: NDArray[np.uint8] = rgba[..., :3].copy()
         return out
