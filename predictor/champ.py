@@ -284,6 +284,11 @@ class OnlineChamp:
         return out
 
 
+def merge_probability(policy: str, probability: float) -> float:
+    """P(merge) from CHAMP's current answer: ``policy`` with posterior ``probability``."""
+    return probability if policy == "merge" else 1.0 - probability
+
+
 def segment_track(
     xy: FloatArray,
     heading: FloatArray,

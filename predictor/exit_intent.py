@@ -25,7 +25,9 @@ lane (``exit_connection`` or ``ring_connection``) of that arm; predictions are m
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -67,6 +69,15 @@ def geometric_prior(n_arms: int, entry_arm: int | None, exit_arm: int, passed: i
         return 0.0  # no U-turns
     remaining = n_arms - 1 - passed
     return 1.0 / remaining if remaining > 0 else 1.0
+
+
+def exits_passed(kinds: Sequence[str]) -> int:
+    """Exits a car has passed on the ring, from the kinds of the lanes it was on, in order.
+
+    Each stretch on a ``ring_connection`` lane is a ring junction the car drove through
+    without leaving.
+    """
+    return sum(1 for a, b in itertools.pairwise(kinds) if b == "ring_connection" and a != b)
 
 
 def _junction_arm(road: RoadMap, lane_id: str) -> tuple[int | None, str]:

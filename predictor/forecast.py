@@ -35,7 +35,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from predictor.exit_intent import ExitIntentModel, geometric_prior
+from predictor.exit_intent import ExitIntentModel, exits_passed, geometric_prior
 from predictor.roadmap import RoadMap
 from predictor.tracks import Tracks
 from predictor.ukf import MerweSigmaPoints
@@ -540,7 +540,7 @@ def forecast_table(
     and online CHAMP gives each car's merge posterior; the entry arm and the exits passed
     come from the lanes the estimates matched so far.
     """
-    from predictor.champ import segment_track
+    from predictor.champ import merge_probability, segment_track
     from predictor.estimation import run_filter
     from predictor.policies import ESTIMATE_RESIDUALS
     from predictor.tracker import FilterParams
@@ -576,9 +576,8 @@ def forecast_table(
         origins = list(range(first, len(idx), step))
         ctx = []
         for k in origins:
-            passed = sum(1 for a, b in itertools.pairwise(kinds[: k + 1])
-                         if b == "ring_connection" and a != "ring_connection")  # fmt: skip
-            merge = prob[k] if online[k] == "merge" else 1.0 - prob[k]
+            passed = exits_passed(kinds[: k + 1])
+            merge = merge_probability(online[k], float(prob[k]))
             ctx.append(CarContext(entry_arm=entry, exits_passed=passed, merge_probability=merge))
         sel = idx[origins]
         hyps = fc.forecast(states[sel], covs[sel], ctx)

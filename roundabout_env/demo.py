@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from predictor.champ import OnlineChamp
+from predictor.champ import OnlineChamp, merge_probability
 from predictor.forecast import CarContext, Forecaster, Hypothesis
 from predictor.policies import ESTIMATE_RESIDUALS, PolicyLibrary
 from predictor.roadmap import load_sumo_net
@@ -94,7 +94,7 @@ def run_demo(
             cham = champ.setdefault(car, OnlineChamp(library, dt))
             policy, p = cham.update(est.x[i, :2], float(est.x[i, 2]), float(est.x[i, 3]))
             policies.append(policy)
-            contexts.append(CarContext(merge_probability=p if policy == "merge" else 1.0 - p))
+            contexts.append(CarContext(merge_probability=merge_probability(policy, p)))
             row = row_of.get((car, k))
             sample_rows.setdefault(car, []).append(row if est.measured[i] else None)
             if row is not None and est.measured[i]:

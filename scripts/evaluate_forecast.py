@@ -25,13 +25,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import itertools
 import time
 
 import numpy as np
 
-from predictor.champ import segment_track
+from predictor.champ import merge_probability, segment_track
 from predictor.estimation import run_filter
+from predictor.exit_intent import exits_passed
 from predictor.forecast import CarContext, Forecaster, ForecastParams
 from predictor.policies import ESTIMATE_RESIDUALS
 from predictor.roadmap import load_sumo_net
@@ -80,7 +80,7 @@ def main() -> None:
         _, online, prob = segment_track(
             est.x[idx, :2], est.x[idx, 2], est.x[idx, 3], dt, road, None, FILTERED
         )
-        merge_p[idx] = np.where(np.array(online) == "merge", prob, 1.0 - prob)
+        merge_p[idx] = [merge_probability(o, float(p)) for o, p in zip(online, prob, strict=True)]
     cases = []  # (track, k) forecast origins
     for tid in ids:
         idx = groups[tid]
@@ -95,11 +95,7 @@ def main() -> None:
             idx = groups[t]
             entry = road.lane(str(truth.lane_id[idx[0]])).arm
             kinds = [road.lane(str(truth.lane_id[j])).kind for j in idx[: k + 1]]
-            passed = sum(
-                1
-                for a, b in itertools.pairwise(kinds)
-                if b == "ring_connection" and a != "ring_connection"
-            )
+            passed = exits_passed(kinds)
             ctx.append(CarContext(entry_arm=entry, exits_passed=passed,
                                   merge_probability=float(merge_p[idx[k]])))  # fmt: skip
         t0 = time.perf_counter()

@@ -13,14 +13,14 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import itertools
 from pathlib import Path
 
 import numpy as np
 from matplotlib import cm
 
-from predictor.champ import segment_track
+from predictor.champ import merge_probability, segment_track
 from predictor.estimation import run_filter
+from predictor.exit_intent import exits_passed
 from predictor.forecast import CarContext, Forecaster
 from predictor.policies import ESTIMATE_RESIDUALS
 from predictor.roadmap import load_sumo_net
@@ -57,10 +57,9 @@ def main() -> None:
         (ring_row, "figure12_in_ring.png", "Figure 12: inside the ring"),
     )
     for row, name, title in views:
-        merge = prob[row] if online[row] == "merge" else 1.0 - prob[row]
-        pairs = itertools.pairwise(kinds[: row + 1])
-        passed = sum(1 for a, b in pairs if b == "ring_connection" and a != "ring_connection")
-        ctx = CarContext(entry_arm=entry, exits_passed=passed, merge_probability=merge)
+        merge = merge_probability(online[row], float(prob[row]))
+        ctx = CarContext(entry_arm=entry, exits_passed=exits_passed(kinds[: row + 1]),
+                         merge_probability=merge)  # fmt: skip
         hyps = fc.forecast(est.x[row : row + 1], est.P[row : row + 1], [ctx])[0]
         fig = new_figure(6.5)
         ax = fig.add_subplot()

@@ -178,3 +178,10 @@ def test_segment_tracks_adds_policy_and_changepoints_and_keeps_the_truth() -> No
     assert all(seg.policy[i] != seg.policy[i - 1] for i in cp[1:])
     with pytest.raises(SegmentationError, match="unknown source"):
         segment_tracks(tracks, road, source="magic")  # type: ignore[arg-type]
+
+
+def test_merge_probability_from_the_current_answer() -> None:
+    from predictor.champ import merge_probability
+
+    assert merge_probability("merge", 0.8) == pytest.approx(0.8)
+    assert merge_probability("lane_keep", 0.8) == pytest.approx(0.2)

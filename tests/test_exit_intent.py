@@ -58,3 +58,13 @@ def test_exit_samples_from_a_recording_follow_the_ground_truth() -> None:
         assert 0.0 <= s.prior <= 1.0
     # every car that left was predicted with a geometric prior above zero
     assert all(s.prior > 0 for s in samples if s.left)
+
+
+def test_exits_passed_counts_each_ring_junction_once() -> None:
+    from predictor.exit_intent import exits_passed
+
+    kinds = ["approach", "entry_connection", "ring", "ring_connection", "ring_connection",
+             "ring", "ring_connection", "ring", "exit_connection"]  # fmt: skip
+    assert exits_passed(kinds) == 2
+    assert exits_passed(kinds[:4]) == 1
+    assert exits_passed([]) == 0

@@ -70,7 +70,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from predictor.champ import OnlineChamp
+from predictor.champ import OnlineChamp, merge_probability
 from predictor.forecast import CarContext, Forecaster, ForecastParams
 from predictor.policies import ESTIMATE_RESIDUALS, PolicyLibrary
 from predictor.roadmap import RoadMap, load_sumo_net
@@ -312,7 +312,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         for i, car in enumerate(est.ids):
             cham = self._champ.setdefault(car, OnlineChamp(self._library, cfg.step_length))
             policy, p = cham.update(est.x[i, :2], float(est.x[i, 2]), float(est.x[i, 3]))
-            self._merge_p[car] = p if policy == "merge" else 1.0 - p
+            self._merge_p[car] = merge_probability(policy, p)
         self._est = est
 
     def _observe(self) -> Any:
