@@ -58,8 +58,6 @@ class ForecastParams:
         lookahead_min: Shortest lookahead, m.
         ds: Spacing of the resampled route centrelines, m.
         max_angle: Largest heading difference to a lane that can be matched, rad.
-        accel_decay: Time constant with which a car's recent acceleration fades in the
-            forecast, s (speed ``v0 + a tau (1 - exp(-t / tau))``, never negative).
         merge_evidence_reach: CHAMP's merge posterior counts as evidence about the next
             exit only this close to it (m along the ring; CHAMP starts a merge at most
             2 m before a connection, see ``PolicyParams.merge_reach``).
@@ -79,7 +77,6 @@ class ForecastParams:
     lookahead_min: float = 4.0
     ds: float = 0.5
     max_angle: float = 1.0
-    accel_decay: float = 2.0
     merge_evidence_reach: float = 3.0
     comfort_decel: float = 2.0
     speed_tau: float = 1.5
@@ -88,7 +85,7 @@ class ForecastParams:
 
     def __post_init__(self) -> None:
         require_positive(self, "horizon", "dt", "accel_std", "lateral_std", "lookahead_time",
-                         "lookahead_min", "ds", "max_angle", "accel_decay", "comfort_decel",
+                         "lookahead_min", "ds", "max_angle", "comfort_decel",
                          "merge_evidence_reach",
                          "speed_tau", "max_accel", "max_decel")  # fmt: skip
         if self.horizon > 5.0 + 1e-9:
@@ -127,15 +124,11 @@ class CarContext:
         entry_arm: Arm it came from (None if unknown).
         exits_passed: Exits it has passed on the ring.
         merge_probability: CHAMP's current merge posterior, if known.
-        acceleration: The car's recent longitudinal acceleration (e.g. the change of the
-            estimated speed over the last second), m/s^2; the forecast lets it fade with
-            time constant ``ForecastParams.accel_decay``.
     """
 
     entry_arm: int | None = None
     exits_passed: int = 0
     merge_probability: float | None = None
-    acceleration: float = 0.0
 
 
 class Forecaster:
@@ -390,8 +383,7 @@ class Forecaster:
         sig = self._sigma_points(states, covs)  # (N, S, 5)
         owner = np.array([i for i in range(n) for _ in routes[i]])
         paths = [r[3] for i in range(n) for r in routes[i]]
-        accel = np.array([ctx[i].acceleration for i in owner], dtype=np.float64)
-        traj = self._simulate(sig[owner], paths, accel)  # (R, S, H, 3): x, y, theta
+        traj = self._simulate(sig[owner], paths)  # (R, S, H, 3): x, y, theta
         px, py = traj[..., 0], traj[..., 1]  # (R, S, H)
         mx = np.tensordot(self._wm, px, axes=(0, 1))  # (R, H)
         my = np.tensordot(self._wm, py, axes=(0, 1))
@@ -429,23 +421,18 @@ class Forecaster:
         sig[..., 3] = np.maximum(sig[..., 3], 0.0)
         return sig
 
-    def _simulate(self, sig: FloatArray, paths: list[FloatArray], accel: FloatArray) -> FloatArray:
+    def _simulate(self, sig: FloatArray, paths: list[FloatArray]) -> FloatArray:
         """Roll every (route, sigma point) forward: (R, S, H, 3)."""
         prm = self.params
         r, s = sig.shape[:2]
         h = prm.steps
         x, y, th, v0, om = (sig[..., i].copy() for i in range(5))
-        fade = np.exp(-prm.dt / prm.accel_decay)
-        a = np.broadcast_to(accel[:, None], (r, s)).copy()
-        use_accel = bool(np.any(accel != 0.0))
         v = v0
         out = np.empty((r, s, h, 3))
         if self.model in ("cv", "ctrv"):
             if self.model == "cv":
                 om = np.zeros_like(om)
             for k in range(h):
-                v = np.maximum(v + a * prm.dt, 0.0)
-                a *= fade
                 x, y, th = _ctrv_step(x, y, th, v, om, prm.dt)
                 out[:, :, k, 0], out[:, :, k, 1], out[:, :, k, 2] = x, y, th
             return out
@@ -469,9 +456,6 @@ class Forecaster:
                 here = np.take(allow, base + np.minimum((prog * inv_ds).astype(np.intp), last))
                 acc = np.clip((factor * here - v) / prm.speed_tau, -prm.max_decel, prm.max_accel)
                 v = np.where(known, np.maximum(v + acc * prm.dt, 0.0), v)
-            if use_accel:
-                v = np.maximum(v + a * prm.dt, 0.0)
-                a *= fade
             look = np.maximum(v * prm.lookahead_time, prm.lookahead_min)
             idx = base + np.minimum(((prog + look) * inv_ds).astype(np.intp), last)
             alpha = np.arctan2(np.take(py, idx) - y, np.take(px, idx) - x) - th
