@@ -38,7 +38,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 from predictor.policies import POLICY_K, POLICY_NAMES, PolicyFit, PolicyLibrary, PolicyParams
 from predictor.roadmap import RoadMap
@@ -99,14 +98,17 @@ class LengthPrior:
     """
 
     def __init__(self, params: ChampParams, dt: float) -> None:
-        mu, sd = params.mean_length / dt, params.std_length / dt
+        self._mu, self._sd = params.mean_length / dt, params.std_length / dt
         self.min_n = max(1, round(params.min_length / dt))
         lo = self.min_n - 0.5
-        self._dist = stats.norm(mu, sd)
-        self._z = float(self._dist.sf(lo))  # mass above the truncation
+        self._z = self._sf(lo)  # mass above the truncation
         self._lo = lo
         self._cache_g: dict[int, float] = {}
         self._cache_s: dict[int, float] = {}
+
+    def _sf(self, n: float) -> float:
+        """P(Gaussian length > n), without scipy's per-call overhead."""
+        return 0.5 * math.erfc((n - self._mu) / (self._sd * math.sqrt(2.0)))
 
     def log_g(self, n: int) -> float:
         """Log P(length == n samples)."""
@@ -114,7 +116,7 @@ class LengthPrior:
             return NEG_INF
         got = self._cache_g.get(n)
         if got is None:
-            p = (self._dist.cdf(n + 0.5) - self._dist.cdf(max(n - 0.5, self._lo))) / self._z
+            p = (self._sf(max(n - 0.5, self._lo)) - self._sf(n + 0.5)) / self._z
             got = math.log(p) if p > 0 else -745.0
             self._cache_g[n] = got
         return got
@@ -125,7 +127,7 @@ class LengthPrior:
             return 0.0
         got = self._cache_s.get(n)
         if got is None:
-            p = self._dist.sf(n + 0.5) / self._z
+            p = self._sf(n + 0.5) / self._z
             got = math.log(p) if p > 0 else -745.0
             self._cache_s[n] = got
         return got

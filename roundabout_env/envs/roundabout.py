@@ -310,7 +310,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         )
         est = self._tracker.step(states.time, [states.ids[i] for i in near], z)
         for i, car in enumerate(est.ids):
-            cham = self._champ.setdefault(car, OnlineChamp(self._library, cfg.step_length))
+            cham = self._champ.get(car)
+            if cham is None:  # not setdefault(): that would build a filter every step
+                cham = self._champ[car] = OnlineChamp(self._library, cfg.step_length)
             policy, p = cham.update(est.x[i, :2], float(est.x[i, 2]), float(est.x[i, 3]))
             self._merge_p[car] = merge_probability(policy, p)
         self._est = est
