@@ -4,8 +4,13 @@ On the paper scenario at medium density, side by side in one run: raw SUMO steps
 second through the adapter, then the environment's decision steps per second (0.5 s,
 5 SUMO steps each) in ``truth``, ``measured`` and ``predicted`` modes, with random
 actions (resets not timed), and, if ``highway-env`` is installed, its ``roundabout-v0`` as
-the peer a user would otherwise pick. The issue's target: ``predicted`` costs at most 3x
-``truth`` per decision step. Usage::
+the peer a user would otherwise pick (``roundabout-v1``, its current version). The issue's
+target: ``predicted`` costs at most 3x ``truth`` per decision step.
+
+It also splits a ``predicted`` decision step into its parts (SUMO, tracker, CHAMP,
+forecast, the rest), each timed around the component's own call, so it shows where the
+time goes: the tracker and CHAMP run at the 10 Hz sensor rate, five times per decision.
+Usage::
 
     python scripts/bench_env.py [--steps 300]
 """
@@ -15,13 +20,51 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 import roundabout_env  # noqa: F401  (registers the ids)
+from predictor.champ import OnlineChamp
+from predictor.forecast import Forecaster
+from predictor.tracker import Tracker
 from roundabout_env.scenarios import get_scenario
 from roundabout_env.sumo_adapter import SumoConfig, SumoSimulation
+
+PARTS: list[tuple[str, type, str]] = [
+    ("SUMO", SumoSimulation, "step"),
+    ("tracker", Tracker, "step"),
+    ("CHAMP", OnlineChamp, "update"),
+    ("forecast", Forecaster, "forecast"),
+]
+
+
+@contextmanager
+def timed_parts() -> Iterator[dict[str, float]]:
+    """Accumulate the seconds spent in each of PARTS' methods while the block runs."""
+    spent: dict[str, float] = defaultdict(float)
+    saved = []
+    for name, cls, meth in PARTS:
+        orig = getattr(cls, meth)
+
+        def wrapper(*a: Any, _o: Callable[..., Any] = orig, _n: str = name, **k: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return _o(*a, **k)
+            finally:
+                spent[_n] += time.perf_counter() - t0
+
+        setattr(cls, meth, wrapper)
+        saved.append((cls, meth, orig))
+    try:
+        yield spent
+    finally:
+        for cls, meth, orig in saved:
+            setattr(cls, meth, orig)
 
 
 def decision_rate(env: gym.Env, steps: int, seed: int = 0) -> float:  # type: ignore[type-arg]
@@ -63,14 +106,26 @@ def main() -> None:
     if importlib.util.find_spec("highway_env") is not None:
         import highway_env  # noqa: F401
 
-        env = gym.make("roundabout-v0")
-        print(f"HighwayEnv roundabout-v0 : {decision_rate(env, args.steps):9.1f} decision steps/s")
+        env = gym.make("roundabout-v1")
+        print(f"HighwayEnv roundabout-v1 : {decision_rate(env, args.steps):9.1f} decision steps/s")
         env.close()
     else:
-        print("HighwayEnv roundabout-v0 : not installed (pip install highway-env to compare)")
+        print("HighwayEnv roundabout-v1 : not installed (pip install highway-env to compare)")
     ratio = rates["truth"] / rates["predicted"]
     verdict = "MET" if ratio <= 3.0 else "NOT MET"
     print(f"predicted costs {ratio:.1f}x truth per decision step (target <= 3x: {verdict})")
+    env = gym.make("Roundabout-v0", obs_mode="predicted")
+    with timed_parts() as spent:
+        t0 = time.perf_counter()
+        decision_rate(env, args.steps)
+        total = time.perf_counter() - t0
+    env.close()
+    steps = args.steps
+    print("predicted decision step, by part (ms per decision step, resets included):")
+    for name, _, _ in PARTS:
+        print(f"  {name:9s} {1e3 * spent[name] / steps:7.2f}")
+    print(f"  {'rest':9s} {1e3 * (total - sum(spent.values())) / steps:7.2f}")
+    print(f"  {'total':9s} {1e3 * total / steps:7.2f}")
 
 
 if __name__ == "__main__":

@@ -57,11 +57,28 @@ def _rollout(seed: int, steps: int = 200) -> list[tuple[np.ndarray, float, dict]
     return out
 
 
+def _assert_same(a: object, b: object) -> None:
+    """Equal, recursing into dicts and tuples, arrays bit for bit."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys()
+        for k in a:
+            _assert_same(a[k], b[k])
+    elif isinstance(a, (tuple, list)):
+        assert isinstance(b, type(a)) and len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            _assert_same(x, y)
+    elif isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b)
+    else:
+        assert a == b
+
+
 def test_same_seed_same_episode_other_seed_differs() -> None:
     a, b, c = _rollout(5), _rollout(5), _rollout(6, steps=20)
     for (oa, ra, ia), (ob, rb, ib) in zip(a, b, strict=True):
         np.testing.assert_array_equal(oa, ob)
-        assert ra == rb and ia == ib
+        assert ra == rb
+        _assert_same(ia, ib)
     assert any(not np.array_equal(x[0], y[0]) for x, y in zip(a[:20], c, strict=True))
 
 
@@ -217,3 +234,59 @@ def test_cars_already_on_the_road_at_reset_are_observed(obs_mode: str) -> None:
         assert len(env.unwrapped._states.ids) > 5
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("obs_mode", MODES)
+def test_info_carries_what_the_observation_is_built_from(obs_mode: str) -> None:
+    env = gym.make("Roundabout-v0", obs_mode=obs_mode, warmup=60.0, sensor_range=200.0)
+    try:
+        obs, info = env.reset(seed=7)
+        for _ in range(40):
+            obs, *_, info = env.step(2)
+            if len(info["predictions"]["ids"]) >= 2:
+                break
+        pred, ego = info["predictions"], info["ego"]
+        n = len(pred["ids"])
+        assert n >= 2 and obs[5] == 1
+        assert pred["xy"].shape == (n, 2) and pred["std"].shape == (n, 2)
+        assert len(pred["hypotheses"]) == n and pred["times"][-1] == pytest.approx(3.0)
+        for hyps in pred["hypotheses"]:
+            assert sum(p for _, p, _ in hyps) == pytest.approx(1.0)
+            assert all(mean.shape == (len(pred["times"]), 2) for *_, mean in hyps)
+        # the observation's nearest row is the nearest car of info, in the ego's frame
+        d = np.hypot(*(pred["xy"] - ego["xy"]).T)
+        near = int(np.argmin(d))
+        assert np.hypot(obs[6], obs[7]) == pytest.approx(d[near], abs=1e-3)
+        assert obs[10] == pytest.approx(pred["speed"][near], abs=1e-4)
+        assert obs[13] == pytest.approx(pred["merge_probability"][near], abs=1e-6)
+        # the ego's entry joins the ring at the ring radius from the centre
+        r = np.hypot(*(ego["entry_point"] - env.unwrapped.road.centre))
+        assert r == pytest.approx(env.unwrapped.road.ring_radius, abs=1.0)
+        if obs_mode != "predicted":  # one constant-velocity hypothesis per car
+            (_, _, mean), *rest = pred["hypotheses"][near]
+            v = pred["speed"][near] * np.array(
+                [np.cos(pred["heading"][near]), np.sin(pred["heading"][near])]
+            )
+            assert not rest
+            np.testing.assert_allclose(mean[-1], pred["xy"][near] + 3.0 * v, atol=1e-9)
+    finally:
+        env.close()
+
+
+def test_human_render_draws_into_a_window_without_returning_frames() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")  # no display on CI: the window is a figure that is never shown
+    import matplotlib.pyplot as plt
+
+    env = gym.make("Roundabout-v0", render_mode="human", warmup=10.0)
+    try:
+        env.reset(seed=2)  # reset and step draw by themselves in human mode
+        window = env.unwrapped._window
+        assert window is not None and plt.fignum_exists(window.number)
+        env.step(2)
+        assert env.render() is None
+        assert window.axes and window.axes[0].lines  # cars drawn
+    finally:
+        env.close()
+    assert not plt.fignum_exists(window.number)

@@ -96,7 +96,7 @@ OBS_BOUND = 1000.0
 class RoundaboutEnv(gym.Env[Any, Any]):
     """A SUMO roundabout with an ego car (see the module docstring, the user manual)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012 - gymnasium's API
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}  # noqa: RUF012 - gymnasium's API
 
     def __init__(self, render_mode: str | None = None, **options: Any) -> None:
         self.config = RoundaboutConfig.from_options(options)
@@ -129,6 +129,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._sim: SumoSimulation | None = None
         self._closed = False
         self._states: VehicleStates | None = None
+        self._window: Any = None  # the matplotlib figure of render_mode "human"
 
     # ------------------------------------------------------------------ episode
     def reset(
@@ -183,6 +184,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._speed = float(states.speed[states.index(EGO)])
         self._progress = 0.0
         self._to_ring, self._to_exit = self._route_lengths(edges, start)
+        self._entry_point = self._entry_point_of(f"{edges[0]}_0")
         self._steps = 0
         self._exit_arm = pair[1]
         self._rng_noise = np.random.default_rng(int(self.np_random.integers(0, 2**31 - 1)))
@@ -194,7 +196,10 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             self._forecaster = Forecaster(self.road, ForecastParams(horizon=cfg.horizon))
             self._merge_p: dict[str, float] = {}
             self._sense(states)
-        return self._observe(), self._info(False, False, {})
+        obs, info = self._observe(), self._info(False, False, {})
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Apply the acceleration for one decision period."""
@@ -233,20 +238,21 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             "time": w.time * cfg.decision_period,
             "harsh_braking": w.harsh_braking * cfg.decision_period * float(-accel > w.harsh_decel),
         }
-        obs = self._observe()
-        return (
-            obs,
-            float(sum(terms.values())),
-            bool(collided or success),
-            False,
-            self._info(success, collided, terms),
-        )
+        obs, info = self._observe(), self._info(success, collided, terms)
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(sum(terms.values())), bool(collided or success), False, info
 
     def close(self) -> None:
         """End SUMO. The environment cannot be used afterwards."""
         if self._sim is not None:
             self._sim.close()
             self._sim = None
+        if self._window is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._window)
+            self._window = None
         self._closed = True
 
     # ------------------------------------------------------------------ helpers
@@ -351,7 +357,11 @@ class RoundaboutEnv(gym.Env[Any, Any]):
     def _neighbour_table(
         self, s: VehicleStates, ex: float, ey: float, eh: float
     ) -> NDArray[np.float64]:
-        cfg = self.config
+        """Observation rows of every car in range (ego frame), from :meth:`_scene`."""
+        scene = self._scene = self._scene_now(s, ex, ey)
+        n = len(scene["ids"])
+        if not n:
+            return np.zeros((0, NEIGHBOUR_FEATURES))
         c, sn = math.cos(eh), math.sin(eh)
 
         def frame(
@@ -360,68 +370,84 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             dx, dy = px - ex, py - ey
             return c * dx + sn * dy, -sn * dx + c * dy
 
-        times = cfg.horizon * np.array([1.0, 2.0, 3.0]) / 3.0
+        times = scene["times"]
+        steps = [int(np.argmin(np.abs(times - self.config.horizon * k / 3.0))) for k in (1, 2, 3)]
+        fut = np.array([hyps[0][2][steps] for hyps in scene["hypotheses"]])  # (N, 3, 2)
+        x, y = scene["xy"][:, 0], scene["xy"][:, 1]
+        rx, ry = frame(x, y)
+        fx, fy = frame(fut[..., 0], fut[..., 1])
+        rel = scene["heading"] - eh
+        sx, sy = scene["std"][:, 0], scene["std"][:, 1]
+        cols = [np.ones(n), rx, ry, np.cos(rel), np.sin(rel), scene["speed"], sx, sy]
+        cols += [scene["merge_probability"]]
+        cols += [fx[:, 0], fy[:, 0], fx[:, 1], fy[:, 1], fx[:, 2], fy[:, 2]]
+        return np.column_stack(cols)
+
+    def _scene_now(self, s: VehicleStates, ex: float, ey: float) -> dict[str, Any]:
+        """What the ego knows of the cars in range, in world coordinates (``info``)."""
+        cfg = self.config
+        dt = 0.1
+        times = dt * np.arange(1, round(cfg.horizon / dt) + 1)
         if cfg.obs_mode == "predicted":
             est = self._est
-            if not len(est.ids):
-                return np.zeros((0, NEIGHBOUR_FEATURES))
+            ids = tuple(est.ids)
             x, y, h, v = est.x[:, 0], est.x[:, 1], est.x[:, 2], est.x[:, 3]
             sx, sy = np.sqrt(est.P[:, 0, 0]), np.sqrt(est.P[:, 1, 1])
-            merge = np.array([self._merge_p.get(car, 0.5) for car in est.ids])
-            ctx = [CarContext(merge_probability=self._merge_p.get(car)) for car in est.ids]
-            hyps = self._forecaster.forecast(est.x, est.P, ctx)
+            merge = np.array([self._merge_p.get(car, 0.5) for car in ids])
+            ctx = [CarContext(merge_probability=self._merge_p.get(car)) for car in ids]
+            hyps = self._forecaster.forecast(est.x, est.P, ctx) if ids else []
             self._last_forecast = (est.x.copy(), est.P.copy(), hyps, merge)
-            steps = [max(1, round(t / self._forecaster.params.dt)) - 1 for t in times]
-            fut = np.array([[hy[0].mean[j] for j in steps] for hy in hyps])  # (N, 3, 2)
+            times = self._forecaster.params.dt * np.arange(1, self._forecaster.params.steps + 1)
+            hypotheses = tuple(
+                tuple((hy.name, float(hy.probability), hy.mean) for hy in car) for car in hyps
+            )
         else:
             idx = [
                 i
                 for i, vid in enumerate(s.ids)
                 if vid != EGO and np.hypot(s.xy[i, 0] - ex, s.xy[i, 1] - ey) <= cfg.sensor_range
             ]
-            if not idx:
-                return np.zeros((0, NEIGHBOUR_FEATURES))
-            x, y, h, v = (
-                s.xy[idx, 0].copy(),
-                s.xy[idx, 1].copy(),
-                s.heading[idx].copy(),
-                s.speed[idx].copy(),
-            )
+            ids = tuple(s.ids[i] for i in idx)
+            x, y, h, v = (s.xy[idx, 0].copy(), s.xy[idx, 1].copy(), s.heading[idx].copy(),
+                          s.speed[idx].copy())  # fmt: skip
             sx = sy = np.zeros(len(idx))
             if cfg.obs_mode == "truth":
-                merge = np.array(
-                    [
-                        float(self.road.lanes[s.lane[i]].policy == "merge")
-                        if s.lane[i] in self.road.lanes
-                        else 0.0
-                        for i in idx
-                    ]
-                )
+                merge = np.array([
+                    float(self.road.lanes[s.lane[i]].policy == "merge")
+                    if s.lane[i] in self.road.lanes
+                    else 0.0
+                    for i in idx
+                ])  # fmt: skip
             else:
                 noise = self._rng_noise.standard_normal((len(idx), 3)) * np.array(
                     [cfg.xy_std, cfg.xy_std, cfg.heading_std]
                 )
                 x, y, h = x + noise[:, 0], y + noise[:, 1], h + noise[:, 2]
-                for j, i in enumerate(idx):
-                    prev = self._last_meas.get(s.ids[i])
+                for j, car in enumerate(ids):
+                    prev = self._last_meas.get(car)
                     v[j] = (
                         math.hypot(x[j] - prev[0], y[j] - prev[1]) / cfg.decision_period
                         if prev
                         else 0.0
                     )
-                self._last_meas = {s.ids[i]: (x[j], y[j]) for j, i in enumerate(idx)}
+                self._last_meas = {car: (x[j], y[j]) for j, car in enumerate(ids)}
                 sx = sy = np.full(len(idx), cfg.xy_std)
                 merge = np.full(len(idx), 0.5)
-            fut = np.stack(
-                [np.column_stack([x + v * np.cos(h) * t, y + v * np.sin(h) * t]) for t in times],
-                axis=1,
-            )
-        rx, ry = frame(x, y)
-        fx, fy = frame(fut[..., 0], fut[..., 1])
-        rel = h - eh
-        cols = [np.ones(len(x)), rx, ry, np.cos(rel), np.sin(rel), v, sx, sy, merge]
-        cols += [fx[:, 0], fy[:, 0], fx[:, 1], fy[:, 1], fx[:, 2], fy[:, 2]]
-        return np.column_stack(cols)
+            cv = np.stack(
+                [x[:, None] + (v * np.cos(h))[:, None] * times,
+                 y[:, None] + (v * np.sin(h))[:, None] * times], axis=-1,
+            )  # fmt: skip
+            hypotheses = tuple((("constant velocity", 1.0, cv[j]),) for j in range(len(idx)))
+        return {
+            "ids": ids,
+            "xy": np.column_stack([x, y]),
+            "heading": np.asarray(h, dtype=np.float64),
+            "speed": np.asarray(v, dtype=np.float64),
+            "std": np.column_stack([sx, sy]),
+            "merge_probability": np.asarray(merge, dtype=np.float64),
+            "times": times,
+            "hypotheses": hypotheses,
+        }
 
     def _info(self, success: bool, collision: bool, terms: dict[str, float]) -> dict[str, Any]:
         s = self._states
@@ -433,49 +459,84 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             "ego_speed": float(self._speed),
             "time": float(s.time),
             "route": tuple(int(a) for a in self._route_pair),
+            "ego": self._ego_info(),
+            "predictions": self._scene,
         }
 
+    def _ego_info(self) -> dict[str, Any]:
+        s = self._states
+        assert s is not None
+        e = s.index(EGO)  # _states is the last step the ego was on the road
+        return {
+            "xy": s.xy[e].copy(),
+            "heading": float(s.heading[e]),
+            "speed": float(s.speed[e]),
+            "lane": s.lane[e],
+            "entry_point": self._entry_point.copy(),
+        }
+
+    def _entry_point_of(self, approach: str) -> NDArray[np.float64]:
+        """Where the entry from lane ``approach`` joins the ring (world m)."""
+        for c in self.road.connections:
+            if c.from_lane == approach and c.kind == "entry_connection" and c.via:
+                end: NDArray[np.float64] = self.road.lanes[c.via[-1]].shape[-1].copy()
+                return end
+        raise RuntimeError(f"lane {approach!r} has no entry onto the ring")
+
     def render(self) -> NDArray[np.uint8] | None:
-        """The scene as an RGB array (H, W, 3): lanes, cars, the ego in blue.
+        """Draw the scene: lanes, cars, the ego in blue.
 
         In ``predicted`` mode also each tracked car's 95% position ellipse and its forecast
         hypotheses (width by probability), green for lane keep and red for merge (CHAMP).
+        ``rgb_array`` returns an (H, W, 3) uint8 array; ``human`` draws into a matplotlib
+        window (kept between calls, refreshed at ``render_fps``) and returns None; reset
+        and step call it themselves in that mode, as Gymnasium prescribes.
         """
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; use render_mode='rgb_array'")
             return None
+        if self.render_mode == "human":
+            import matplotlib.pyplot as plt
+
+            if self._window is None or not plt.fignum_exists(self._window.number):
+                self._window = plt.figure(figsize=(6, 6))
+            self._window.clf()
+            self._draw(self._window)
+            plt.pause(1.0 / self.metadata["render_fps"])
+            return None
         import io
 
-        from roundabout_env.plotting import (
-            POLICY_COLOURS,
-            covariance_ellipse,
-            frame_roundabout,
-            new_figure,
-        )
+        from roundabout_env.plotting import new_figure
 
-        s = self._states
         fig = new_figure(5.0, dpi=80)
-        ax = fig.add_subplot()
-        ax.set_axis_off()
-        frame_roundabout(ax, self.road, 2.6 * self.road.ring_radius + 10, centrelines=False)
-        if s is not None:
-            others = [i for i, v in enumerate(s.ids) if v != EGO]
-            ax.plot(s.xy[others, 0], s.xy[others, 1], "s", color="#555555", ms=4)
-            forecast = getattr(self, "_last_forecast", None)
-            if self.config.obs_mode == "predicted" and forecast is not None:
-                x, p, hyps, merge = forecast
-                for i in range(len(x)):
-                    colour = POLICY_COLOURS["merge" if merge[i] > 0.5 else "lane_keep"]
-                    ax.add_patch(covariance_ellipse(x[i, :2], p[i, :2, :2], colour))
-                    for h in hyps[i]:
-                        alpha, width = 0.3 + 0.7 * h.probability, 0.5 + 2.0 * h.probability
-                        ax.plot(h.mean[:, 0], h.mean[:, 1], color=colour, alpha=alpha, lw=width)
-            if EGO in s.ids:
-                e = s.index(EGO)
-                ax.plot(*s.xy[e], "s", color="#1f77b4", ms=6)
+        self._draw(fig)
         buf = io.BytesIO()
         fig.savefig(buf, format="rgba", dpi=fig.dpi)
         width, height = fig.canvas.get_width_height()
         rgba = np.frombuffer(buf.getvalue(), dtype=np.uint8).reshape(height, width, 4)
         out: NDArray[np.uint8] = rgba[..., :3].copy()
         return out
+
+    def _draw(self, fig: Any) -> None:
+        from roundabout_env.plotting import POLICY_COLOURS, covariance_ellipse, frame_roundabout
+
+        s = self._states
+        ax = fig.add_subplot()
+        ax.set_axis_off()
+        frame_roundabout(ax, self.road, 2.6 * self.road.ring_radius + 10, centrelines=False)
+        if s is None:
+            return
+        others = [i for i, v in enumerate(s.ids) if v != EGO]
+        ax.plot(s.xy[others, 0], s.xy[others, 1], "s", color="#555555", ms=4)
+        forecast = getattr(self, "_last_forecast", None)
+        if self.config.obs_mode == "predicted" and forecast is not None:
+            x, p, hyps, merge = forecast
+            for i in range(len(x)):
+                colour = POLICY_COLOURS["merge" if merge[i] > 0.5 else "lane_keep"]
+                ax.add_patch(covariance_ellipse(x[i, :2], p[i, :2, :2], colour))
+                for h in hyps[i]:
+                    alpha, width = 0.3 + 0.7 * h.probability, 0.5 + 2.0 * h.probability
+                    ax.plot(h.mean[:, 0], h.mean[:, 1], color=colour, alpha=alpha, lw=width)
+        if EGO in s.ids:
+            ax.plot(*s.xy[s.index(EGO)], "s", color="#1f77b4", ms=6)
+        ax.set_title(f"t = {s.time:.1f} s", fontsize=9)
