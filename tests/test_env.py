@@ -1,3 +1,5 @@
+import dataclasses
+import math
 import warnings
 
 import gymnasium as gym
@@ -59,7 +61,10 @@ def _rollout(seed: int, steps: int = 200) -> list[tuple[np.ndarray, float, dict]
 
 def _assert_same(a: object, b: object) -> None:
     """Equal, recursing into dicts and tuples, arrays bit for bit."""
-    if isinstance(a, dict):
+    if dataclasses.is_dataclass(a):
+        assert type(a) is type(b)
+        _assert_same(vars(a), vars(b))
+    elif isinstance(a, dict):
         assert isinstance(b, dict) and a.keys() == b.keys()
         for k in a:
             _assert_same(a[k], b[k])
@@ -188,6 +193,14 @@ def test_vectorised_one_sumo_per_process() -> None:
         assert reward.shape == (2,)
     finally:
         envs.close()
+    envs = gym.make_vec("Roundabout-v0", num_envs=2, vectorization_mode="async", warmup=10.0)
+    try:  # info objects of different sizes pass through, one per environment
+        _, info = envs.reset(seed=[1, 2])
+        assert info["predictions"].shape == (2,) and info["ego"][1].route_xy.shape[1] == 2
+        _, *_, info = envs.step(np.array([2, 2]))
+        assert all(math.isfinite(t) or t == math.inf for t in info["ttc"])
+    finally:
+        envs.close()
     vec = SubprocVecEnv([_make_env, _make_env])
     try:
         vec.seed(3)
@@ -243,32 +256,32 @@ def test_info_carries_what_the_observation_is_built_from(obs_mode: str) -> None:
         obs, info = env.reset(seed=7)
         for _ in range(40):
             obs, *_, info = env.step(2)
-            if len(info["predictions"]["ids"]) >= 2:
+            if len(info["predictions"].ids) >= 2:
                 break
         pred, ego = info["predictions"], info["ego"]
-        n = len(pred["ids"])
+        n = len(pred.ids)
         assert n >= 2 and obs[5] == 1
-        assert pred["xy"].shape == (n, 2) and pred["std"].shape == (n, 2)
-        assert len(pred["hypotheses"]) == n and pred["times"][-1] == pytest.approx(3.0)
-        for hyps in pred["hypotheses"]:
+        assert pred.xy.shape == (n, 2) and pred.std.shape == (n, 2)
+        assert len(pred.hypotheses) == n and pred.times[-1] == pytest.approx(3.0)
+        for hyps in pred.hypotheses:
             assert sum(p for _, p, _ in hyps) == pytest.approx(1.0)
-            assert all(mean.shape == (len(pred["times"]), 2) for *_, mean in hyps)
+            assert all(mean.shape == (len(pred.times), 2) for *_, mean in hyps)
         # the observation's nearest row is the nearest car of info, in the ego's frame
-        d = np.hypot(*(pred["xy"] - ego["xy"]).T)
+        d = np.hypot(*(pred.xy - ego.xy).T)
         near = int(np.argmin(d))
         assert np.hypot(obs[6], obs[7]) == pytest.approx(d[near], abs=1e-3)
-        assert obs[10] == pytest.approx(pred["speed"][near], abs=1e-4)
-        assert obs[13] == pytest.approx(pred["merge_probability"][near], abs=1e-6)
+        assert obs[10] == pytest.approx(pred.speed[near], abs=1e-4)
+        assert obs[13] == pytest.approx(pred.merge_probability[near], abs=1e-6)
         # the ego's entry joins the ring at the ring radius from the centre
-        r = np.hypot(*(ego["entry_point"] - env.unwrapped.road.centre))
+        r = np.hypot(*(ego.entry_point - env.unwrapped.road.centre))
         assert r == pytest.approx(env.unwrapped.road.ring_radius, abs=1.0)
         if obs_mode != "predicted":  # one constant-velocity hypothesis per car
-            (_, _, mean), *rest = pred["hypotheses"][near]
-            v = pred["speed"][near] * np.array(
-                [np.cos(pred["heading"][near]), np.sin(pred["heading"][near])]
+            (_, _, mean), *rest = pred.hypotheses[near]
+            v = pred.speed[near] * np.array(
+                [np.cos(pred.heading[near]), np.sin(pred.heading[near])]
             )
             assert not rest
-            np.testing.assert_allclose(mean[-1], pred["xy"][near] + 3.0 * v, atol=1e-9)
+            np.testing.assert_allclose(mean[-1], pred.xy[near] + 3.0 * v, atol=1e-9)
     finally:
         env.close()
 

@@ -52,6 +52,26 @@ beyond ``harsh_decel``).
 Terminated on a collision (``info["collision"]``) or on reaching 20 m into the exit
 (``info["is_success"]``); truncated by ``max_episode_steps`` in the spec (120 decisions).
 
+## Info
+- ``is_success``, ``collision`` (bool); ``rewards`` (the named terms of this step);
+  ``ego_speed`` (m/s); ``time`` (SUMO time, s); ``route`` ((entry arm, exit arm)).
+- ``ttc``: ground-truth time to collision, s (``inf`` if no car closes in within 10 s):
+  the first time the ego and another car, both holding their velocity, come within 5 m
+  centre to centre. Computed from SUMO in every mode, for evaluation only.
+- ``ego``: a :class:`~roundabout_env.scene.EgoState`: ``xy`` (m), ``heading`` (rad),
+  ``speed`` (m/s), ``lane`` (SUMO lane id),
+  ``acceleration`` (the commanded m/s^2 of this step), ``entry_point`` (where its entry
+  joins the ring, m), ``route_xy`` ((M, 2) centreline of its route from the start of its
+  approach lane, m), ``route_position`` and ``ring_position`` (the ego's and the yield
+  line's arc length along ``route_xy``, m).
+- ``predictions``: a :class:`~roundabout_env.scene.Scene`, what the observation's
+  neighbour rows are built from, world frame:
+  ``ids``, ``xy`` (N, 2) m, ``heading`` (N,) rad, ``speed`` (N,) m/s, ``std`` (N, 2) m,
+  ``merge_probability`` (N,), ``times`` (H,) s after now, and ``hypotheses``: per car a
+  tuple of ``(name, probability, mean (H, 2) m)``, most likely first. In ``predicted``
+  mode these are the forecaster's route hypotheses; in ``truth`` and ``measured`` one
+  constant-velocity hypothesis per car.
+
 ## Arguments
 See :class:`roundabout_env.config.RoundaboutConfig`; ``gym.make("Roundabout-v0", **options)``.
 
@@ -77,6 +97,7 @@ from predictor.roadmap import RoadMap, load_sumo_net
 from predictor.tracker import Tracker
 from roundabout_env.config import RoundaboutConfig
 from roundabout_env.scenarios import get_scenario
+from roundabout_env.scene import EgoState, Scene
 from roundabout_env.sumo_adapter import (
     SimulationAlreadyRunningError,
     SumoConfig,
@@ -91,6 +112,10 @@ RING_KINDS = ("ring", "ring_connection", "entry_connection")
 #: Every observation component is clipped to +-OBS_BOUND (m, m/s): far beyond any
 #: distance in the sensor range or along a route, but finite for the space checks.
 OBS_BOUND = 1000.0
+#: Centre distance at which two cars count as colliding for ``info["ttc"]`` (one car
+#: length: bumper to bumper for a car ahead), m; and the longest TTC reported, s.
+TTC_DISTANCE = 5.0
+TTC_HORIZON = 10.0
 
 
 class RoundaboutEnv(gym.Env[Any, Any]):
@@ -185,6 +210,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._progress = 0.0
         self._to_ring, self._to_exit = self._route_lengths(edges, start)
         self._entry_point = self._entry_point_of(f"{edges[0]}_0")
+        self._route_xy = self._route_polyline(edges)
+        self._start = start
+        self._accel = 0.0
         self._steps = 0
         self._exit_arm = pair[1]
         self._rng_noise = np.random.default_rng(int(self.np_random.integers(0, 2**31 - 1)))
@@ -207,7 +235,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             raise RuntimeError("step() after close(); make a new environment")
         if self._sim is None or self._states is None:
             raise RuntimeError("call reset() before step()")
-        accel = self._acceleration(action)
+        accel = self._accel = self._acceleration(action)
         cfg = self.config
         collided = False
         arrived = False
@@ -297,6 +325,47 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             prev = nxt
         return to_ring, total
 
+    def _route_polyline(self, edges: tuple[str, ...]) -> NDArray[np.float64]:
+        """Centreline of the ego's route (world m), from the start of its approach lane."""
+        road = self.road
+        prev = f"{edges[0]}_0"
+        parts = [road.lanes[prev].shape]
+        for edge in edges[1:]:
+            nxt = f"{edge}_0"
+            for c in road.connections:
+                if c.from_lane == prev and c.to_lane == nxt:
+                    parts += [road.lanes[v].shape for v in c.via]
+                    break
+            parts.append(road.lanes[nxt].shape)
+            prev = nxt
+        pts = np.vstack(parts).astype(np.float64)
+        keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
+        out: NDArray[np.float64] = pts[keep]
+        return out
+
+    def _time_to_collision(self, s: VehicleStates) -> float:
+        """Ground-truth time (s) until the ego and another car come within TTC_DISTANCE.
+
+        Both are assumed to hold their current velocity; inf when no car closes in (or
+        none would within TTC_HORIZON). Computed from SUMO's states in every mode: it is a
+        safety metric for evaluation, not something the agent observes.
+        """
+        e = s.index(EGO)
+        vel = s.speed[:, None] * np.column_stack([np.cos(s.heading), np.sin(s.heading)])
+        p = np.delete(s.xy - s.xy[e], e, axis=0)
+        v = np.delete(vel - vel[e], e, axis=0)
+        if not len(p):
+            return math.inf
+        # |p + v t| = d  ->  (v.v) t^2 + 2 (p.v) t + (p.p - d^2) = 0, first root >= 0
+        a = np.einsum("ij,ij->i", v, v)
+        b = np.einsum("ij,ij->i", p, v)
+        c = np.einsum("ij,ij->i", p, p) - TTC_DISTANCE**2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            disc = b * b - a * c
+            t = np.where(c <= 0.0, 0.0, (-b - np.sqrt(disc)) / a)
+        ok = (b < 0.0) & (disc >= 0.0) & (a > 1e-12) & (t <= TTC_HORIZON)
+        return float(t[ok].min()) if ok.any() else math.inf
+
     def _sense(self, states: VehicleStates) -> None:
         """Feed the tracker and CHAMP with the noisy measurements of the cars in range."""
         cfg = self.config
@@ -359,7 +428,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
     ) -> NDArray[np.float64]:
         """Observation rows of every car in range (ego frame), from :meth:`_scene`."""
         scene = self._scene = self._scene_now(s, ex, ey)
-        n = len(scene["ids"])
+        n = len(scene.ids)
         if not n:
             return np.zeros((0, NEIGHBOUR_FEATURES))
         c, sn = math.cos(eh), math.sin(eh)
@@ -370,20 +439,20 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             dx, dy = px - ex, py - ey
             return c * dx + sn * dy, -sn * dx + c * dy
 
-        times = scene["times"]
+        times = scene.times
         steps = [int(np.argmin(np.abs(times - self.config.horizon * k / 3.0))) for k in (1, 2, 3)]
-        fut = np.array([hyps[0][2][steps] for hyps in scene["hypotheses"]])  # (N, 3, 2)
-        x, y = scene["xy"][:, 0], scene["xy"][:, 1]
+        fut = np.array([hyps[0][2][steps] for hyps in scene.hypotheses])  # (N, 3, 2)
+        x, y = scene.xy[:, 0], scene.xy[:, 1]
         rx, ry = frame(x, y)
         fx, fy = frame(fut[..., 0], fut[..., 1])
-        rel = scene["heading"] - eh
-        sx, sy = scene["std"][:, 0], scene["std"][:, 1]
-        cols = [np.ones(n), rx, ry, np.cos(rel), np.sin(rel), scene["speed"], sx, sy]
-        cols += [scene["merge_probability"]]
+        rel = scene.heading - eh
+        sx, sy = scene.std[:, 0], scene.std[:, 1]
+        cols = [np.ones(n), rx, ry, np.cos(rel), np.sin(rel), scene.speed, sx, sy]
+        cols += [scene.merge_probability]
         cols += [fx[:, 0], fy[:, 0], fx[:, 1], fy[:, 1], fx[:, 2], fy[:, 2]]
         return np.column_stack(cols)
 
-    def _scene_now(self, s: VehicleStates, ex: float, ey: float) -> dict[str, Any]:
+    def _scene_now(self, s: VehicleStates, ex: float, ey: float) -> Scene:
         """What the ego knows of the cars in range, in world coordinates (``info``)."""
         cfg = self.config
         dt = 0.1
@@ -438,16 +507,16 @@ class RoundaboutEnv(gym.Env[Any, Any]):
                  y[:, None] + (v * np.sin(h))[:, None] * times], axis=-1,
             )  # fmt: skip
             hypotheses = tuple((("constant velocity", 1.0, cv[j]),) for j in range(len(idx)))
-        return {
-            "ids": ids,
-            "xy": np.column_stack([x, y]),
-            "heading": np.asarray(h, dtype=np.float64),
-            "speed": np.asarray(v, dtype=np.float64),
-            "std": np.column_stack([sx, sy]),
-            "merge_probability": np.asarray(merge, dtype=np.float64),
-            "times": times,
-            "hypotheses": hypotheses,
-        }
+        return Scene(
+            ids=ids,
+            xy=np.column_stack([x, y]).reshape(-1, 2),
+            heading=np.asarray(h, dtype=np.float64),
+            speed=np.asarray(v, dtype=np.float64),
+            std=np.column_stack([sx, sy]).reshape(-1, 2),
+            merge_probability=np.asarray(merge, dtype=np.float64),
+            times=np.asarray(times, dtype=np.float64),
+            hypotheses=hypotheses,
+        )
 
     def _info(self, success: bool, collision: bool, terms: dict[str, float]) -> dict[str, Any]:
         s = self._states
@@ -459,21 +528,26 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             "ego_speed": float(self._speed),
             "time": float(s.time),
             "route": tuple(int(a) for a in self._route_pair),
+            "ttc": self._time_to_collision(s),
             "ego": self._ego_info(),
             "predictions": self._scene,
         }
 
-    def _ego_info(self) -> dict[str, Any]:
+    def _ego_info(self) -> EgoState:
         s = self._states
         assert s is not None
         e = s.index(EGO)  # _states is the last step the ego was on the road
-        return {
-            "xy": s.xy[e].copy(),
-            "heading": float(s.heading[e]),
-            "speed": float(s.speed[e]),
-            "lane": s.lane[e],
-            "entry_point": self._entry_point.copy(),
-        }
+        return EgoState(
+            xy=s.xy[e].copy(),
+            heading=float(s.heading[e]),
+            speed=float(s.speed[e]),
+            lane=s.lane[e],
+            acceleration=float(self._accel),
+            entry_point=self._entry_point.copy(),
+            route_xy=self._route_xy.copy(),
+            route_position=float(self._start + self._progress),
+            ring_position=float(self._start + self._to_ring),
+        )
 
     def _entry_point_of(self, approach: str) -> NDArray[np.float64]:
         """Where the entry from lane ``approach`` joins the ring (world m)."""
