@@ -227,6 +227,128 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _seed_list(text: str) -> list[int]:
+    """``0-199``, ``1,2,5`` or a mix (``0-9,20``): non-negative integer seeds."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.strip().partition("-")
+            a, b = int(lo), int(hi) if hi else int(lo)
+            if a < 0 or b < a:
+                raise ValueError
+            seeds.extend(range(a, b + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"seeds must look like 0-199 or 1,2,5, got {text!r}"
+        ) from None
+    return seeds
+
+
+def _int_at_least(low: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+def _env_options(pairs: Sequence[str]) -> tuple[tuple[str, object], ...]:
+    """``--env-option key=value`` pairs, values read as JSON where they parse."""
+    import json
+
+    out = []
+    for pair in pairs:
+        key, eq, raw = pair.partition("=")
+        if not eq or not key:
+            raise CliError(f"--env-option wants key=value, got {pair!r}")
+        try:
+            value: object = json.loads(raw)
+        except ValueError:
+            value = raw
+        out.append((key.strip(), value))
+    return tuple(out)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """``roundabout train``: a stable-baselines3 agent on a roundabout env."""
+    from agents.train import TrainConfig, TrainingError, train
+
+    try:
+        cfg = TrainConfig(
+            algo=args.algo,
+            obs_mode=args.obs_mode,
+            timesteps=args.timesteps,
+            n_envs=args.n_envs,
+            seed=args.seed,
+            out=args.out,
+            env_id=args.env,
+            env_options=_env_options(args.env_option),
+            eval_every=args.eval_every,
+            eval_episodes=args.eval_episodes,
+            checkpoint_every=args.checkpoint_every,
+            progress=not args.no_progress,
+        )
+        doc = train(cfg, resume=args.resume)
+    except TrainingError as exc:
+        raise CliError(str(exc)) from None
+    print(
+        f"trained {doc['algo']} on {doc['env_id']} ({doc['obs_mode']}) for "
+        f"{doc['trained_timesteps']} steps in {doc['wall_seconds']:.0f} s -> {args.out}/model.zip"
+    )
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """``roundabout evaluate``: agents on the same seeds; a table, JSON and a bar chart."""
+    from agents.evaluate import (
+        EvaluationError,
+        agent_spec,
+        evaluate,
+        plot,
+        report,
+        table,
+        write_json,
+    )
+    from predictor.tracks import check_writable
+
+    for out in (args.json, args.plot):
+        if out is not None:
+            check_writable(out)
+    seeds = args.seeds if args.seeds is not None else list(range(args.episodes or 100))
+    if args.seeds is not None and args.episodes is not None and args.episodes != len(seeds):
+        raise CliError(f"--episodes {args.episodes} but --seeds gives {len(seeds)} seeds")
+    try:
+        specs = {a: agent_spec(a, args.obs_mode, args.env) for a in args.agent}
+        results = {}
+        for name, spec in specs.items():
+            results[name] = evaluate(spec, seeds, workers=args.workers)
+    except EvaluationError as exc:
+        raise CliError(str(exc)) from None
+    doc = report(results, specs)
+    doc["env_id"] = args.env
+    print(table(doc))
+    for pair, d in doc.get("paired", {}).items():
+        lo, hi = d["time_to_exit_difference_ci95"]
+        clo, chi = d["collision_rate_difference_ci95"]
+        print(
+            f"{pair}: time to exit {d['time_to_exit_difference']:+.2f} s [{lo:+.2f}, {hi:+.2f}] "
+            f"on {d['both_succeeded']} seeds both finished; collision rate "
+            f"{100 * d['collision_rate_difference']:+.1f} pp [{100 * clo:+.1f}, {100 * chi:+.1f}]"
+        )
+    if args.json is not None:
+        write_json(doc, Path(args.json))
+        print(f"-> {args.json}")
+    if args.plot is not None:
+        plot(doc, Path(args.plot))
+        print(f"-> {args.plot}")
+    return 0
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     """``roundabout plot``: the net and the tracks, coloured by policy."""
     from predictor.roadmap import load_map
@@ -348,6 +470,51 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=1)
     p.add_argument("--out", default="out/demo.png", help="picture file (default out/demo.png)")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("train", help="train a stable-baselines3 agent (needs the rl extra)")
+    p.add_argument("--algo", choices=["ppo", "sac", "dqn"], default="ppo")
+    p.add_argument("--obs-mode", choices=["truth", "measured", "predicted"], default="predicted")
+    p.add_argument("--timesteps", type=_int_at_least(1), default=100_000)
+    p.add_argument("--n-envs", type=_int_at_least(1), default=2, help="one process each")
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--out", required=True, help="run directory, e.g. runs/ppo-predicted")
+    p.add_argument("--env", default="Roundabout-v0", help="registered id (default Roundabout-v0)")
+    p.add_argument(
+        "--env-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env option, repeatable (e.g. density=dense)",
+    )
+    p.add_argument("--eval-every", type=_int_at_least(0), default=10_000, help="steps; 0: none")
+    p.add_argument("--eval-episodes", type=_int_at_least(1), default=10)
+    p.add_argument("--checkpoint-every", type=_int_at_least(0), default=10_000)
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("evaluate", help="agents on paired seeds: rates, times, safety")
+    p.add_argument(
+        "--agent",
+        action="append",
+        required=True,
+        help="scripted-predictive, scripted-cv, cautious or a model path; repeatable",
+    )
+    p.add_argument(
+        "--episodes", type=_int_at_least(1), default=None, help="seeds 0..N-1 (default 100)"
+    )
+    p.add_argument("--seeds", type=_seed_list, default=None, help="e.g. 0-199 or 3,7,9")
+    p.add_argument(
+        "--obs-mode",
+        choices=["truth", "measured", "predicted"],
+        default=None,
+        help="override each agent's own mode (scripted agents only)",
+    )
+    p.add_argument("--env", default="Roundabout-v0")
+    p.add_argument("--workers", type=_int_at_least(1), default=2, help="processes")
+    p.add_argument("--json", help="write the results here")
+    p.add_argument("--plot", help="bar chart of the comparison (PNG, SVG, PDF)")
+    p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("plot", help="draw the net and the tracks coloured by policy")
     p.add_argument("input", help="trajectory CSV")

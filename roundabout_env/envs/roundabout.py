@@ -55,9 +55,9 @@ Terminated on a collision (``info["collision"]``) or on reaching 20 m into the e
 ## Info
 - ``is_success``, ``collision`` (bool); ``rewards`` (the named terms of this step);
   ``ego_speed`` (m/s); ``time`` (SUMO time, s); ``route`` ((entry arm, exit arm)).
-- ``ttc``: ground-truth time to collision, s (``inf`` if no car closes in within 10 s):
-  the first time the ego and another car, both holding their velocity, come within 5 m
-  centre to centre. Computed from SUMO in every mode, for evaluation only.
+- ``ttc``: ground-truth time to collision, s (``inf`` if none within 5 s): the first
+  time the ego's 5 x 1.8 m box and another car's overlap if both hold their velocity
+  (0 while they overlap). Computed from SUMO in every mode, for evaluation only.
 - ``ego``: a :class:`~roundabout_env.scene.EgoState`: ``xy`` (m), ``heading`` (rad),
   ``speed`` (m/s), ``lane`` (SUMO lane id),
   ``acceleration`` (the commanded m/s^2 of this step), ``entry_point`` (where its entry
@@ -112,10 +112,11 @@ RING_KINDS = ("ring", "ring_connection", "entry_connection")
 #: Every observation component is clipped to +-OBS_BOUND (m, m/s): far beyond any
 #: distance in the sensor range or along a route, but finite for the space checks.
 OBS_BOUND = 1000.0
-#: Centre distance at which two cars count as colliding for ``info["ttc"]`` (one car
-#: length: bumper to bumper for a car ahead), m; and the longest TTC reported, s.
-TTC_DISTANCE = 5.0
-TTC_HORIZON = 10.0
+#: The box each car is for ``info["ttc"]`` (a passenger car's size; SUMO's types are
+#: 4.3-5 m, buses longer), m; and the longest TTC reported, s.
+CAR_LENGTH = 5.0
+CAR_WIDTH = 1.8
+TTC_HORIZON = 5.0
 
 
 class RoundaboutEnv(gym.Env[Any, Any]):
@@ -344,27 +345,40 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         return out
 
     def _time_to_collision(self, s: VehicleStates) -> float:
-        """Ground-truth time (s) until the ego and another car come within TTC_DISTANCE.
+        """Ground-truth time (s) until the ego's box and another car's box first overlap.
 
-        Both are assumed to hold their current velocity; inf when no car closes in (or
-        none would within TTC_HORIZON). Computed from SUMO's states in every mode: it is a
-        safety metric for evaluation, not something the agent observes.
+        Both cars hold their current velocity; each is a CAR_LENGTH x CAR_WIDTH rectangle,
+        and the other car's rectangle is taken into the ego's frame as the box that bounds
+        it there (so a car passing in the opposite lane, 3 m to the side, never counts, and
+        one crossing at right angles does). ``inf`` when no box overlap comes within
+        TTC_HORIZON. Computed from SUMO's states in every mode: a safety metric for
+        evaluation, not something the agent observes.
         """
         e = s.index(EGO)
-        vel = s.speed[:, None] * np.column_stack([np.cos(s.heading), np.sin(s.heading)])
-        p = np.delete(s.xy - s.xy[e], e, axis=0)
-        v = np.delete(vel - vel[e], e, axis=0)
-        if not len(p):
+        others = np.array([i for i in range(len(s.ids)) if i != e], dtype=int)
+        if not len(others):
             return math.inf
-        # |p + v t| = d  ->  (v.v) t^2 + 2 (p.v) t + (p.p - d^2) = 0, first root >= 0
-        a = np.einsum("ij,ij->i", v, v)
-        b = np.einsum("ij,ij->i", p, v)
-        c = np.einsum("ij,ij->i", p, p) - TTC_DISTANCE**2
-        with np.errstate(invalid="ignore", divide="ignore"):
-            disc = b * b - a * c
-            t = np.where(c <= 0.0, 0.0, (-b - np.sqrt(disc)) / a)
-        ok = (b < 0.0) & (disc >= 0.0) & (a > 1e-12) & (t <= TTC_HORIZON)
-        return float(t[ok].min()) if ok.any() else math.inf
+        c, sn = math.cos(s.heading[e]), math.sin(s.heading[e])
+        vel = s.speed[:, None] * np.column_stack([np.cos(s.heading), np.sin(s.heading)])
+        d = s.xy[others] - s.xy[e]
+        w = vel[others] - vel[e]
+        px, py = c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1]
+        vx, vy = c * w[:, 0] + sn * w[:, 1], -sn * w[:, 0] + c * w[:, 1]
+        rel = s.heading[others] - s.heading[e]
+        half_l, half_w = CAR_LENGTH / 2.0, CAR_WIDTH / 2.0
+        hx = half_l + half_l * np.abs(np.cos(rel)) + half_w * np.abs(np.sin(rel))
+        hy = half_w + half_l * np.abs(np.sin(rel)) + half_w * np.abs(np.cos(rel))
+        enter = np.zeros(len(others))
+        leave = np.full(len(others), np.inf)
+        for p, v, h in ((px, vx, hx), (py, vy, hy)):  # slab method, one axis at a time
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1, t2 = (-h - p) / v, (h - p) / v
+            still = np.abs(v) < 1e-9
+            lo = np.where(still, np.where(np.abs(p) < h, -np.inf, np.inf), np.minimum(t1, t2))
+            hi = np.where(still, np.where(np.abs(p) < h, np.inf, -np.inf), np.maximum(t1, t2))
+            enter, leave = np.maximum(enter, lo), np.minimum(leave, hi)
+        hit = (enter <= leave) & (leave >= 0.0) & (enter <= TTC_HORIZON)
+        return float(enter[hit].min()) if hit.any() else math.inf
 
     def _sense(self, states: VehicleStates) -> None:
         """Feed the tracker and CHAMP with the noisy measurements of the cars in range."""

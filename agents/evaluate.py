@@ -1,0 +1,330 @@
+"""Evaluate ego agents on paired seeds: success, collisions, time to exit, safety.
+
+Every agent drives the same seeds (the same route and the same traffic at the start),
+so differences are paired. Per agent the summary has, each with a 95% confidence interval
+over episodes: success, collision and timeout rates (Wilson intervals), mean and p95 time
+to exit (over successful episodes), mean minimum time to collision (ground truth,
+``info["ttc"]``, capped at 5 s) and harsh-braking events per episode (bootstrap
+intervals, 2000 resamples, fixed seed). Paired differences against the first agent use the
+same bootstrap over seeds.
+
+Episodes run in ``workers`` processes (one SUMO each; libsumo allows one per process).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.scripted import AGENTS, DEFAULT_OBS_MODE, ScriptedAgent
+
+#: Reported instead of "no car closing in" for the minimum TTC of an episode, s.
+TTC_CAP = 5.0
+BOOTSTRAP = 2000
+
+
+class EvaluationError(ValueError):
+    """An agent cannot be evaluated (unknown name, missing or incompatible model)."""
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One episode of one agent."""
+
+    seed: int
+    outcome: str  # success, collision or timeout
+    time: float  # s from reset to the end
+    min_ttc: float  # s, capped at TTC_CAP
+    harsh_events: int  # onsets of braking harder than the env's harsh_decel
+    route: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """What to evaluate: a scripted agent's name or a trained model's path."""
+
+    name: str
+    obs_mode: str
+    env_id: str = "Roundabout-v0"
+    options: tuple[tuple[str, Any], ...] = ()
+
+
+def agent_spec(agent: str, obs_mode: str | None = None, env_id: str = "Roundabout-v0") -> AgentSpec:
+    """Check an agent name or model path, and pick its observation mode.
+
+    Raises:
+        EvaluationError: Unknown agent, missing model, or a model whose config is unreadable.
+    """
+    if agent in AGENTS:
+        return AgentSpec(agent, obs_mode or DEFAULT_OBS_MODE[agent], env_id)
+    path = Path(agent)
+    if not (path.suffix == ".zip" or path.is_dir() or "/" in agent or agent.startswith(".")):
+        raise EvaluationError(
+            f"unknown agent {agent!r}: use one of {sorted(AGENTS)} or a trained model's path"
+        )
+    from agents.train import load_run_config
+
+    cfg = load_run_config(path)
+    mode = cfg["obs_mode"]
+    if obs_mode is not None and obs_mode != mode:
+        raise EvaluationError(
+            f"{agent}: the model was trained on obs_mode {mode!r}, not {obs_mode!r} "
+            "(its observation space would not match)"
+        )
+    options = tuple(sorted(cfg.get("env_options", {}).items()))
+    return AgentSpec(str(path), mode, cfg.get("env_id", env_id), options)
+
+
+def _make_policy(spec: AgentSpec, env: gym.Env[Any, Any]) -> Callable[[Any, dict[str, Any]], Any]:
+    if spec.name in AGENTS:
+        agent: ScriptedAgent = AGENTS[spec.name].for_env(env)
+
+        def scripted(obs: Any, info: dict[str, Any]) -> Any:
+            return agent.act(obs, info)
+
+        scripted.reset = agent.reset  # type: ignore[attr-defined]
+        return scripted
+    from agents.train import load_model
+
+    model = load_model(Path(spec.name), env)
+
+    def trained(obs: Any, info: dict[str, Any]) -> Any:
+        action, _ = model.predict(obs, deterministic=True)
+        return action
+
+    trained.reset = lambda: None  # type: ignore[attr-defined]
+    return trained
+
+
+def make_eval_env(spec: AgentSpec, **extra: Any) -> gym.Env[Any, Any]:
+    """The environment an agent is evaluated in (a trained model's wrappers included)."""
+    import roundabout_env  # noqa: F401  (registers the ids, also in worker processes)
+
+    options = dict(spec.options)
+    options.update(extra)
+    options["obs_mode"] = spec.obs_mode
+    env = gym.make(spec.env_id, **options)
+    if spec.name not in AGENTS:
+        from agents.train import wrap_for_training
+
+        env = wrap_for_training(env)
+    return env
+
+
+def run_episodes(spec: AgentSpec, seeds: Sequence[int]) -> list[EpisodeResult]:
+    """Run one agent on ``seeds`` in this process."""
+    env = make_eval_env(spec)
+    policy = _make_policy(spec, env)
+    harsh = env.unwrapped.config.reward.harsh_decel  # type: ignore[attr-defined]
+    out = []
+    try:
+        for seed in seeds:
+            obs, info = env.reset(seed=int(seed))
+            policy.reset()  # type: ignore[attr-defined]
+            t0, ttc, events, braking = info["time"], TTC_CAP, 0, False
+            while True:
+                obs, _, term, trunc, info = env.step(policy(obs, info))
+                ttc = min(ttc, info["ttc"])
+                now = info["ego"].acceleration < -harsh
+                events += int(now and not braking)
+                braking = now
+                if term or trunc:
+                    break
+            outcome = (
+                "collision" if info["collision"] else "success" if info["is_success"] else "timeout"
+            )
+            out.append(
+                EpisodeResult(int(seed), outcome, info["time"] - t0, ttc, events, info["route"])
+            )
+    finally:
+        env.close()
+    return out
+
+
+def _run_chunk(args: tuple[AgentSpec, list[int]]) -> list[EpisodeResult]:
+    return run_episodes(*args)
+
+
+def evaluate(spec: AgentSpec, seeds: Sequence[int], workers: int = 1) -> list[EpisodeResult]:
+    """Run ``spec`` on every seed, in ``workers`` processes; results in seed order."""
+    seeds = [int(s) for s in seeds]
+    if workers <= 1 or len(seeds) < 2:
+        return run_episodes(spec, seeds)
+    chunks = [seeds[i::workers] for i in range(workers) if seeds[i::workers]]
+    with mp.get_context("spawn").Pool(len(chunks)) as pool:
+        parts = pool.map(_run_chunk, [(spec, c) for c in chunks])
+    by_seed = {r.seed: r for part in parts for r in part}
+    return [by_seed[s] for s in seeds]
+
+
+# ---------------------------------------------------------------------- statistics
+def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a rate."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, mid - half), min(1.0, mid + half))
+
+
+def bootstrap(
+    values: Sequence[float] | np.ndarray, stat: Callable[[np.ndarray], float], seed: int = 0
+) -> tuple[float, float]:
+    """95% percentile bootstrap interval of ``stat`` over ``values``."""
+    arr = np.asarray(values, dtype=np.float64)
+    if len(arr) == 0:
+        return (math.nan, math.nan)
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(arr), (BOOTSTRAP, len(arr)))
+    stats = np.array([stat(arr[i]) for i in idx])
+    lo, hi = np.percentile(stats, [2.5, 97.5])
+    return (float(lo), float(hi))
+
+
+def _p95(a: np.ndarray) -> float:
+    return float(np.percentile(a, 95))
+
+
+def summarise(results: Sequence[EpisodeResult]) -> dict[str, Any]:
+    """The per-agent summary (rates, times, safety), each with its 95% interval."""
+    n = len(results)
+    out: dict[str, Any] = {"episodes": n}
+    for outcome in ("success", "collision", "timeout"):
+        k = sum(r.outcome == outcome for r in results)
+        out[f"{outcome}_rate"] = k / n if n else math.nan
+        out[f"{outcome}_rate_ci95"] = list(wilson(k, n))
+    times = [r.time for r in results if r.outcome == "success"]
+    out["mean_time_to_exit"] = float(np.mean(times)) if times else math.nan
+    out["mean_time_to_exit_ci95"] = list(bootstrap(times, np.mean))
+    out["p95_time_to_exit"] = _p95(np.array(times)) if times else math.nan
+    out["p95_time_to_exit_ci95"] = list(bootstrap(times, _p95))
+    ttc = [r.min_ttc for r in results]
+    out["mean_min_ttc"] = float(np.mean(ttc)) if ttc else math.nan
+    out["mean_min_ttc_ci95"] = list(bootstrap(ttc, np.mean))
+    harsh = [float(r.harsh_events) for r in results]
+    out["harsh_braking_per_episode"] = float(np.mean(harsh)) if harsh else math.nan
+    out["harsh_braking_per_episode_ci95"] = list(bootstrap(harsh, np.mean))
+    return out
+
+
+def paired_difference(a: Sequence[EpisodeResult], b: Sequence[EpisodeResult]) -> dict[str, Any]:
+    """``b`` minus ``a`` on the same seeds: collision rate and time to exit, 95% intervals.
+
+    Time to exit is compared on the seeds both agents finished.
+    """
+    if [r.seed for r in a] != [r.seed for r in b]:
+        raise ValueError("paired comparison needs the same seeds in the same order")
+    col = np.array(
+        [
+            float(y.outcome == "collision") - float(x.outcome == "collision")
+            for x, y in zip(a, b, strict=True)
+        ]
+    )
+    both = [
+        (x.time, y.time) for x, y in zip(a, b, strict=True) if x.outcome == y.outcome == "success"
+    ]
+    dt = np.array([y - x for x, y in both])
+    return {
+        "seeds": len(col),
+        "collision_rate_difference": float(col.mean()) if len(col) else math.nan,
+        "collision_rate_difference_ci95": list(bootstrap(col, np.mean)),
+        "both_succeeded": len(dt),
+        "time_to_exit_difference": float(dt.mean()) if len(dt) else math.nan,
+        "time_to_exit_difference_ci95": list(bootstrap(dt, np.mean)),
+    }
+
+
+def report(results: dict[str, list[EpisodeResult]], specs: dict[str, AgentSpec]) -> dict[str, Any]:
+    """The JSON document: per-agent summaries, paired differences to the first agent."""
+    names = list(results)
+    doc: dict[str, Any] = {
+        "agents": {
+            name: {"obs_mode": specs[name].obs_mode, **summarise(res)}
+            for name, res in results.items()
+        },
+        "seeds": [r.seed for r in results[names[0]]] if names else [],
+    }
+    if len(names) > 1:
+        base = names[0]
+        doc["paired"] = {
+            f"{name} - {base}": paired_difference(results[base], results[name])
+            for name in names[1:]
+        }
+    doc["episodes"] = {name: [asdict(r) for r in res] for name, res in results.items()}
+    return doc
+
+
+def table(doc: dict[str, Any]) -> str:
+    """A Markdown table of the summaries."""
+
+    def ci(d: dict[str, Any], key: str, fmt: str, scale: float = 1.0) -> str:
+        lo, hi = d[f"{key}_ci95"]
+        v = d[key]
+        if isinstance(v, float) and math.isnan(v):
+            return "-"
+        return f"{format(v * scale, fmt)} [{format(lo * scale, fmt)}, {format(hi * scale, fmt)}]"
+
+    head = (
+        "| agent | obs | episodes | success % | collision % | timeout % | time to exit s "
+        "| p95 s | min TTC s | harsh brakes/ep |"
+    )
+    rows = [head, "|" + "---|" * 10]
+    for name, d in doc["agents"].items():
+        rows.append(
+            f"| {name} | {d['obs_mode']} | {d['episodes']} | {ci(d, 'success_rate', '.1f', 100)} "
+            f"| {ci(d, 'collision_rate', '.1f', 100)} | {ci(d, 'timeout_rate', '.1f', 100)} "
+            f"| {ci(d, 'mean_time_to_exit', '.1f')} | {ci(d, 'p95_time_to_exit', '.1f')} "
+            f"| {ci(d, 'mean_min_ttc', '.2f')} | {ci(d, 'harsh_braking_per_episode', '.2f')} |"
+        )
+    return "\n".join(rows)
+
+
+def write_json(doc: dict[str, Any], path: Path) -> None:
+    """Write ``doc`` atomically (NaN as null)."""
+    from predictor.tracks import atomic_output
+
+    def clean(x: Any) -> Any:
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        return x
+
+    with atomic_output(path) as handle:
+        handle.write(json.dumps(clean(doc), indent=1) + "\n")
+
+
+def plot(doc: dict[str, Any], path: Path) -> None:
+    """Bar chart of the comparison: success, collision rate, time to exit, with 95% CIs."""
+    from roundabout_env.plotting import new_figure, save_figure
+
+    names = list(doc["agents"])
+    panels = [
+        ("success_rate", "success %", 100),
+        ("collision_rate", "collision %", 100),
+        ("mean_time_to_exit", "time to exit, s", 1),
+        ("mean_min_ttc", "min TTC, s", 1),
+    ]
+    fig = new_figure(11.0, 3.2)
+    for k, (key, label, scale) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), k + 1)
+        vals = np.array([doc["agents"][n][key] * scale for n in names], dtype=float)
+        cis = np.array([doc["agents"][n][f"{key}_ci95"] for n in names], dtype=float) * scale
+        err = np.abs(np.vstack([vals - cis[:, 0], cis[:, 1] - vals]))
+        ax.bar(range(len(names)), vals, yerr=np.nan_to_num(err), capsize=3, color="#4c72b0")
+        ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=8)
+        ax.set_title(label, fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, path)

@@ -1,0 +1,422 @@
+"""Train ego agents with stable-baselines3 (PPO, SAC, DQN) on the roundabout envs.
+
+A run directory holds everything a run makes::
+
+    runs/NAME/config.json      what was trained, on what, how long it took (read back by
+                               ``roundabout evaluate`` and ``--resume``)
+    runs/NAME/model.zip        the final model
+    runs/NAME/best/            the best model of the periodic evaluations
+    runs/NAME/checkpoints/     a checkpoint every ``checkpoint_every`` steps
+    runs/NAME/evaluations.npz  the periodic evaluations (SB3's EvalCallback)
+    runs/NAME/tb/              TensorBoard logs, when tensorboard is installed
+
+Training environments run one per subprocess (libsumo allows one SUMO per process), and
+so does the evaluation environment, so the main process holds none. Observations are
+divided by fixed scales (:class:`ScaledObservation`: metres by 50, speeds by 10, ...), so
+no running statistics need saving beside the model. SAC needs continuous actions and is
+given ``action_type="continuous"``; DQN discrete ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import importlib.util
+import json
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+ALGOS = ("ppo", "sac", "dqn")
+CONFIG = "config.json"
+MODEL = "model.zip"
+
+#: Fixed divisors of the observation components (see RoundaboutEnv's docstring).
+EGO_SCALE = np.array([10.0, 100.0, 100.0, 1.0, 3.0], dtype=np.float32)
+NEIGHBOUR_SCALE = np.array(
+    [1.0, 50.0, 50.0, 1.0, 1.0, 10.0, 1.0, 1.0, 1.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0],
+    dtype=np.float32,
+)
+
+
+class TrainingError(ValueError):
+    """A run cannot be started, resumed or loaded (bad options, missing files)."""
+
+
+class ScaledObservation(gym.ObservationWrapper[Any, Any, Any]):
+    """Divides each observation component by a fixed scale, so most lie within +-3."""
+
+    def __init__(self, env: gym.Env[Any, Any]) -> None:
+        super().__init__(env)
+        space = env.observation_space
+        k = env.unwrapped.config.neighbours  # type: ignore[attr-defined]
+        if isinstance(space, spaces.Dict):
+            self._scale: Any = {"ego": EGO_SCALE, "neighbours": NEIGHBOUR_SCALE[None, :]}
+            self.observation_space = spaces.Dict(
+                {key: self._scaled_box(sub, self._scale[key]) for key, sub in space.spaces.items()}
+            )
+        else:
+            if not isinstance(space, spaces.Box):
+                raise TypeError(f"cannot scale observations of {space}")
+            self._scale = np.concatenate([EGO_SCALE, np.tile(NEIGHBOUR_SCALE, k)])
+            self.observation_space = self._scaled_box(space, self._scale)
+
+    @staticmethod
+    def _scaled_box(space: Any, scale: np.ndarray) -> spaces.Box:
+        if not isinstance(space, spaces.Box):
+            raise TypeError(f"cannot scale observations of {space}")
+        low = (space.low / scale).astype(np.float32)
+        high = (space.high / scale).astype(np.float32)
+        return spaces.Box(low, high, space.shape, np.float32)
+
+    def observation(self, observation: Any) -> Any:
+        """The observation divided by the scales."""
+        if isinstance(observation, dict):
+            return {k: (v / self._scale[k]).astype(np.float32) for k, v in observation.items()}
+        return (observation / self._scale).astype(np.float32)
+
+
+def wrap_for_training(env: gym.Env[Any, Any]) -> gym.Env[Any, Any]:
+    """The wrappers every trained model sees, in training and in evaluation."""
+    return ScaledObservation(env)
+
+
+def _make_env(env_id: str, options: dict[str, Any]) -> gym.Env[Any, Any]:
+    from stable_baselines3.common.monitor import Monitor
+
+    import roundabout_env  # noqa: F401  (registers the ids in the subprocess)
+
+    return Monitor(wrap_for_training(gym.make(env_id, **options)))
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """One training run.
+
+    Attributes:
+        algo: ``ppo``, ``sac`` or ``dqn``.
+        obs_mode: The env's observation mode.
+        timesteps: Total environment steps to train for.
+        n_envs: Parallel training environments (one process each).
+        seed: Seeds the model and the environments.
+        out: Run directory.
+        env_id: Registered environment id.
+        env_options: Further env options (``gym.make`` keywords).
+        eval_every: Steps between periodic evaluations (0: none).
+        eval_episodes: Episodes per periodic evaluation.
+        checkpoint_every: Steps between checkpoints (0: none).
+        progress: Show a progress bar.
+    """
+
+    algo: str
+    obs_mode: str = "predicted"
+    timesteps: int = 100_000
+    n_envs: int = 2
+    seed: int = 0
+    out: str = "runs/default"
+    env_id: str = "Roundabout-v0"
+    env_options: tuple[tuple[str, Any], ...] = ()
+    eval_every: int = 10_000
+    eval_episodes: int = 10
+    checkpoint_every: int = 10_000
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise TrainingError(f"unknown algorithm {self.algo!r}; use one of {ALGOS}")
+        for name in ("timesteps", "n_envs"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise TrainingError(f"{name} must be a positive integer, got {v!r}")
+        for name in ("eval_every", "eval_episodes", "checkpoint_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise TrainingError(f"{name} must be an integer >= 0, got {v!r}")
+
+    @property
+    def options(self) -> dict[str, Any]:
+        """The env options, observation mode and action type included."""
+        opts = dict(self.env_options)
+        opts["obs_mode"] = self.obs_mode
+        opts["action_type"] = "continuous" if self.algo == "sac" else "discrete"
+        return opts
+
+
+def hyperparameters(algo: str, n_envs: int) -> dict[str, Any]:
+    """The algorithm settings used (SB3 defaults except where said).
+
+    PPO: 256 steps per env per update (episodes last 30-120 decisions), batch 64, entropy
+    coefficient 0.01 (without it the policy collapsed onto "keep speed" early in trial
+    runs); a 64-64 network. DQN: a replay buffer of 50k and learning from step 1000.
+    """
+    if algo == "ppo":
+        return {
+            "n_steps": 256,
+            "batch_size": 64,
+            "ent_coef": 0.01,
+            "gamma": 0.99,
+            "policy_kwargs": {"net_arch": [64, 64]},
+        }
+    if algo == "dqn":
+        return {
+            "buffer_size": 50_000,
+            "learning_starts": 1000,
+            "exploration_fraction": 0.3,
+            "policy_kwargs": {"net_arch": [64, 64]},
+        }
+    return {
+        "buffer_size": 100_000,
+        "learning_starts": 1000,
+        "policy_kwargs": {"net_arch": [64, 64]},
+    }
+
+
+def _algo_class(algo: str) -> Any:
+    from stable_baselines3 import DQN, PPO, SAC
+
+    return {"ppo": PPO, "sac": SAC, "dqn": DQN}[algo]
+
+
+def _versions() -> dict[str, str]:
+    import stable_baselines3
+    import torch
+
+    return {
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "gymnasium": gym.__version__,
+    }
+
+
+def _write_json(path: Path, doc: dict[str, Any]) -> None:
+    from predictor.tracks import atomic_output
+
+    with atomic_output(path) as handle:
+        handle.write(json.dumps(doc, indent=1, default=str) + "\n")
+
+
+def _vec_env(cfg: TrainConfig, n: int, seed: int) -> Any:
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    make = functools.partial(_make_env, cfg.env_id, cfg.options)
+    vec = SubprocVecEnv([make] * n)
+    vec.seed(seed)
+    return vec
+
+
+def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
+    """Train (or resume) a run; returns its saved config document.
+
+    Raises:
+        TrainingError: Bad options, an existing run without ``resume``, or a run to resume
+            that does not match ``cfg``.
+    """
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+
+    out = Path(cfg.out)
+    cfg_path = out / CONFIG
+    algo_cls = _algo_class(cfg.algo)
+    prior: dict[str, Any] | None = None
+    if resume:
+        prior = load_run_config(out)
+        for key in ("algo", "obs_mode", "env_id"):
+            if prior[key] != getattr(cfg, key):
+                raise TrainingError(
+                    f"{cfg_path}: the run was trained with {key}={prior[key]!r}, "
+                    f"not {getattr(cfg, key)!r}"
+                )
+    elif cfg_path.exists():
+        raise TrainingError(f"{out} already holds a run; use --resume or another --out")
+    # check the options before starting processes: a bad one fails here, in this process
+    from roundabout_env.config import RoundaboutConfig
+
+    RoundaboutConfig.from_options(cfg.options)
+    out.mkdir(parents=True, exist_ok=True)
+    if not os.access(out, os.W_OK):
+        raise TrainingError(f"cannot write to {out}")
+    envs = _vec_env(cfg, cfg.n_envs, cfg.seed)
+    eval_env = _vec_env(cfg, 1, cfg.seed + 10_000) if cfg.eval_every else None
+    tb = str(out / "tb") if importlib.util.find_spec("tensorboard") is not None else None
+    try:
+        if resume:
+            model = algo_cls.load(_resume_file(out), env=envs, tensorboard_log=tb)
+            done_before = int(model.num_timesteps)
+        else:
+            model = algo_cls(
+                "MultiInputPolicy"
+                if isinstance(envs.observation_space, spaces.Dict)
+                else "MlpPolicy",
+                envs,
+                seed=cfg.seed,
+                verbose=0,
+                tensorboard_log=tb,
+                **hyperparameters(cfg.algo, cfg.n_envs),
+            )
+            done_before = 0
+        doc = _config_doc(cfg, envs, prior)
+        _write_json(cfg_path, doc)
+        callbacks: list[Any] = []
+        per_env = max(1, cfg.n_envs)
+        if cfg.checkpoint_every:
+            callbacks.append(
+                CheckpointCallback(
+                    max(1, cfg.checkpoint_every // per_env),
+                    str(out / "checkpoints"),
+                    name_prefix="model",
+                )
+            )
+        if eval_env is not None:
+            callbacks.append(
+                EvalCallback(
+                    eval_env,
+                    n_eval_episodes=cfg.eval_episodes,
+                    eval_freq=max(1, cfg.eval_every // per_env),
+                    best_model_save_path=str(out / "best"),
+                    log_path=str(out),
+                    deterministic=True,
+                    verbose=0,
+                )
+            )
+        remaining = cfg.timesteps - done_before
+        t0 = time.perf_counter()
+        interrupted = False
+        try:
+            if remaining > 0:
+                model.learn(
+                    remaining,
+                    callback=CallbackList(callbacks),
+                    progress_bar=cfg.progress,
+                    reset_num_timesteps=not resume,
+                    tb_log_name=cfg.algo,
+                )
+        except KeyboardInterrupt:
+            interrupted = True  # keep what was learnt: save below, resumable
+        wall = time.perf_counter() - t0
+        _save_model(model, out / MODEL)
+        doc["trained_timesteps"] = int(model.num_timesteps)
+        doc["wall_seconds"] = float(doc.get("wall_seconds", 0.0)) + wall
+        doc["interrupted"] = interrupted
+        _write_json(cfg_path, doc)
+        if interrupted:
+            raise KeyboardInterrupt
+        return doc
+    finally:
+        envs.close()
+        if eval_env is not None:
+            eval_env.close()
+
+
+def _config_doc(cfg: TrainConfig, envs: Any, prior: dict[str, Any] | None) -> dict[str, Any]:
+    doc = dict(prior or {})
+    doc.update(
+        {
+            "algo": cfg.algo,
+            "obs_mode": cfg.obs_mode,
+            "env_id": cfg.env_id,
+            "env_options": {k: v for k, v in cfg.options.items() if k != "obs_mode"},
+            "timesteps": cfg.timesteps,
+            "n_envs": cfg.n_envs,
+            "seed": cfg.seed,
+            "hyperparameters": hyperparameters(cfg.algo, cfg.n_envs),
+            "wrappers": ["ScaledObservation"],
+            "observation_space": str(envs.observation_space),
+            "action_space": str(envs.action_space),
+            "versions": _versions(),
+            "cpu_count": os.cpu_count(),
+        }
+    )
+    doc.setdefault("wall_seconds", 0.0)
+    return doc
+
+
+def _save_model(model: Any, path: Path) -> None:
+    """Save atomically: a crash mid-save leaves the previous model in place."""
+    tmp = path.with_name(f".{path.stem}.partial.zip")
+    model.save(str(tmp))
+    os.replace(tmp, path)
+
+
+def _resume_file(out: Path) -> Path:
+    ckpts = sorted(
+        (out / "checkpoints").glob("model_*_steps.zip"),
+        key=lambda p: int(p.stem.split("_")[1]),
+    )
+    final = out / MODEL
+    if ckpts and (not final.exists() or ckpts[-1].stat().st_mtime > final.stat().st_mtime):
+        return ckpts[-1]
+    if final.exists():
+        return final
+    raise TrainingError(f"{out}: nothing to resume (no {MODEL} and no checkpoints)")
+
+
+def _run_dir(path: Path) -> Path:
+    """The run directory of a model path (the directory, its model or a checkpoint)."""
+    if path.is_dir():
+        return path
+    if path.parent.name in ("checkpoints", "best"):
+        return path.parent.parent
+    return path.parent
+
+
+def load_run_config(path: Path) -> dict[str, Any]:
+    """The ``config.json`` of the run a model path belongs to.
+
+    Raises:
+        agents.evaluate.EvaluationError: The path or its config is missing or unreadable.
+    """
+    from agents.evaluate import EvaluationError
+
+    path = Path(path)
+    if not path.exists():
+        raise EvaluationError(f"no such model: {path}")
+    cfg_path = _run_dir(path) / CONFIG
+    try:
+        doc: dict[str, Any] = json.loads(cfg_path.read_text())
+    except FileNotFoundError:
+        raise EvaluationError(
+            f"{path}: no {CONFIG} beside it (not a run made by `roundabout train`)"
+        ) from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise EvaluationError(f"{cfg_path}: unreadable ({exc})") from None
+    for key in ("algo", "obs_mode", "env_id"):
+        if key not in doc:
+            raise EvaluationError(f"{cfg_path}: no {key!r} entry")
+    return doc
+
+
+def load_model(path: Path, env: gym.Env[Any, Any]) -> Any:
+    """Load a trained model for ``env`` (wrapped as in training), checking the spaces.
+
+    Raises:
+        agents.evaluate.EvaluationError: Missing file, or a model made for other spaces.
+    """
+    from agents.evaluate import EvaluationError
+
+    doc = load_run_config(path)
+    file = Path(path)
+    if file.is_dir():
+        file = file / MODEL
+    if not file.exists():
+        raise EvaluationError(f"no such model: {file}")
+    try:
+        model = _algo_class(doc["algo"]).load(str(file), device="cpu")
+    except Exception as exc:
+        raise EvaluationError(f"{file}: cannot load a {doc['algo']} model ({exc})") from None
+    if model.observation_space != env.observation_space:
+        raise EvaluationError(
+            f"{file}: the model was trained for observations {model.observation_space}, "
+            f"but the environment gives {env.observation_space}"
+        )
+    if model.action_space != env.action_space:
+        raise EvaluationError(
+            f"{file}: the model acts in {model.action_space}, the environment expects "
+            f"{env.action_space}"
+        )
+    return model

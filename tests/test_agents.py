@@ -1,0 +1,251 @@
+import json
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+import roundabout_env  # noqa: F401
+from agents.cli import main
+from agents.evaluate import (
+    EpisodeResult,
+    EvaluationError,
+    agent_spec,
+    evaluate,
+    paired_difference,
+    summarise,
+    wilson,
+)
+from agents.scripted import CautiousAgent, GapAcceptanceAgent, RoutePath
+from roundabout_env.scene import EgoState, Scene
+
+# a straight route along +x: approach 0..100 m (yield line at 100), entry point at 110
+ROUTE = np.column_stack([np.linspace(0.0, 200.0, 41), np.zeros(41)])
+
+
+def _ego(s: float, speed: float) -> EgoState:
+    return EgoState(
+        xy=np.array([s, 0.0]),
+        heading=0.0,
+        speed=speed,
+        lane="a_in_0",
+        acceleration=0.0,
+        entry_point=np.array([110.0, 0.0]),
+        route_xy=ROUTE,
+        route_position=s,
+        ring_position=100.0,
+    )
+
+
+def _scene(cars: list[tuple[float, float, float, float]]) -> Scene:
+    """Cars as (x, y, heading, speed), forecast at constant velocity over 3 s."""
+    times = 0.1 * np.arange(1, 31)
+    xy = np.array([[x, y] for x, y, _, _ in cars]).reshape(-1, 2)
+    h = np.array([c[2] for c in cars])
+    v = np.array([c[3] for c in cars])
+    hyps = tuple(
+        (("cv", 1.0, xy[i] + v[i] * np.outer(times, [math.cos(h[i]), math.sin(h[i])])),)
+        for i in range(len(cars))
+    )
+    return Scene(
+        ids=tuple(f"c{i}" for i in range(len(cars))),
+        xy=xy,
+        heading=h,
+        speed=v,
+        std=np.zeros((len(cars), 2)),
+        merge_probability=np.zeros(len(cars)),
+        times=times,
+        hypotheses=hyps,
+    )
+
+
+def test_route_projection_gives_arc_length_offset_and_heading() -> None:
+    route = RoutePath(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]))
+    s, d, h = route.project(np.array([[5.0, 1.0], [11.0, 4.0], [-2.0, 0.0]]))
+    np.testing.assert_allclose(s, [5.0, 14.0, 0.0])
+    np.testing.assert_allclose(d, [1.0, 1.0, 2.0])
+    np.testing.assert_allclose(h, [0.0, math.pi / 2, 0.0])
+    with pytest.raises(ValueError, match="polyline"):
+        RoutePath(np.zeros((1, 2)))
+
+
+def test_gap_acceptance_yields_to_a_car_crossing_its_entry_and_goes_when_clear() -> None:
+    agent = GapAcceptanceAgent(spaces.Discrete(4))
+    ego = _ego(96.0, 3.0)
+    route = RoutePath(ROUTE)
+    # a car from the side that reaches the entry point (110, 0) in about 2 s
+    crossing = _scene([(110.0, -16.0, math.pi / 2, 8.0)])
+    assert not agent.may_enter(route, ego, crossing)
+    # the same car 100 m away, and one moving away from the entry: no conflict
+    assert agent.may_enter(route, ego, _scene([(110.0, -100.0, math.pi / 2, 8.0)]))
+    assert agent.may_enter(route, ego, _scene([(110.0, -16.0, -math.pi / 2, 8.0)]))
+    # a car ahead on the ego's lane, going its way and far enough, is followed, not feared
+    assert agent.may_enter(route, ego, _scene([(130.0, 0.0, 0.0, 9.0)]))
+    # yielding near the line means braking; a clear road means speeding up
+    agent.reset()
+    obs = np.zeros(95, dtype=np.float32)
+    near = _ego(97.0, 6.0)
+    assert agent.act(obs, {"ego": near, "predictions": crossing}) in (0, 1)
+    agent.reset()
+    assert agent.act(obs, {"ego": _ego(20.0, 5.0), "predictions": _scene([])}) == 3
+
+
+def test_car_following_slows_behind_a_stopped_car() -> None:
+    agent = GapAcceptanceAgent(spaces.Box(-1.0, 1.0, (1,), np.float32))
+    action = agent.act(
+        None, {"ego": _ego(40.0, 9.0), "predictions": _scene([(55.0, 0.0, 0.0, 0.0)])}
+    )
+    assert action.shape == (1,) and action[0] <= -0.5  # hard braking, normalised
+    assert agent.action_space.contains(action)
+
+
+def test_cautious_agent_waits_for_an_empty_sector_after_stopping() -> None:
+    agent = CautiousAgent(spaces.Discrete(4))
+    route = RoutePath(ROUTE)
+    moving = _ego(98.5, 4.0)
+    assert not agent.may_enter(route, moving, _scene([]))  # not stopped yet
+    stopped = _ego(98.9, 0.0)
+    busy = _scene([(110.0, -25.0, math.pi / 2, 8.0)])
+    assert not agent.may_enter(route, stopped, busy)
+    assert agent.may_enter(route, stopped, _scene([(110.0, -45.0, math.pi / 2, 8.0)]))
+
+
+def test_scripted_predictive_agent_finishes_ten_truth_episodes_without_a_crash() -> None:
+    spec = agent_spec("scripted-predictive", "truth")
+    results = evaluate(spec, range(10), workers=1)
+    assert [r.outcome for r in results] == ["success"] * 10
+    assert all(10.0 < r.time < 60.0 for r in results)
+
+
+def test_statistics() -> None:
+    lo, hi = wilson(0, 200)
+    assert lo == 0.0 and 0.01 < hi < 0.02  # 0 of 200: upper bound about 1.9%
+    lo, hi = wilson(100, 200)
+    assert lo == pytest.approx(0.431, abs=1e-3) and hi == pytest.approx(0.569, abs=1e-3)
+
+    def ep(seed: int, outcome: str, t: float) -> EpisodeResult:
+        return EpisodeResult(seed, outcome, t, 5.0, 0, (0, 1))
+
+    a = [ep(0, "success", 20.0), ep(1, "collision", 9.0), ep(2, "success", 30.0)]
+    b = [ep(0, "success", 18.0), ep(1, "success", 25.0), ep(2, "success", 26.0)]
+    s = summarise(a)
+    assert s["success_rate"] == pytest.approx(2 / 3) and s["mean_time_to_exit"] == 25.0
+    d = paired_difference(a, b)
+    assert d["collision_rate_difference"] == pytest.approx(-1 / 3)
+    assert d["both_succeeded"] == 2 and d["time_to_exit_difference"] == pytest.approx(-3.0)
+    with pytest.raises(ValueError, match="same seeds"):
+        paired_difference(a, b[::-1])
+
+
+def test_evaluate_cli_writes_json_and_a_plot(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out, pic = tmp_path / "e.json", tmp_path / "e.png"
+    rc = main(
+        [
+            "evaluate",
+            "--agent",
+            "cautious",
+            "--agent",
+            "scripted-cv",
+            "--seeds",
+            "0-2",
+            "--workers",
+            "1",
+            "--json",
+            str(out),
+            "--plot",
+            str(pic),
+        ]
+    )
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    assert set(doc["agents"]) == {"cautious", "scripted-cv"}
+    for d in doc["agents"].values():
+        assert d["episodes"] == 3
+        for key in (
+            "success_rate",
+            "collision_rate",
+            "timeout_rate",
+            "mean_time_to_exit",
+            "p95_time_to_exit",
+            "mean_min_ttc",
+            "harsh_braking_per_episode",
+        ):
+            assert key in d and len(d[f"{key}_ci95"]) == 2
+    assert doc["seeds"] == [0, 1, 2] and "scripted-cv - cautious" in doc["paired"]
+    assert pic.stat().st_size > 0
+    assert "| cautious |" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--agent", "nope"], "unknown agent 'nope'"),
+        (["--agent", "missing/model.zip"], "no such model"),
+        (["--agent", "cautious", "--episodes", "3", "--seeds", "0-1"], "--episodes 3"),
+        (["--agent", "cautious", "--seeds", "5-2"], "seeds must look like"),
+    ],
+)
+def test_evaluate_cli_errors(args: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
+    try:
+        rc = main(["evaluate", *args])
+    except SystemExit as stop:  # argparse's own errors
+        rc = stop.code
+    assert rc == 2
+    assert message in capsys.readouterr().err
+
+
+def test_train_resume_and_evaluate_a_model(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    run = tmp_path / "run"
+    base = [
+        "train",
+        "--algo",
+        "ppo",
+        "--obs-mode",
+        "truth",
+        "--n-envs",
+        "1",
+        "--out",
+        str(run),
+        "--eval-every",
+        "0",
+        "--checkpoint-every",
+        "0",
+        "--no-progress",
+        "--env-option",
+        "warmup=10",
+        "--env-option",
+        "neighbours=4",
+    ]
+    assert main([*base, "--timesteps", "256"]) == 0
+    doc = json.loads((run / "config.json").read_text())
+    assert doc["trained_timesteps"] == 256 and doc["obs_mode"] == "truth"
+    assert doc["env_options"]["neighbours"] == 4 and doc["wall_seconds"] > 0
+    # a second run into the same directory needs --resume; --resume goes on from 256
+    assert main([*base, "--timesteps", "512"]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main([*base, "--timesteps", "512", "--resume"]) == 0
+    assert json.loads((run / "config.json").read_text())["trained_timesteps"] == 512
+
+    from stable_baselines3 import PPO
+
+    model = PPO.load(run / "model.zip")
+    env = gym.make("Roundabout-v0", warmup=10.0, neighbours=4)
+    from agents.train import wrap_for_training
+
+    env = wrap_for_training(env)
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(int(action))
+    env.close()
+    results = evaluate(agent_spec(str(run)), [0], workers=1)
+    assert results[0].outcome in ("success", "collision", "timeout")
+    # the model on the wrong observation mode, or on an env with another observation space
+    with pytest.raises(EvaluationError, match="trained on obs_mode 'truth'"):
+        agent_spec(str(run), "predicted")
+    doc = json.loads((run / "config.json").read_text())
+    doc["env_options"].pop("neighbours")
+    (run / "config.json").write_text(json.dumps(doc))
+    with pytest.raises(EvaluationError, match="trained for observations"):
+        evaluate(agent_spec(str(run)), [0], workers=1)
