@@ -220,11 +220,29 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from roundabout_env.scenarios import get_scenario
 
     check_writable(args.out)
+    if args.episode != "none":
+        check_writable(args.episode)
     summary = run_demo(get_scenario(args.scenario), args.seconds, args.seed, args.out)
     for line in summary.lines():
         print(line)
     print(f"picture of t = {summary.picture_time:.1f} s -> {args.out}")
+    if args.episode != "none":
+        from agents.episode import describe, record_episode
+
+        env_id = _ENV_OF_SCENARIO.get(args.scenario)
+        if env_id is None:
+            print(f"no environment for scenario {args.scenario!r}: episode not recorded")
+            return 0
+        print(describe(record_episode(args.episode, env_id=env_id, seed=args.seed)))
     return 0
+
+
+#: The registered environment of each shipped scenario, for the demo's episode.
+_ENV_OF_SCENARIO = {
+    "paper": "Roundabout-v0",
+    "two-lane": "RoundaboutTwoLane-v0",
+    "three-arm": "RoundaboutThreeArm-v0",
+}
 
 
 def _seed_list(text: str) -> list[int]:
@@ -469,6 +487,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=_positive_float, default=120.0, help="simulated time, s")
     p.add_argument("--seed", type=_seed, default=1)
     p.add_argument("--out", default="out/demo.png", help="picture file (default out/demo.png)")
+    p.add_argument(
+        "--episode",
+        default="out/episode.gif",
+        help="an env episode of the scripted agent: .gif, .mp4 (ffmpeg) or a "
+        "folder of PNG frames; 'none' to skip (default out/episode.gif)",
+    )
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("train", help="train a stable-baselines3 agent (needs the rl extra)")

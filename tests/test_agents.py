@@ -249,3 +249,23 @@ def test_train_resume_and_evaluate_a_model(tmp_path: Path, capsys: pytest.Captur
     (run / "config.json").write_text(json.dumps(doc))
     with pytest.raises(EvaluationError, match="trained for observations"):
         evaluate(agent_spec(str(run)), [0], workers=1)
+
+
+def test_episode_frames_as_gif_png_folder_or_mp4_fallback(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import shutil
+
+    from PIL import Image
+
+    from agents.episode import write_frames
+
+    frames = [np.full((20, 30, 3), 40 * i, dtype=np.uint8) for i in range(4)]
+    gif = write_frames(frames, tmp_path / "a.gif", fps=2)
+    with Image.open(gif) as im:
+        assert im.n_frames == 4 and im.size == (30, 20)
+    folder = write_frames(frames, tmp_path / "frames", fps=2)
+    assert sorted(p.name for p in folder.iterdir())[-1] == "frame_0003.png"
+    monkeypatch.setattr(shutil, "which", lambda _: None)  # no ffmpeg: PNG frames instead
+    out = write_frames(frames, tmp_path / "b.mp4", fps=2)
+    assert out == tmp_path / "b" and len(list(out.glob("*.png"))) == 4

@@ -259,9 +259,11 @@ def test_forecast_writes_hypotheses_whose_probabilities_sum_to_one(
 
 
 def test_demo_prints_the_stack_summary_and_writes_a_picture(tmp_path: Path) -> None:
-    pic = tmp_path / "demo.png"
-    res = run("demo", "--seconds", "40", "--seed", "3", "--out", str(pic))
+    pic, gif = tmp_path / "demo.png", tmp_path / "episode.gif"
+    res = run("demo", "--seconds", "40", "--seed", "3", "--out", str(pic), "--episode", str(gif))
     assert res.returncode == 0, res.stderr
+    assert "episode (scripted-predictive, route" in res.stdout
+    assert gif.read_bytes()[:6] == b"GIF89a"
     assert "tracker (map-aided IMM of CTRV UKFs): mean position error" in res.stdout
     assert "CHAMP" in res.stdout and "forecasts:" in res.stdout
     err = float(res.stdout.split("mean position error ")[1].split(" m")[0])
@@ -269,4 +271,8 @@ def test_demo_prints_the_stack_summary_and_writes_a_picture(tmp_path: Path) -> N
     assert pic.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     _one_error_line(
         run("demo", "--seconds", "10", "--out", str(tmp_path / "no" / "x.png")), "does not exist"
+    )
+    _one_error_line(  # an unwritable episode path fails before any work
+        run("demo", "--out", str(pic), "--episode", str(tmp_path / "no" / "e.gif")),
+        "does not exist",
     )

@@ -627,4 +627,4 @@ class RoundaboutEnv(gym.Env[Any, Any]):
                     ax.plot(h.mean[:, 0], h.mean[:, 1], color=colour, alpha=alpha, lw=width)
         if EGO in s.ids:
             ax.plot(*s.xy[s.index(EGO)], "s", color="#1f77b4", ms=6)
-        ax.set_title(f"t = {s.time:.1f} s", fontsize=9)
+        ax.text(0.02, 0.98, f"t = {s.time:.1f} s", transform=ax.transAxes, va="top", fontsize=9)
