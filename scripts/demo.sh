@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job: set up, then run two minutes of SUMO traffic on the paper's roundabout
 # through the whole prediction stack (noisy sensor -> map-aided UKF tracker -> online
-# CHAMP -> 3 s forecasts), print a summary and write out/demo.png. Also records ten
+# CHAMP -> 3 s forecasts), print a summary, write out/demo.png and an episode of the
+# scripted agent in the environment (out/episode.gif). Also records ten
 # minutes of ground truth and its noisy measurements (out/tracks.csv, out/noisy.csv) for
 # the other commands and scripts.
 set -euo pipefail

@@ -303,3 +303,46 @@ def test_human_render_draws_into_a_window_without_returning_frames() -> None:
     finally:
         env.close()
     assert not plt.fignum_exists(window.number)
+
+
+class _States:
+    """Just enough of VehicleStates for the TTC computation."""
+
+    def __init__(self, xy: list, heading: list, speed: list) -> None:
+        self.ids = ["ego", *(f"c{i}" for i in range(len(xy) - 1))]
+        self.xy = np.array(xy, dtype=float)
+        self.heading = np.array(heading, dtype=float)
+        self.speed = np.array(speed, dtype=float)
+
+    def index(self, vid: str) -> int:
+        return self.ids.index(vid)
+
+
+@pytest.mark.parametrize(
+    ("xy", "heading", "speed", "expected"),
+    [
+        ([[0, 0], [20, 0]], [0, 0], [10, 5], 3.0),  # 15 m bumper gap closing at 5 m/s
+        ([[0, 0], [20, 3.2]], [0, math.pi], [10, 10], math.inf),  # passes in the other lane
+        ([[0, 0], [3, 0]], [0, 0], [0, 0], 0.0),  # boxes overlap now
+        ([[0, 0], [7.5, 0]], [0, 0], [0, 0], math.inf),  # standing queue
+        ([[0, 0], [20, 0]], [0, 0], [10, 10], math.inf),  # same speed: never closer
+        ([[0, 0], [80, 0]], [0, 0], [10, 0], math.inf),  # 7.5 s away: beyond the 5 s horizon
+    ],
+)
+def test_time_to_collision_of_boxes(xy: list, heading: list, speed: list, expected: float) -> None:
+    from roundabout_env.envs.roundabout import RoundaboutEnv
+
+    ttc = RoundaboutEnv._time_to_collision(None, _States(xy, heading, speed))  # type: ignore[arg-type]
+    assert ttc == pytest.approx(expected)
+
+
+def test_time_to_collision_of_a_crossing_car_is_when_the_boxes_first_touch() -> None:
+    from roundabout_env.envs.roundabout import RoundaboutEnv
+
+    # both reach (20, 0) at 2 s; at right angles the bounding box of the other car in the
+    # ego's frame is 3.4 m each side on both axes (2.5 + 0.9), reached 0.34 s earlier
+    ttc = RoundaboutEnv._time_to_collision(
+        None,  # type: ignore[arg-type]
+        _States([[0, 0], [20, -20]], [0, math.pi / 2], [10, 10]),
+    )
+    assert ttc == pytest.approx(1.66)
