@@ -324,7 +324,8 @@ def plot(doc: dict[str, Any], path: Path) -> None:
         cis = np.array([doc["agents"][n][f"{key}_ci95"] for n in names], dtype=float) * scale
         err = np.abs(np.vstack([vals - cis[:, 0], cis[:, 1] - vals]))
         ax.bar(range(len(names)), vals, yerr=np.nan_to_num(err), capsize=3, color="#4c72b0")
-        ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=8)
+        labels = [Path(n).name if "/" in n else n for n in names]  # a model: its run's name
+        ax.set_xticks(range(len(names)), labels, rotation=30, ha="right", fontsize=8)
         ax.set_title(label, fontsize=9)
     fig.tight_layout()
     save_figure(fig, path)
