@@ -269,3 +269,28 @@ def test_episode_frames_as_gif_png_folder_or_mp4_fallback(
     monkeypatch.setattr(shutil, "which", lambda _: None)  # no ffmpeg: PNG frames instead
     out = write_frames(frames, tmp_path / "b.mp4", fps=2)
     assert out == tmp_path / "b" and len(list(out.glob("*.png"))) == 4
+
+
+@pytest.mark.parametrize(("algo", "space"), [("sac", spaces.Box), ("dqn", spaces.Discrete)])
+def test_sac_and_dqn_train_on_their_action_types(algo: str, space: type, tmp_path: Path) -> None:
+    run = tmp_path / algo
+    args = ["train", "--algo", algo, "--obs-mode", "measured", "--timesteps", "200",
+            "--n-envs", "1", "--out", str(run), "--eval-every", "0", "--checkpoint-every", "0",
+            "--no-progress", "--env-option", "warmup=10"]  # fmt: skip
+    assert main(args) == 0
+    doc = json.loads((run / "config.json").read_text())
+    expected = "continuous" if algo == "sac" else "discrete"
+    assert doc["env_options"]["action_type"] == expected
+    spec = agent_spec(str(run))
+    from agents.evaluate import make_eval_env
+    from agents.train import load_model
+
+    env = make_eval_env(spec)
+    try:
+        assert isinstance(env.action_space, space)
+        model = load_model(run, env)
+        obs, _ = env.reset(seed=1)
+        action, _ = model.predict(obs, deterministic=True)
+        env.step(action)
+    finally:
+        env.close()
