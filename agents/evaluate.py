@@ -63,6 +63,9 @@ def agent_spec(agent: str, obs_mode: str | None = None, env_id: str = "Roundabou
     Raises:
         EvaluationError: Unknown agent, missing model, or a model whose config is unreadable.
     """
+    from agents.train import check_env_id
+
+    check_env_id(env_id, EvaluationError)
     if agent in AGENTS:
         return AgentSpec(agent, obs_mode or DEFAULT_OBS_MODE[agent], env_id)
     path = Path(agent)

@@ -138,6 +138,16 @@ class TrainConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise TrainingError(f"{name} must be an integer >= 0, got {v!r}")
+        given = dict(self.env_options)
+        needs = "continuous" if self.algo == "sac" else "discrete"
+        if given.get("action_type", needs) != needs:
+            raise TrainingError(
+                f"{self.algo} needs action_type {needs!r}; drop the env option "
+                f"action_type={given['action_type']!r}"
+            )
+        if given.get("obs_mode", self.obs_mode) != self.obs_mode:
+            raise TrainingError("give the observation mode with --obs-mode, not as an env option")
+        check_env_id(self.env_id, TrainingError)
 
     @property
     def options(self) -> dict[str, Any]:
@@ -146,6 +156,15 @@ class TrainConfig:
         opts["obs_mode"] = self.obs_mode
         opts["action_type"] = "continuous" if self.algo == "sac" else "discrete"
         return opts
+
+
+def check_env_id(env_id: str, error: type[Exception]) -> None:
+    """Raise ``error`` naming the known ids if ``env_id`` is not registered."""
+    import roundabout_env  # registers the ids
+
+    if env_id not in gym.registry:
+        known = sorted(roundabout_env.ENV_IDS)
+        raise error(f"unknown environment id {env_id!r}; the roundabout ids are {known}")
 
 
 def hyperparameters(algo: str, n_envs: int) -> dict[str, Any]:

@@ -294,3 +294,28 @@ def test_sac_and_dqn_train_on_their_action_types(algo: str, space: type, tmp_pat
         env.step(action)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--env-option", "nope=1"], "unknown option(s) ['nope']"),
+        (["--env-option", "bad"], "wants key=value"),
+        (["--env", "NoSuch-v0"], "unknown environment id 'NoSuch-v0'"),
+        (["--algo", "sac", "--env-option", "action_type=discrete"], "sac needs action_type"),
+        (["--env-option", "obs_mode=truth"], "with --obs-mode"),
+    ],
+)
+def test_train_cli_errors_leave_no_run_behind(
+    args: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    run = tmp_path / "run"
+    assert main(["train", "--out", str(run), "--timesteps", "10", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not run.exists()
+
+
+def test_evaluate_unknown_env_id() -> None:
+    with pytest.raises(EvaluationError, match="unknown environment id"):
+        agent_spec("cautious", env_id="NoSuch-v0")
