@@ -1,4 +1,4 @@
-"""``Roundabout-v0``: drive an ego car through a SUMO roundabout (first version).
+"""``Roundabout-v0``: drive an ego car through a SUMO roundabout.
 
 ## Description
 The ego starts on an approach ``ego_start`` metres before the ring, with a route to an
@@ -76,8 +76,9 @@ Terminated on a collision (``info["collision"]``) or on reaching 20 m into the e
 See :class:`roundabout_env.config.RoundaboutConfig`; ``gym.make("Roundabout-v0", **options)``.
 
 ## Version History
-- v0: first version: truth, measured and predicted observations, discrete and continuous
-  actions, rgb_array rendering.
+- v0: truth, measured and predicted observations, discrete and continuous actions,
+  rgb_array and human rendering, ``info`` with the scene, the ego's route and a
+  ground-truth TTC.
 """
 
 from __future__ import annotations
