@@ -86,25 +86,27 @@ def agent_spec(agent: str, obs_mode: str | None = None, env_id: str = "Roundabou
     return AgentSpec(str(path), mode, cfg.get("env_id", env_id), options)
 
 
-def _make_policy(spec: AgentSpec, env: gym.Env[Any, Any]) -> Callable[[Any, dict[str, Any]], Any]:
-    if spec.name in AGENTS:
-        agent: ScriptedAgent = AGENTS[spec.name].for_env(env)
+class _ModelAgent:
+    """A trained SB3 model behind the scripted agents' ``reset()`` / ``act()`` interface."""
 
-        def scripted(obs: Any, info: dict[str, Any]) -> Any:
-            return agent.act(obs, info)
+    def __init__(self, model: Any) -> None:
+        self.model = model
 
-        scripted.reset = agent.reset  # type: ignore[attr-defined]
-        return scripted
-    from agents.train import load_model
+    def reset(self) -> None:
+        """Nothing to forget: the policies trained here are feed-forward."""
 
-    model = load_model(Path(spec.name), env)
-
-    def trained(obs: Any, info: dict[str, Any]) -> Any:
-        action, _ = model.predict(obs, deterministic=True)
+    def act(self, obs: Any, info: dict[str, Any]) -> Any:
+        """The model's deterministic action."""
+        action, _ = self.model.predict(obs, deterministic=True)
         return action
 
-    trained.reset = lambda: None  # type: ignore[attr-defined]
-    return trained
+
+def _make_agent(spec: AgentSpec, env: gym.Env[Any, Any]) -> ScriptedAgent | _ModelAgent:
+    if spec.name in AGENTS:
+        return AGENTS[spec.name].for_env(env)
+    from agents.train import load_model
+
+    return _ModelAgent(load_model(Path(spec.name), env))
 
 
 def make_eval_env(spec: AgentSpec, **extra: Any) -> gym.Env[Any, Any]:
@@ -125,16 +127,16 @@ def make_eval_env(spec: AgentSpec, **extra: Any) -> gym.Env[Any, Any]:
 def run_episodes(spec: AgentSpec, seeds: Sequence[int]) -> list[EpisodeResult]:
     """Run one agent on ``seeds`` in this process."""
     env = make_eval_env(spec)
-    policy = _make_policy(spec, env)
+    agent = _make_agent(spec, env)
     harsh = env.unwrapped.config.reward.harsh_decel  # type: ignore[attr-defined]
     out = []
     try:
         for seed in seeds:
             obs, info = env.reset(seed=int(seed))
-            policy.reset()  # type: ignore[attr-defined]
+            agent.reset()
             t0, ttc, events, braking = info["time"], TTC_CAP, 0, False
             while True:
-                obs, _, term, trunc, info = env.step(policy(obs, info))
+                obs, _, term, trunc, info = env.step(agent.act(obs, info))
                 ttc = min(ttc, info["ttc"])
                 now = info["ego"].acceleration < -harsh
                 events += int(now and not braking)
