@@ -210,9 +210,10 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._states = states
         self._speed = float(states.speed[states.index(EGO)])
         self._progress = 0.0
-        self._to_ring, self._to_exit = self._route_lengths(edges, start)
+        chain = self._route_lanes(edges)
+        self._to_ring, self._to_exit = self._route_lengths(chain, start)
         self._entry_point = self._entry_point_of(f"{edges[0]}_0")
-        self._route_xy = self._route_polyline(edges)
+        self._route_xy = self._route_polyline(chain)
         self._start = start
         self._accel = 0.0
         self._steps = 0
@@ -309,38 +310,29 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         a = float(np.clip(arr[0], -1.0, 1.0))
         return a * cfg.max_accel if a >= 0 else a * cfg.max_decel
 
-    def _route_lengths(self, edges: tuple[str, ...], start: float) -> tuple[float, float]:
-        """Route distance from the ego's start to the ring and to the start of its exit, m."""
+    def _route_lanes(self, edges: tuple[str, ...]) -> list[str]:
+        """The ego's lanes in order: approach, junction lanes, ring lanes, ..., exit."""
         road = self.road
-        to_ring = road.lanes[f"{edges[0]}_0"].length - start
-        total = to_ring
         prev = f"{edges[0]}_0"
+        chain = [prev]
         for edge in edges[1:]:
             nxt = f"{edge}_0"
             for c in road.connections:
                 if c.from_lane == prev and c.to_lane == nxt:
-                    total += sum(road.lanes[v].length for v in c.via)
+                    chain += c.via
                     break
-            if edge == edges[-1]:
-                break
-            total += road.lanes[nxt].length
+            chain.append(nxt)
             prev = nxt
-        return to_ring, total
+        return chain
 
-    def _route_polyline(self, edges: tuple[str, ...]) -> NDArray[np.float64]:
+    def _route_lengths(self, chain: list[str], start: float) -> tuple[float, float]:
+        """Route distance from the ego's start to the ring and to the start of its exit, m."""
+        lanes = self.road.lanes
+        return lanes[chain[0]].length - start, sum(lanes[v].length for v in chain[:-1]) - start
+
+    def _route_polyline(self, chain: list[str]) -> NDArray[np.float64]:
         """Centreline of the ego's route (world m), from the start of its approach lane."""
-        road = self.road
-        prev = f"{edges[0]}_0"
-        parts = [road.lanes[prev].shape]
-        for edge in edges[1:]:
-            nxt = f"{edge}_0"
-            for c in road.connections:
-                if c.from_lane == prev and c.to_lane == nxt:
-                    parts += [road.lanes[v].shape for v in c.via]
-                    break
-            parts.append(road.lanes[nxt].shape)
-            prev = nxt
-        pts = np.vstack(parts).astype(np.float64)
+        pts = np.vstack([self.road.lanes[v].shape for v in chain]).astype(np.float64)
         keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
         out: NDArray[np.float64] = pts[keep]
         return out
