@@ -295,7 +295,7 @@ def table(doc: dict[str, Any]) -> str:
 
 
 def write_json(doc: dict[str, Any], path: Path) -> None:
-    """Write ``doc`` atomically (NaN as null)."""
+    """Write ``doc`` atomically (NaN as null; other non-JSON values as their ``str``)."""
     from predictor.tracks import atomic_output
 
     def clean(x: Any) -> Any:
@@ -308,7 +308,7 @@ def write_json(doc: dict[str, Any], path: Path) -> None:
         return x
 
     with atomic_output(path) as handle:
-        handle.write(json.dumps(clean(doc), indent=1) + "\n")
+        handle.write(json.dumps(clean(doc), indent=1, default=str) + "\n")
 
 
 def plot(doc: dict[str, Any], path: Path) -> None:

@@ -214,13 +214,6 @@ def _versions() -> dict[str, str]:
     }
 
 
-def _write_json(path: Path, doc: dict[str, Any]) -> None:
-    from predictor.tracks import atomic_output
-
-    with atomic_output(path) as handle:
-        handle.write(json.dumps(doc, indent=1, default=str) + "\n")
-
-
 def _vec_env(cfg: TrainConfig, n: int, seed: int) -> Any:
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
@@ -238,6 +231,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             that does not match ``cfg``.
     """
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+
+    from agents.evaluate import write_json
 
     out = Path(cfg.out)
     cfg_path = out / CONFIG
@@ -280,7 +275,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             )
             done_before = 0
         doc = _config_doc(cfg, envs, prior)
-        _write_json(cfg_path, doc)
+        write_json(doc, cfg_path)
         callbacks: list[Any] = []
         per_env = max(1, cfg.n_envs)
         if cfg.checkpoint_every:
@@ -322,7 +317,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         doc["trained_timesteps"] = int(model.num_timesteps)
         doc["wall_seconds"] = float(doc.get("wall_seconds", 0.0)) + wall
         doc["interrupted"] = interrupted
-        _write_json(cfg_path, doc)
+        write_json(doc, cfg_path)
         if interrupted:
             raise KeyboardInterrupt
         return doc
