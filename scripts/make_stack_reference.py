@@ -7,10 +7,13 @@ online CHAMP per car on the estimates, the route context (entry arm, exits passe
 the lanes matched so far, and 3 s forecasts of every car every 2 s. Saved per scenario:
 the input measurements, every frame's estimates (state, covariance, mode probabilities),
 CHAMP's current policy and posterior, each finished or final track's MAP segments, and
-the forecasts (hypothesis names, probabilities, means, covariances).
+the forecasts (hypothesis names, probabilities, means, covariances). Also the outputs of
+the command line's causal paths on the same measurements (tracks of at least 8 rows):
+``segment --causal --online`` (``segment_tracks(source="causal", online=True)``) and
+``forecast`` (``forecast_table``, every 1 s).
 
-The file ``tests/data/stack_reference.npz`` was written by this script at the commit
-before the batched stack (``PredictionStack``) replaced the per-car loop, so that
+The file ``tests/data/stack_reference.npz`` was written by this script with the code of
+the commit before the batched stack (``PredictionStack``) replaced the per-car loop, so that
 ``tests/test_stack.py`` checks the new stack against the old code's answers. The loop
 here uses the per-car API (``Tracker``, ``OnlineChamp``, ``Forecaster``) on purpose: it
 is the reference. Rerun it only to record an intended change of answers, and say so.
@@ -29,11 +32,12 @@ import numpy as np
 
 from predictor.champ import OnlineChamp, merge_probability
 from predictor.exit_intent import exits_passed
-from predictor.forecast import CarContext, Forecaster
+from predictor.forecast import CarContext, Forecaster, forecast_table
 from predictor.policies import ESTIMATE_RESIDUALS, POLICY_NAMES, PolicyLibrary
-from predictor.roadmap import load_sumo_net
+from predictor.roadmap import RoadMap, load_sumo_net
+from predictor.segmentation import segment_tracks
 from predictor.tracker import Tracker
-from predictor.tracks import noisify
+from predictor.tracks import Tracks, noisify
 from roundabout_env.recorder import record
 from roundabout_env.scenarios import get_scenario
 
@@ -118,7 +122,8 @@ def reference(name: str) -> dict[str, np.ndarray]:
                     out["ctx_merge"].append(ctx.merge_probability)
     for car in list(champ):
         close(car)
-    arrays: dict[str, np.ndarray] = {
+    arrays = _cli_reference(tracks, road)
+    arrays |= {
         "meas_id": np.array([str(t) for t in tracks.track_id]),
         "meas_time": tracks.time,
         "meas_z": np.column_stack([tracks.x, tracks.y, tracks.heading]),
@@ -127,6 +132,27 @@ def reference(name: str) -> dict[str, np.ndarray]:
     for key, vals in out.items():
         arrays[key] = np.array(vals)
     return {f"{name}/{k}": v for k, v in arrays.items()}
+
+
+def _cli_reference(tracks: Tracks, road: RoadMap) -> dict[str, np.ndarray]:
+    """The causal ``segment`` and ``forecast`` commands' outputs on ``tracks``."""
+    groups = tracks.groups()
+    long = np.concatenate([idx for _, idx in groups if len(idx) >= 8])
+    cli = tracks.select(np.sort(long))
+    seg = segment_tracks(cli, road, source="causal", online=True)
+    rows = forecast_table(cli, road, every=1.0)
+    return {
+        "cli_rows": np.sort(long),
+        "cli_policy": np.array([POLICY_NAMES.index(p) for p in seg.policy]),
+        "cli_changepoint": seg.column("changepoint"),
+        "cli_online_policy": np.array([POLICY_NAMES.index(p) for p in seg.column("online_policy")]),
+        "cli_online_probability": seg.column("online_probability"),
+        "cli_fc_track": np.array([r.track_id for r in rows]),
+        "cli_fc_t0": np.array([r.t0 for r in rows]),
+        "cli_fc_name": np.array([r.hypothesis for r in rows]),
+        "cli_fc_prob": np.array([r.probability for r in rows]),
+        "cli_fc_xy": np.array([(r.time, r.x, r.y, r.std_x, r.std_y, r.cov_xy) for r in rows]),
+    }
 
 
 def main() -> None:
@@ -138,7 +164,8 @@ def main() -> None:
         data.update(reference(name))
         rows = len(data[f"{name}/frame"])
         fcs = len(data[f"{name}/fc_frame"])
-        print(f"{name}: {rows} estimate rows, {fcs} forecast hypotheses")
+        cli = len(data[f"{name}/cli_fc_t0"])
+        print(f"{name}: {rows} estimate rows, {fcs} forecast hypotheses, {cli} CLI forecast rows")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(args.out, **data)
     print(f"-> {args.out} ({Path(args.out).stat().st_size / 1e6:.2f} MB)")
