@@ -1,6 +1,6 @@
 """Trajectory tables: the CSV interchange format, its validation, atomic output and noise.
 
-A trajectory table has one row per track and time (see DESIGN.md, "Conventions of data"):
+A trajectory table has one row per track and time (see docs/conventions.md):
 ``track_id,time,x,y,heading`` are required; ``speed,yaw_rate,lane_id,policy`` are
 optional ground-truth columns; any other column is kept as an *extra* (``std_*`` columns
 as numbers, the rest as text) so that a command that only changes a few columns writes

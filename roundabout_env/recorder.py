@@ -1,4 +1,4 @@
-"""Record SUMO ground truth as the trajectory table of DESIGN.md.
+"""Record SUMO ground truth as the trajectory table of docs/conventions.md.
 
 :func:`record` runs a scenario's traffic for a given time and returns every vehicle's
 track with columns ``track_id,time,x,y,heading,speed,yaw_rate,lane_id,policy``:

@@ -13,7 +13,7 @@ Backends (``SumoConfig.backend``):
 - ``"traci"``: SUMO in a child process over a socket; any number per process, and
   ``gui=True`` runs ``sumo-gui``.
 
-State conventions (DESIGN.md): positions in metres in the net's frame, heading in
+State conventions (docs/conventions.md): positions in metres in the net's frame, heading in
 radians counter-clockwise from +x wrapped to (-pi, pi] (SUMO's angle, degrees
 clockwise from north, is converted here and nowhere else), speed in m/s.
 

@@ -1,4 +1,4 @@
-"""DESIGN.md's layers: what each package may import."""
+"""The layers of docs/architecture.md: what each package may import."""
 
 import ast
 import pkgutil
