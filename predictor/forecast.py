@@ -35,13 +35,16 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from predictor.exit_intent import ExitIntentModel, exits_passed, geometric_prior
+from predictor._jit import njit
+from predictor.exit_intent import exits_passed
 from predictor.roadmap import RoadMap
 from predictor.tracks import Tracks
 from predictor.ukf import MerweSigmaPoints
 from predictor.validation import require_positive
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
 Model = Literal["policy", "ctrv", "cv"]
 
 
@@ -166,6 +169,102 @@ class Forecaster:
             chain = [*c.via, c.to_lane]
             for a, b in itertools.pairwise(chain):
                 self._continue[a] = b
+        prm = self.params
+        t: FloatArray = prm.dt * np.arange(1, prm.steps + 1, dtype=np.float64)
+        self._var_along: FloatArray = (0.5 * prm.accel_std * t**2) ** 2  # (H,), m^2
+        self._var_across: FloatArray = prm.lateral_std**2 * np.minimum(t, 1.0)
+        self._sim = np.array([prm.ds, 1.0 / prm.ds, prm.dt, prm.lookahead_time,
+                              prm.lookahead_min, prm.speed_tau, prm.max_accel,
+                              prm.max_decel])  # fmt: skip
+        self._tables()
+
+    # ------------------------------------------------------------------ lane tables
+    def _tables(self) -> None:
+        """Per-lane tables of the hypothesis kernel (lanes in the order of ``road.lanes``).
+
+        Route tables are filled lazily, lane by lane, the first time a car is matched to a
+        lane (:meth:`_prepare`).
+        """
+        road = self.road
+        self._lane_ids = list(road.lanes)
+        self._lane_index = {lid: i for i, lid in enumerate(self._lane_ids)}
+        kinds = {"approach": _APPROACH, "entry_connection": _APPROACH, "ring": _RING,
+                 "ring_connection": _RING}  # fmt: skip
+        n = len(self._lane_ids)
+        self._kind = np.empty(n, dtype=np.intp)
+        self._lane_arm = np.empty(n, dtype=np.intp)
+        self._next_exit = np.empty(n, dtype=np.intp)
+        self._lane_len = np.empty(n)
+        self._chain_found = np.zeros(n, dtype=np.bool_)
+        offsets, lengths = [0], []
+        for i, lid in enumerate(self._lane_ids):
+            lane = road.lane(lid)
+            self._kind[i] = kinds.get(lane.kind, _OTHER)
+            self._lane_arm[i] = _NONE if lane.arm is None else lane.arm
+            nxt = self._next_exit_arm(lid)
+            self._next_exit[i] = _NONE if nxt is None else nxt
+            self._lane_len[i] = lane.length
+            chain, found = self._exit_chain(lid)
+            lengths += chain
+            offsets.append(len(lengths))
+            self._chain_found[i] = found
+        self._chain_off = np.array(offsets, dtype=np.intp)
+        self._chain_len = np.array(lengths, dtype=np.float64)
+        self._dests = np.array([a.index for a in road.arms if a.exit_edges], dtype=np.intp)
+        self._n_arms = len(road.arms)
+        cols = max([a.index for a in road.arms] + [int(self._lane_arm.max(initial=-1))]) + 2
+        # route of (lane, column): column 0 is "no exit arm" (stay on the ring, or keep a
+        # lane without an arm), column a + 1 leaves by arm a; -1 until prepared
+        self._route_of = np.full((n, cols), -1, dtype=np.intp)
+        self._ready = np.zeros(n, dtype=np.bool_)
+        self._route_list: list[FloatArray] = []
+        self._flat: FloatArray = np.zeros((0, 3))
+        self._rstart = np.zeros(0, dtype=np.intp)
+        self._rlen = np.zeros(0, dtype=np.intp)
+        self._names = {_STAY: "stay", _LANE_KEEP: "lane_keep"}
+        self._names |= {a.index: f"exit {a.index}" for a in road.arms}
+
+    def _prepare(self, lanes: IntArray) -> None:
+        """Build the routes of every lane in ``lanes`` (lane indices) not built yet."""
+        if lanes.size and int(lanes.min()) < 0:
+            raise ValueError("forecast: a lane index is negative")
+        ready = self._ready[lanes]
+        if bool(ready.all()):
+            return
+        for lane in np.unique(lanes[~ready]).tolist():
+            kind, arm = int(self._kind[lane]), int(self._lane_arm[lane])
+            if kind == _APPROACH:
+                arms = self._dests.tolist()
+            elif kind == _RING:
+                nxt = int(self._next_exit[lane])
+                arms = [_NONE] if nxt == _NONE else [nxt, _NONE]
+            else:
+                arms = [arm]
+            for a in arms:
+                route = self._cached_route(self._lane_ids[lane], None if a == _NONE else a)
+                self._route_of[lane, a + 1] = len(self._route_list)
+                self._route_list.append(route)
+            self._ready[lane] = True
+        self._flat = np.ascontiguousarray(np.concatenate(self._route_list))
+        self._rlen = np.array([len(r) for r in self._route_list], dtype=np.intp)
+        self._rstart = np.concatenate([[0], np.cumsum(self._rlen)[:-1]]).astype(np.intp)
+
+    def _lane_match(
+        self,
+        states: FloatArray,
+        match: tuple[IntArray, FloatArray] | None,
+    ) -> tuple[IntArray, FloatArray]:
+        """Lane indices (N,) and arc positions (N,) m of the cars (``match`` if given)."""
+        n = len(states)
+        if match is not None:
+            lanes = np.asarray(match[0], dtype=np.intp).reshape(-1)
+            along = np.asarray(match[1], dtype=np.float64).reshape(-1)
+            if len(lanes) != n or len(along) != n:
+                raise ValueError(f"{n} states but a match of {len(lanes)} lanes")
+            return lanes, along
+        ids, _, along = self.road.nearest_lane(states[:, :2], states[:, 2], self.params.max_angle)
+        index = self._lane_index
+        return np.array([index[i] for i in ids], dtype=np.intp), along
 
     # ------------------------------------------------------------------ routes
     def routes(
@@ -178,45 +277,38 @@ class Forecaster:
         """Route hypotheses of one car: (name, exit arm, probability, route).
 
         A route is (M, 3): the centreline every ``ds`` m from the car on, and the speed the
-        car may drive at each point (m/s, NaN without speed limits in the map).
+        car may drive at each point (m/s, NaN without speed limits in the map). The
+        probabilities are those of :meth:`forecast` before normalisation, in the order the
+        hypotheses are listed (not sorted).
 
         ``match`` is the car's lane and arc position on it, if already known.
         """
+        xy = np.asarray(xy, dtype=np.float64)
         if match is None:
             ids, _, along = self.road.nearest_lane(
-                np.asarray(xy, dtype=np.float64)[None], np.array([heading]), self.params.max_angle
+                xy[None], np.array([heading]), self.params.max_angle
             )
             match = (ids[0], float(along[0]))
-        lane = self.road.lane(match[0])
-        s = match[1]
-        n_arms = len(self.road.arms)
-        out: list[tuple[str, int | None, float]] = []
-        if lane.kind in ("approach", "entry_connection"):
-            entry = lane.arm if context.entry_arm is None else context.entry_arm
-            dests = [a.index for a in self.road.arms if a.index != entry and a.exit_edges]
-            out = [(f"exit {d}", d, 1.0 / len(dests)) for d in dests]
-        elif lane.kind in ("ring", "ring_connection"):
-            nxt_exit = self._next_exit_arm(lane.id)
-            p = 0.0
-            if nxt_exit is not None:
-                p = geometric_prior(n_arms, context.entry_arm, nxt_exit, context.exits_passed)
-                near = self._distance_to_exit(lane.id, s) <= self.params.merge_evidence_reach
-                if context.merge_probability is not None and near and 0.0 < p < 1.0:
-                    # CHAMP's merge posterior says whether the car is merging now: evidence
-                    # about this exit only where a merge into it can have begun
-                    p = ExitIntentModel.combine(p, context.merge_probability)
-                if p > 0:
-                    out.append((f"exit {nxt_exit}", nxt_exit, p))
-            if p < 1:
-                out.append(("stay", None, 1.0 - p))
-        else:
-            out.append(("lane_keep", lane.arm, 1.0))
+        lanes = np.array([self._lane_index[match[0]]], dtype=np.intp)
+        s = float(match[1])
+        self._prepare(lanes)
+        entry, passed, merge = _context_arrays([context])
+        _, code, arm, col, prob = _hypotheses(
+            lanes, np.array([s]), entry, passed, merge, self._kind, self._lane_arm,
+            self._next_exit, self._lane_len, self._chain_off, self._chain_len,
+            self._chain_found, self._dests, self._n_arms, self.params.merge_evidence_reach,
+        )  # fmt: skip
         result = []
-        for name, arm, prob in out:
-            route = self._cached_route(lane.id, arm if name != "stay" else None)
+        for c, a, q, p in zip(
+            code.tolist(), arm.tolist(), col.tolist(), prob.tolist(), strict=True
+        ):
+            route = self._route_list[int(self._route_of[lanes[0], q])]
             first = min(int(s / self.params.ds) + 1, len(route) - 1)
             head = np.array([[xy[0], xy[1], route[first, 2]]])
-            result.append((name, arm, prob, np.concatenate([head, route[first:]])))
+            name = self._names[c]
+            result.append(
+                (name, None if a == _NONE else a, p, np.concatenate([head, route[first:]]))
+            )
         return result
 
     def _cached_route(self, lane_id: str, exit_arm: int | None) -> FloatArray:
@@ -240,24 +332,29 @@ class Forecaster:
             self._routes[key] = route
         return route
 
-    def _distance_to_exit(self, lane_id: str, s: float) -> float:
-        """Distance (m, along the ring) from arc position ``s`` on a ring lane to the next exit."""
-        dist = self.road.lane(lane_id).length - s
+    def _exit_chain(self, lane_id: str) -> tuple[list[float], bool]:
+        """Lengths (m) of the lanes after ``lane_id`` up to the next one with an exit.
+
+        The distance from arc position ``s`` on the lane to the next exit is the lane's
+        length minus ``s`` plus these lengths, added in this order (infinite when no exit
+        is found: the second value is False).
+        """
+        lengths: list[float] = []
         cur, guard = lane_id, 0
         while guard < 64:
             guard += 1
             if any(kind == "exit_connection" for kind, _, _ in self._next.get(cur, [])):
-                return max(dist, 0.0)
+                return lengths, True
             nxt = self._continue.get(cur)
             if nxt is None:
                 ring = [(t, v) for k, t, v in self._next.get(cur, []) if k == "ring_connection"]
                 if not ring:
-                    return math.inf
+                    return lengths, False
                 to_lane, via = ring[0]
                 nxt = via[0] if via else to_lane
             cur = nxt
-            dist += self.road.lane(cur).length
-        return math.inf
+            lengths.append(self.road.lane(cur).length)
+        return lengths, False
 
     def _next_exit_arm(self, lane_id: str) -> int | None:
         cur, guard = lane_id, 0
@@ -349,6 +446,7 @@ class Forecaster:
         states: FloatArray,
         covs: FloatArray,
         contexts: Sequence[CarContext] | None = None,
+        match: tuple[IntArray, FloatArray] | None = None,
     ) -> list[list[Hypothesis]]:
         """Hypotheses of every car.
 
@@ -356,140 +454,452 @@ class Forecaster:
             states: (N, 5) UKF states ``[x m, y m, theta rad, v m/s, omega rad/s]``.
             covs: (N, 5, 5) their covariances.
             contexts: Per car, what is known beyond the state (default: nothing).
+            match: The cars' lanes, if already known: (N,) indices into
+                ``list(road.lanes)`` and (N,) arc positions on them, m, as
+                :meth:`RoadMap.nearest_lane` gives them with ``params.max_angle``
+                (default: matched here). Only the policy model uses it.
 
         Returns:
             Per car, its hypotheses (probabilities summing to 1), most likely first.
         """
-        states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
-        covs = np.asarray(covs, dtype=np.float64).reshape(-1, 5, 5)
+        states = np.ascontiguousarray(states, dtype=np.float64).reshape(-1, 5)
+        covs = np.ascontiguousarray(covs, dtype=np.float64).reshape(-1, 5, 5)
         n = len(states)
         if n == 0:
             return []
-        if not np.all(np.isfinite(states)):
+        if not np.isfinite(states).all():
             raise ValueError("forecast: a state is not finite")
-        ctx = list(contexts) if contexts is not None else [CarContext()] * n
-        if len(ctx) != n:
-            raise ValueError(f"{n} states but {len(ctx)} contexts")
-        if self.model == "policy":
-            ids, _, along = self.road.nearest_lane(
-                states[:, :2], states[:, 2], self.params.max_angle
-            )
-            routes = [
-                self.routes(states[i, :2], float(states[i, 2]), ctx[i], (ids[i], float(along[i])))
-                for i in range(n)
-            ]
+        if len(covs) != n:
+            raise ValueError(f"{n} states but {len(covs)} covariances")
+        if contexts is not None and len(contexts) != n:
+            raise ValueError(f"{n} states but {len(contexts)} contexts")
+        prm = self.params
+        if self.model != "policy":
+            mean, cov = _forecast_ctrv(
+                states, covs, self.model == "ctrv", self._wm, self._wc, self._var_along,
+                self._var_across, prm.dt, prm.steps,
+            )  # fmt: skip
+            name = self.model
+            return [[Hypothesis(name, None, 1.0, m, c)] for m, c in zip(mean, cov, strict=True)]
+        if contexts is None:
+            entry = np.full(n, _NONE, dtype=np.intp)
+            passed = np.zeros(n, dtype=np.intp)
+            merge = np.full(n, np.nan)
         else:
-            routes = [[(self.model, None, 1.0, np.zeros((0, 3)))] for _ in range(n)]
-        sig = self._sigma_points(states, covs)  # (N, S, 5)
-        owner = np.array([i for i in range(n) for _ in routes[i]])
-        paths = [r[3] for i in range(n) for r in routes[i]]
-        traj = self._simulate(sig[owner], paths)  # (R, S, H, 3): x, y, theta
-        px, py = traj[..., 0], traj[..., 1]  # (R, S, H)
-        mx = np.tensordot(self._wm, px, axes=(0, 1))  # (R, H)
-        my = np.tensordot(self._wm, py, axes=(0, 1))
-        dx, dy = px - mx[:, None], py - my[:, None]
-        cov = self._growth(traj)
-        cov[..., 0, 0] += np.tensordot(self._wc, dx * dx, axes=(0, 1))
-        cov[..., 1, 1] += np.tensordot(self._wc, dy * dy, axes=(0, 1))
-        cxy = np.tensordot(self._wc, dx * dy, axes=(0, 1))
-        cov[..., 0, 1] += cxy
-        cov[..., 1, 0] += cxy
-        mean = np.stack([mx, my], axis=-1)
-        out: list[list[Hypothesis]] = []
-        k = 0
-        for i in range(n):
-            total = sum(r[2] for r in routes[i])
-            hyps = []
-            for name, arm, p, _ in routes[i]:
-                hyps.append(Hypothesis(name, arm, p / total, mean[k], cov[k]))
-                k += 1
-            hyps.sort(key=lambda h: -h.probability)
-            out.append(hyps)
-        return out
+            entry, passed, merge = _context_arrays(contexts)
+        lanes, along = self._lane_match(states, match)
+        self._prepare(lanes)
+        offsets, code, arm, prob, mean, cov = _forecast_policy(
+            states, covs, lanes, along, entry, passed, merge, self._kind, self._lane_arm,
+            self._next_exit, self._lane_len, self._chain_off, self._chain_len,
+            self._chain_found, self._dests, self._n_arms, prm.merge_evidence_reach,
+            self._route_of, self._rstart, self._rlen, self._flat, self._wm, self._wc,
+            self._var_along, self._var_across, self._sim, prm.steps,
+        )  # fmt: skip
+        names = self._names
+        hyps = [
+            Hypothesis(names[c], None if a == _NONE else a, p, m, v)
+            for c, a, p, m, v in zip(
+                code.tolist(), arm.tolist(), prob.tolist(), mean, cov, strict=True
+            )
+        ]
+        bounds = offsets.tolist()
+        return [hyps[bounds[i] : bounds[i + 1]] for i in range(n)]
 
-    def _sigma_points(self, x: FloatArray, p: FloatArray) -> FloatArray:
-        """Symmetric sigma points (N, 2d+1, 5) over the first ``d`` state components."""
-        pts, d = self._points, self._dims
-        sub = p[:, :d, :d]
-        a = 0.5 * (sub + np.swapaxes(sub, 1, 2)) * (pts.n + pts.lambda_)
+
+_NONE = -1  # "no arm" in the integer tables
+_STAY = -1  # hypothesis codes: an exit arm's index, or one of these
+_LANE_KEEP = -2
+_APPROACH, _RING, _OTHER = 0, 1, 2  # lane kinds of the hypothesis kernel
+
+
+def _context_arrays(contexts: Sequence[CarContext]) -> tuple[IntArray, IntArray, FloatArray]:
+    """Entry arms (N,; -1 unknown), exits passed (N,) and merge posteriors (N,; NaN unknown)."""
+    n = len(contexts)
+    entry = np.fromiter(
+        (_NONE if c.entry_arm is None else c.entry_arm for c in contexts), np.intp, n
+    )
+    passed = np.fromiter((c.exits_passed for c in contexts), np.intp, n)
+    merge = np.fromiter(
+        (math.nan if c.merge_probability is None else c.merge_probability for c in contexts),
+        np.float64,
+        n,
+    )
+    return entry, passed, merge
+
+
+# ---------------------------------------------------------------------- kernels
+@njit
+def _sigma_points(states: FloatArray, covs: FloatArray, dims: int) -> FloatArray:
+    """Symmetric sigma points (N, 2 dims + 1, 5) over the first ``dims`` state components.
+
+    Merwe's points with alpha 1, beta 0, kappa 0 (lambda 0): the state, and the state
+    plus and minus each scaled eigenvector of ``dims`` times the covariance's leading
+    block; speeds below zero are clipped to 0 m/s.
+    """
+    n = states.shape[0]
+    sig = np.empty((n, 2 * dims + 1, 5))
+    a = np.empty((dims, dims))
+    for i in range(n):
+        for p in range(dims):
+            for q in range(dims):
+                a[p, q] = 0.5 * (covs[i, p, q] + covs[i, q, p]) * dims
         w, v = np.linalg.eigh(a)
-        root = v * np.sqrt(np.maximum(w, 0.0))[:, None, :]  # columns: scaled eigenvectors
-        rows = np.swapaxes(root, 1, 2)  # (N, d, d)
-        sig = np.repeat(x[:, None, :], pts.num_points, axis=1)
-        sig[:, 1 : d + 1, :d] += rows
-        sig[:, d + 1 :, :d] -= rows
-        sig[..., 3] = np.maximum(sig[..., 3], 0.0)
-        return sig
-
-    def _simulate(self, sig: FloatArray, paths: list[FloatArray]) -> FloatArray:
-        """Roll every (route, sigma point) forward: (R, S, H, 3)."""
-        prm = self.params
-        r, s = sig.shape[:2]
-        h = prm.steps
-        x, y, th, v0, om = (sig[..., i].copy() for i in range(5))
-        v = v0
-        out = np.empty((r, s, h, 3))
-        if self.model in ("cv", "ctrv"):
-            if self.model == "cv":
-                om = np.zeros_like(om)
-            for k in range(h):
-                x, y, th = _ctrv_step(x, y, th, v, om, prm.dt)
-                out[:, :, k, 0], out[:, :, k, 1], out[:, :, k, 2] = x, y, th
-            return out
-        # all routes end to end in flat arrays: a lookup is one np.take with an offset
-        lengths = np.array([len(p) for p in paths], dtype=np.intp)
-        start = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-        flat = np.concatenate(paths)  # (sum M, 3)
-        px, py, allow = flat[:, 0].copy(), flat[:, 1].copy(), flat[:, 2].copy()
-        base = np.repeat(start, s).reshape(r, s)
-        last = np.repeat(lengths - 1, s).reshape(r, s)
-        inv_ds = 1.0 / prm.ds
-        prog = np.zeros((r, s))  # arc length travelled along the route, m
-        # each driver's own speed relative to what the road allows (SUMO's speedFactor);
-        # a car slower than 2 m/s (queued, yielding) is assumed to keep its speed
-        allow0 = allow[start][:, None]
-        known = np.isfinite(allow0) & (v0 > 2.0)
-        factor = np.clip(v0 / np.where(np.isfinite(allow0), allow0, 1.0), 0.6, 1.4)
-        use_speed = bool(np.any(known))
-        for k in range(h):
-            if use_speed:
-                here = np.take(allow, base + np.minimum((prog * inv_ds).astype(np.intp), last))
-                acc = np.clip((factor * here - v) / prm.speed_tau, -prm.max_decel, prm.max_accel)
-                v = np.where(known, np.maximum(v + acc * prm.dt, 0.0), v)
-            look = np.maximum(v * prm.lookahead_time, prm.lookahead_min)
-            idx = base + np.minimum(((prog + look) * inv_ds).astype(np.intp), last)
-            alpha = np.arctan2(np.take(py, idx) - y, np.take(px, idx) - x) - th
-            omega = 2.0 * v * np.sin(alpha) / look
-            x, y, th = _ctrv_step(x, y, th, v, omega, prm.dt)
-            prog += v * prm.dt
-            out[:, :, k, 0], out[:, :, k, 1], out[:, :, k, 2] = x, y, th
-        return out
-
-    def _growth(self, traj: FloatArray) -> FloatArray:
-        """Covariance of future accelerations and lateral wandering, (R, H, 2, 2)."""
-        prm = self.params
-        t = prm.dt * np.arange(1, prm.steps + 1)
-        along = (0.5 * prm.accel_std * t**2) ** 2  # (H,)
-        across = prm.lateral_std**2 * np.minimum(t, 1.0)
-        th = traj[:, 0, :, 2]  # the central sigma point's heading, (R, H)
-        c, s = np.cos(th), np.sin(th)
-        a, b = along[None, :], across[None, :]
-        out: FloatArray = np.empty((*th.shape, 2, 2))
-        out[..., 0, 0] = a * c * c + b * s * s
-        out[..., 1, 1] = a * s * s + b * c * c
-        out[..., 0, 1] = out[..., 1, 0] = (a - b) * c * s
-        return out
+        for j in range(2 * dims + 1):
+            sig[i, j, :] = states[i, :]
+        for j in range(dims):
+            root = math.sqrt(_max(w[j], 0.0))
+            for p in range(dims):
+                e = v[p, j] * root
+                sig[i, 1 + j, p] += e
+                sig[i, dims + 1 + j, p] -= e
+        for j in range(2 * dims + 1):
+            sig[i, j, 3] = _max(sig[i, j, 3], 0.0)
+    return sig
 
 
+@njit
+def _max(a: float, b: float) -> float:
+    """``np.maximum`` of two floats (NaN if either is)."""
+    if a != a or b != b:
+        return math.nan
+    return a if a >= b else b
+
+
+@njit
+def _clip(a: float, lo: float, hi: float) -> float:
+    """``np.clip`` of a float (NaN stays NaN)."""
+    if a != a:
+        return a
+    return hi if a > hi else (lo if a < lo else a)
+
+
+@njit
+def _exit_probability(
+    n_arms: int, entry: int, exit_arm: int, passed: int, merge: float, near: bool
+) -> float:
+    """P(leave at ``exit_arm``): ``geometric_prior``, with ``ExitIntentModel.combine`` near it."""
+    if entry == _NONE:
+        p = 1.0 / max(n_arms - 1, 1)
+    elif exit_arm == entry:
+        p = 0.0  # no U-turns
+    else:
+        remaining = n_arms - 1 - passed
+        p = 1.0 / remaining if remaining > 0 else 1.0
+    if merge == merge and near and 0.0 < p < 1.0:
+        # CHAMP's merge posterior says whether the car is merging now: evidence about this
+        # exit only where a merge into it can have begun. Its likelihood ratio replaces
+        # CHAMP's prior of 0.5 for merge by p.
+        eps = 1e-9
+        m = min(max(merge, eps), 1 - eps)
+        q = min(max(p, eps), 1 - eps)
+        logit = math.log(q / (1 - q)) + math.log(m / (1 - m)) - math.log(0.5 / (1 - 0.5))
+        p = 1.0 / (1.0 + math.exp(-logit))
+    return p
+
+
+@njit
+def _hypotheses(
+    lanes: IntArray,
+    along: FloatArray,
+    entry: IntArray,
+    passed: IntArray,
+    merge: FloatArray,
+    kind: IntArray,
+    lane_arm: IntArray,
+    next_exit: IntArray,
+    lane_len: FloatArray,
+    chain_off: IntArray,
+    chain_len: FloatArray,
+    chain_found: BoolArray,
+    dests: IntArray,
+    n_arms: int,
+    reach: float,
+) -> tuple[IntArray, IntArray, IntArray, IntArray, FloatArray]:
+    """Every car's route hypotheses and their probabilities (before normalisation).
+
+    Args:
+        lanes: (N,) each car's lane (index into the lane tables).
+        along: (N,) its arc position on the lane, m.
+        entry: (N,) its entry arm (-1 unknown).
+        passed: (N,) exits it has passed.
+        merge: (N,) CHAMP's merge posterior (NaN unknown).
+        kind: (L,) lane kinds (approach, ring or other).
+        lane_arm: (L,) each lane's arm (-1 none).
+        next_exit: (L,) arm of the next exit along the ring (-1 none).
+        lane_len: (L,) lane lengths, m.
+        chain_off: (L + 1,) offsets into ``chain_len`` per lane.
+        chain_len: Lengths (m) of the lanes after each lane up to its next exit.
+        chain_found: (L,) whether that chain reaches an exit.
+        dests: Arms with an exit, in arm order.
+        n_arms: Number of arms.
+        reach: ``ForecastParams.merge_evidence_reach``, m.
+
+    Returns:
+        offsets (N + 1,): car i's hypotheses are rows ``offsets[i]:offsets[i + 1]``; per
+        hypothesis its code (exit arm, -1 stay, -2 lane keep), exit arm (-1 none),
+        route column (exit arm + 1; 0 without one) and probability.
+    """
+    n = lanes.shape[0]
+    cap = n * max(dests.shape[0], 2)
+    offsets = np.empty(n + 1, dtype=np.intp)
+    code = np.empty(cap, dtype=np.intp)
+    arm = np.empty(cap, dtype=np.intp)
+    col = np.empty(cap, dtype=np.intp)
+    prob = np.empty(cap)
+    r = 0
+    for i in range(n):
+        offsets[i] = r
+        lane = lanes[i]
+        k = kind[lane]
+        if k == _APPROACH:
+            e = lane_arm[lane] if entry[i] == _NONE else entry[i]
+            count = 0
+            for d in dests:
+                if d != e:
+                    count += 1
+            p = 1.0 / count
+            for d in dests:
+                if d != e:
+                    code[r], arm[r], col[r], prob[r] = d, d, d + 1, p
+                    r += 1
+        elif k == _RING:
+            nxt = next_exit[lane]
+            p = 0.0
+            if nxt != _NONE:
+                near = False
+                if chain_found[lane]:
+                    dist = lane_len[lane] - along[i]
+                    for c in range(chain_off[lane], chain_off[lane + 1]):
+                        dist += chain_len[c]
+                    near = _max(dist, 0.0) <= reach
+                p = _exit_probability(n_arms, entry[i], nxt, passed[i], merge[i], near)
+                if p > 0:
+                    code[r], arm[r], col[r], prob[r] = nxt, nxt, nxt + 1, p
+                    r += 1
+            if p < 1:
+                code[r], arm[r], col[r], prob[r] = _STAY, _NONE, 0, 1.0 - p
+                r += 1
+        else:
+            a = lane_arm[lane]
+            code[r], arm[r], col[r], prob[r] = _LANE_KEEP, a, a + 1, 1.0
+            r += 1
+    offsets[n] = r
+    return offsets, code[:r], arm[:r], col[:r], prob[:r]
+
+
+@njit
+def _rank(offsets: IntArray, prob: FloatArray) -> tuple[IntArray, FloatArray]:
+    """Normalise each car's probabilities and order its hypotheses most likely first.
+
+    Returns the order (R,) of the rows (a stable sort: ties keep their listed order) and
+    the normalised probabilities (R,) in that order.
+    """
+    total_rows = prob.shape[0]
+    order = np.empty(total_rows, dtype=np.intp)
+    norm = np.empty(total_rows)
+    for i in range(offsets.shape[0] - 1):
+        lo, hi = offsets[i], offsets[i + 1]
+        total = 0.0
+        for k in range(lo, hi):
+            total += prob[k]
+        for k in range(lo, hi):  # insertion sort, descending
+            p = prob[k] / total
+            j = k
+            while j > lo and norm[j - 1] < p:
+                norm[j], order[j] = norm[j - 1], order[j - 1]
+                j -= 1
+            norm[j], order[j] = p, k
+    return order, norm
+
+
+@njit
 def _ctrv_step(
-    x: FloatArray, y: FloatArray, th: FloatArray, v: FloatArray, omega: FloatArray, dt: float
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+    x: float, y: float, th: float, v: float, omega: float, dt: float
+) -> tuple[float, float, float]:
     """One CTRV step (eqs. 7-8), sinc by its series (relative error < 2e-8 for |omega dt| < 0.4)."""
     half = 0.5 * omega * dt
     h2 = half * half
     dist = v * dt * (1.0 - h2 / 6.0 + h2 * h2 / 120.0)
     mid = th + half
-    return x + dist * np.cos(mid), y + dist * np.sin(mid), th + omega * dt
+    return x + dist * math.cos(mid), y + dist * math.sin(mid), th + omega * dt
+
+
+@njit
+def _moments(
+    px: FloatArray,
+    py: FloatArray,
+    heading: FloatArray,
+    wm: FloatArray,
+    wc: FloatArray,
+    var_along: FloatArray,
+    var_across: FloatArray,
+    mean: FloatArray,
+    cov: FloatArray,
+) -> None:
+    """Mean (H, 2) and covariance (H, 2, 2) of sigma-point positions ``px, py`` (S, H), m.
+
+    The covariance adds the growth of future accelerations along the central point's
+    ``heading`` (H,) and of lateral wandering across it (``var_along``, ``var_across``,
+    (H,), m^2). Writes into ``mean`` and ``cov``.
+    """
+    s_count, h_count = px.shape
+    for h in range(h_count):
+        mx, my = 0.0, 0.0
+        for j in range(s_count):
+            mx += wm[j] * px[j, h]
+            my += wm[j] * py[j, h]
+        sxx, syy, sxy = 0.0, 0.0, 0.0
+        for j in range(s_count):
+            dx, dy = px[j, h] - mx, py[j, h] - my
+            sxx += wc[j] * (dx * dx)
+            syy += wc[j] * (dy * dy)
+            sxy += wc[j] * (dx * dy)
+        c, s = math.cos(heading[h]), math.sin(heading[h])
+        a, b = var_along[h], var_across[h]
+        mean[h, 0], mean[h, 1] = mx, my
+        cov[h, 0, 0] = a * c * c + b * s * s + sxx
+        cov[h, 1, 1] = a * s * s + b * c * c + syy
+        cov[h, 0, 1] = cov[h, 1, 0] = (a - b) * c * s + sxy
+
+
+@njit
+def _forecast_ctrv(
+    states: FloatArray,
+    covs: FloatArray,
+    yaw_rate: bool,
+    wm: FloatArray,
+    wc: FloatArray,
+    var_along: FloatArray,
+    var_across: FloatArray,
+    dt: float,
+    steps: int,
+) -> tuple[FloatArray, FloatArray]:
+    """The baselines: every sigma point rolled by CTRV (``yaw_rate``) or at constant velocity.
+
+    Returns per car the mean (N, H, 2) and covariance (N, H, 2, 2) of the positions, m.
+    """
+    n = states.shape[0]
+    sig = _sigma_points(states, covs, 5)
+    s_count = sig.shape[1]
+    mean = np.empty((n, steps, 2))
+    cov = np.empty((n, steps, 2, 2))
+    px, py = np.empty((s_count, steps)), np.empty((s_count, steps))
+    heading = np.empty(steps)
+    for i in range(n):
+        for j in range(s_count):
+            x, y, th, v = sig[i, j, 0], sig[i, j, 1], sig[i, j, 2], sig[i, j, 3]
+            om = sig[i, j, 4] if yaw_rate else 0.0
+            for k in range(steps):
+                x, y, th = _ctrv_step(x, y, th, v, om, dt)
+                px[j, k], py[j, k] = x, y
+                if j == 0:
+                    heading[k] = th
+        _moments(px, py, heading, wm, wc, var_along, var_across, mean[i], cov[i])
+    return mean, cov
+
+
+@njit
+def _forecast_policy(
+    states: FloatArray,
+    covs: FloatArray,
+    lanes: IntArray,
+    along: FloatArray,
+    entry: IntArray,
+    passed: IntArray,
+    merge: FloatArray,
+    kind: IntArray,
+    lane_arm: IntArray,
+    next_exit: IntArray,
+    lane_len: FloatArray,
+    chain_off: IntArray,
+    chain_len: FloatArray,
+    chain_found: BoolArray,
+    dests: IntArray,
+    n_arms: int,
+    reach: float,
+    route_of: IntArray,
+    rstart: IntArray,
+    rlen: IntArray,
+    flat: FloatArray,
+    wm: FloatArray,
+    wc: FloatArray,
+    var_along: FloatArray,
+    var_across: FloatArray,
+    sim: FloatArray,
+    steps: int,
+) -> tuple[IntArray, IntArray, IntArray, FloatArray, FloatArray, FloatArray]:
+    """All cars' hypotheses, most likely first per car, each simulated over its route.
+
+    Each (hypothesis, sigma point) is driven along the route from the car's position
+    (``flat[rstart[q]:rstart[q] + rlen[q]]``: x m, y m, allowed speed m/s; the route
+    starts at the point after the car's arc position): its speed relaxes toward the
+    allowed speed times the driver's factor (its speed over the allowed speed at t0;
+    only above 2 m/s and with known limits), and pure pursuit steers it to the route
+    point one lookahead ahead. ``sim`` holds ds, 1 / ds, dt, lookahead time, lookahead
+    minimum, speed time constant, largest acceleration and deceleration.
+
+    Returns:
+        offsets (N + 1,), per hypothesis (R,) its code, exit arm and probability, and its
+        position mean (R, H, 2) m and covariance (R, H, 2, 2) m^2.
+    """
+    ds, inv_ds, dt, look_t, look_min = sim[0], sim[1], sim[2], sim[3], sim[4]
+    tau, max_acc, max_dec = sim[5], sim[6], sim[7]
+    sig = _sigma_points(states, covs, 4)
+    offsets, code_raw, arm_raw, col_raw, prob_raw = _hypotheses(
+        lanes, along, entry, passed, merge, kind, lane_arm, next_exit, lane_len, chain_off,
+        chain_len, chain_found, dests, n_arms, reach,
+    )  # fmt: skip
+    order, prob = _rank(offsets, prob_raw)
+    n_hyp = order.shape[0]
+    s_count = sig.shape[1]
+    code = np.empty(n_hyp, dtype=np.intp)
+    arm = np.empty(n_hyp, dtype=np.intp)
+    mean = np.empty((n_hyp, steps, 2))
+    cov = np.empty((n_hyp, steps, 2, 2))
+    px, py = np.empty((s_count, steps)), np.empty((s_count, steps))
+    heading = np.empty(steps)
+    for i in range(lanes.shape[0]):
+        for r in range(offsets[i], offsets[i + 1]):
+            src = order[r]
+            code[r], arm[r] = code_raw[src], arm_raw[src]
+            q = route_of[lanes[i], col_raw[src]]
+            m = rlen[q]
+            first = min(int(along[i] / ds) + 1, m - 1)
+            # the path: the car's position, then route points first .. m - 1
+            base = rstart[q] + first - 1  # path point p >= 1 is flat[base + p]
+            last = m - first
+            allow0 = flat[base + 1, 2]
+            limited = math.isfinite(allow0)
+            for j in range(s_count):
+                x, y, th, v0 = sig[i, j, 0], sig[i, j, 1], sig[i, j, 2], sig[i, j, 3]
+                v = v0
+                # the driver's own speed relative to what the road allows (SUMO's
+                # speedFactor); a car slower than 2 m/s (queued, yielding) keeps its speed
+                known = limited and v0 > 2.0
+                factor = _clip(v0 / (allow0 if limited else 1.0), 0.6, 1.4)
+                prog = 0.0  # arc length travelled along the route, m
+                for k in range(steps):
+                    if known:
+                        p = min(int(prog * inv_ds), last)
+                        here = allow0 if p == 0 else flat[base + p, 2]
+                        acc = _clip((factor * here - v) / tau, -max_dec, max_acc)
+                        v = _max(v + acc * dt, 0.0)
+                    look = _max(v * look_t, look_min)
+                    p = min(int((prog + look) * inv_ds), last)
+                    if p == 0:
+                        tx, ty = states[i, 0], states[i, 1]
+                    else:
+                        tx, ty = flat[base + p, 0], flat[base + p, 1]
+                    alpha = math.atan2(ty - y, tx - x) - th
+                    omega = 2.0 * v * math.sin(alpha) / look
+                    x, y, th = _ctrv_step(x, y, th, v, omega, dt)
+                    prog += v * dt
+                    px[j, k], py[j, k] = x, y
+                    if j == 0:
+                        heading[k] = th
+            _moments(px, py, heading, wm, wc, var_along, var_across, mean[r], cov[r])
+    return offsets, code, arm, prob, mean, cov
 
 
 @dataclass(frozen=True)
