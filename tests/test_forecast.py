@@ -1,4 +1,5 @@
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -120,3 +121,85 @@ def test_bad_input() -> None:
     with pytest.raises(ValueError, match="contexts"):
         fc.forecast(np.zeros((2, 5)), np.repeat(COV, 2, axis=0), [CarContext()])
     assert fc.forecast(np.zeros((0, 5)), np.zeros((0, 5, 5))) == []
+
+
+REFERENCE = Path(__file__).parent / "data" / "stack_reference.npz"
+
+
+@pytest.mark.parametrize("scenario", ["paper", "two-lane", "three-arm"])
+def test_same_answers_as_the_per_car_forecaster(scenario: str) -> None:
+    """Every stored frame's forecasts (written by the per-car code) are reproduced."""
+    from predictor.roadmap import load_sumo_net
+    from roundabout_env.scenarios import get_scenario
+
+    ref = np.load(REFERENCE)
+
+    def col(key: str) -> np.ndarray:
+        return ref[f"{scenario}/{key}"]
+
+    road = load_sumo_net(get_scenario(scenario).net_file)
+    fc = Forecaster(road)
+    lane_index = {lid: i for i, lid in enumerate(road.lanes)}
+    frame, ids, fc_frame, fc_id = col("frame"), col("id"), col("fc_frame"), col("fc_id")
+    frames = np.unique(fc_frame)
+    assert len(frames) >= 5
+    for f in frames:
+        rows = np.flatnonzero(frame == f)
+        hyp_rows = np.flatnonzero(fc_frame == f)
+        contexts = []
+        for car in ids[rows]:
+            k = hyp_rows[fc_id[hyp_rows] == car][0]
+            entry = int(col("ctx_entry")[k])
+            contexts.append(
+                CarContext(
+                    None if entry < 0 else entry,
+                    int(col("ctx_passed")[k]),
+                    float(col("ctx_merge")[k]),
+                )
+            )
+        x, p = col("x")[rows], col("P")[rows]
+        lanes, _, along = road.nearest_lane(x[:, :2], x[:, 2], fc.params.max_angle)
+        match = (np.array([lane_index[i] for i in lanes]), along)
+        for got in (fc.forecast(x, p, contexts), fc.forecast(x, p, contexts, match=match)):
+            hyps = [h for car in got for h in car]
+            assert [c for c, car in zip(ids[rows], got, strict=True) for _ in car] == list(
+                fc_id[hyp_rows]
+            )
+            assert [h.name for h in hyps] == list(col("fc_name")[hyp_rows])
+            np.testing.assert_allclose(
+                [h.probability for h in hyps], col("fc_prob")[hyp_rows], rtol=0, atol=1e-12
+            )
+            np.testing.assert_allclose(
+                np.array([h.mean for h in hyps]), col("fc_mean")[hyp_rows], rtol=0, atol=1e-9
+            )
+            np.testing.assert_allclose(
+                np.array([h.cov for h in hyps]), col("fc_cov")[hyp_rows], rtol=0, atol=1e-9
+            )
+
+
+def test_routes_and_baselines_keep_their_shape() -> None:
+    road = _map()
+    xy, heading, _ = drive(road, 0, 2)
+    fc = Forecaster(road)
+    routes = fc.routes(xy[40], float(heading[40]), CarContext(entry_arm=0))
+    assert [r[0] for r in routes] == ["exit 1", "exit 2", "exit 3"]
+    for _, _, p, route in routes:
+        assert p == pytest.approx(1 / 3)
+        assert route.shape[1] == 3 and np.allclose(route[0, :2], xy[40])
+        assert np.all(np.hypot(*np.diff(route[1:, :2], axis=0).T) < fc.params.ds + 1e-9)
+    st = np.vstack([_state(xy[i], float(heading[i]), 7.0, 0.1) for i in (10, 40)])
+    for model in ("cv", "ctrv"):
+        out = Forecaster(road, model=model).forecast(st, np.repeat(COV, 2, axis=0))
+        assert [[(h.name, h.exit_arm, h.probability) for h in car] for car in out] == [
+            [(model, None, 1.0)]
+        ] * 2
+        assert out[0][0].mean.shape == (30, 2) and out[0][0].cov.shape == (30, 2, 2)
+
+
+def test_bad_match() -> None:
+    road = _map()
+    fc = Forecaster(road)
+    with pytest.raises(ValueError, match="match"):
+        fc.forecast(np.zeros((2, 5)), np.repeat(COV, 2, axis=0), match=(np.zeros(1), np.zeros(1)))
+    with pytest.raises(ValueError, match="negative"):
+        fc.forecast(np.zeros((1, 5)), COV, match=(np.array([-1]), np.zeros(1)))
