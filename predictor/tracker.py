@@ -62,10 +62,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from predictor._jit import njit
 from predictor.ctrv import STATE_DIM, ctrv_transition, process_covariance
 from predictor.roadmap import RoadMap
-from predictor.tracks import wrap_angle
-from predictor.ukf import BatchUKF, MerweSigmaPoints, symmetrise
+from predictor.ukf import BatchUKF, FilterDivergedError, MerweSigmaPoints
 from predictor.validation import require_positive
 
 FloatArray = NDArray[np.float64]
@@ -297,12 +297,27 @@ class Tracker:
         self.params = params or FilterParams()
         self.road = road
         p = self.params
-        self._points = MerweSigmaPoints(STATE_DIM, p.alpha, p.beta, p.kappa)
-        self._ukf = BatchUKF(self._points, ctrv_transition, _measure_xyh, (2,), (2,))
+        points = MerweSigmaPoints(STATE_DIM, p.alpha, p.beta, p.kappa)
+        self._wm, self._wc = points.weights()
         self._r = p.measurement_covariance()
         self._pi = p.switch_matrix(self.dt)
+        self._modes = np.array(p.modes, dtype=np.float64).reshape(-1, 2)
         self._m = len(p.modes)
-        self._lane_table = _LaneTable(road) if road is not None else None
+        cfg = np.zeros(_CFG_SIZE)
+        cfg[_DT] = self.dt
+        cfg[_SCALE] = points.n + points.lambda_
+        cfg[_MIN_EIG] = BatchUKF(points, ctrv_transition, _measure_xyh).min_eigenvalue
+        cfg[_LANE_VAR] = p.lane_std**2
+        cfg[_LANE_H_VAR] = p.lane_heading_std**2
+        cfg[_GATE2] = p.lane_gate**2
+        cfg[_MAX_ANGLE] = p.lane_max_angle
+        cfg[_COS_MAX] = np.cos(p.lane_max_angle) if p.lane_max_angle < np.pi else -2.0
+        cfg[_MARGIN] = p.lane_margin
+        cfg[_CONSISTENCY] = p.lane_consistency
+        cfg[_HOLD] = p.lane_hold
+        cfg[_BIAS_LIMIT] = p.lane_bias_limit
+        self._cfg = cfg
+        self._lanes = _LaneTable(road)
         # filter banks: 0 = the output filter (map-aided when there is a map),
         # 1 = the plain shadow filter that the map-aided one is checked against
         self._banks = 2 if road is not None else 1
@@ -315,13 +330,11 @@ class Tracker:
         self._map_hold = np.full(cap, -np.inf)  # map aid off until this time, s
         self._lat_bias = np.zeros(cap)  # smoothed measured offset from the chosen lane, m
         self._off_lane = np.zeros(cap, dtype=bool)  # the car drives beside its lane now
-        self._last_lateral: tuple[FloatArray, BoolArray] = (np.zeros(0), np.zeros(0, dtype=bool))
+        self._info = np.zeros(_INFO_SIZE, dtype=np.int64)  # repairs, map resets, error row
         self._slot: dict[str, int] = {}
         self._id_of: list[str | None] = [None] * cap
         self._pending: dict[str, _Pending] = {}
         self._time: float | None = None
-        #: How often the map-aided estimate was replaced by the plain one (map aid only).
-        self.map_resets = 0
         #: track id -> (times, states, covariances) of the buffered samples a new track
         #: was initialised from (filtered after the fit; they use up to init_samples - 1
         #: later measurements, so they are not causal). Consumers pop them.
@@ -341,12 +354,17 @@ class Tracker:
     @property
     def repairs(self) -> int:
         """How many covariances the UKF had to repair."""
-        return self._ukf.repairs
+        return int(self._info[_REPAIRS])
+
+    @property
+    def map_resets(self) -> int:
+        """How often the map-aided estimate was replaced by the plain one (map aid only)."""
+        return int(self._info[_RESETS])
 
     def state(self, track_id: str) -> tuple[FloatArray, FloatArray]:
         """Current combined state (5,) and covariance (5, 5) of ``track_id``."""
-        s = self._slot[track_id]
-        x, p = _combine(self._x[0, s : s + 1], self._p[0, s : s + 1], self._mu[0, s : s + 1])
+        one = np.array([self._slot[track_id]], dtype=np.intp)
+        x, p, _, _ = self._run(_NONE, _NONE, _NO_Z, self._time or 0.0, False, one)
         return x[0], p[0]
 
     def mode_probabilities(self, track_id: str) -> FloatArray:
@@ -363,6 +381,7 @@ class Tracker:
 
         Raises:
             ValueError: time does not advance by ``dt``, ids repeat, or z is not finite.
+            FilterDivergedError: a state or covariance became NaN or inf.
         """
         z = np.asarray(z, dtype=np.float64).reshape(-1, 3)
         if len(ids) != len(z):
@@ -379,169 +398,71 @@ class Tracker:
                     f"step() at t={time} s, {gap:.6g} s after the last, but dt is {self.dt} s"
                 )
         self._time = float(time)
-        active = np.flatnonzero(self._active)
-        if active.size:
-            b = self._banks
-            xa, pa, mua = self._predict(
-                self._x[:, active].reshape(b * active.size, self._m, STATE_DIM),
-                self._p[:, active].reshape(b * active.size, self._m, STATE_DIM, STATE_DIM),
-                self._mu[:, active].reshape(b * active.size, self._m),
-            )
-            self._x[:, active] = xa.reshape(b, active.size, self._m, STATE_DIM)
-            self._p[:, active] = pa.reshape(b, active.size, self._m, STATE_DIM, STATE_DIM)
-            self._mu[:, active] = mua.reshape(b, active.size, self._m)
+        # the tracks live before this step are predicted; births replay on their own
+        # slots (free now, so not among them) and leave the others alone, so doing them
+        # before the batch gives the same answers as after it
+        pred = np.flatnonzero(self._active)
         measured_slots, rows = [], []
+        slot_of = self._slot
         for row, tid in enumerate(ids):
-            slot = self._slot.get(tid)
+            slot = slot_of.get(tid)
             if slot is None:
                 self._buffer(tid, time, z[row])
             else:
                 measured_slots.append(slot)
                 rows.append(row)
-        if measured_slots:
-            sl = np.array(measured_slots)
-            zs = z[np.array(rows)]
-            allow = time >= self._map_hold[sl]
-            for bank in range(self._banks):
-                self._x[bank, sl], self._p[bank, sl], self._mu[bank, sl] = self._update(
-                    self._x[bank, sl], self._p[bank, sl], self._mu[bank, sl], zs,
-                    allow if bank == 0 else None,
-                )  # fmt: skip
-            if self._banks == 2:
-                self._check_against_plain(sl, time)
-            self._last_seen[sl] = time
+        meas = np.array(measured_slots, dtype=np.intp)
+        self._last_seen[meas] = time
         self._drop_stale(time)
-        return self._estimates(time, set(measured_slots))
+        est = np.array(list(self._slot.values()), dtype=np.intp)
+        x, p, mu, measured = self._run(pred, meas, z[rows], time, True, est)
+        return Estimates(time, tuple(self._slot), x, p, measured, mu)
 
-    # ------------------------------------------------------------------ IMM steps
-    def _predict(
-        self, x: FloatArray, p: FloatArray, mu: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Mix the modes (IMM interaction) and predict every mode: (n, M, ...) arrays."""
-        n, m = mu.shape
-        if m > 1:
-            c = mu @ self._pi  # (n, M): predicted mode probabilities
-            w = mu[:, :, None] * self._pi[None] / np.maximum(c[:, None, :], 1e-300)  # w[n, i, j]
-            x0 = np.empty_like(x)
-            p0 = np.empty_like(p)
-            for j in range(m):
-                x0[:, j], p0[:, j] = _mixture(x, p, w[:, :, j])
-            x, p, mu = x0, p0, c
-        q = self.params.process_covariances(x[:, :, 2], self.dt)
-        xf, pf = self._ukf.predict(
-            x.reshape(n * m, STATE_DIM), p.reshape(n * m, STATE_DIM, STATE_DIM), self.dt,
-            q.reshape(n * m, STATE_DIM, STATE_DIM),
-        )  # fmt: skip
-        return xf.reshape(n, m, STATE_DIM), pf.reshape(n, m, STATE_DIM, STATE_DIM), mu
-
-    def _update(
+    def _run(
         self,
-        x: FloatArray,
-        p: FloatArray,
-        mu: FloatArray,
+        pred: NDArray[np.intp],
+        meas: NDArray[np.intp],
         z: FloatArray,
-        allow_map: BoolArray | None = None,
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Update every mode with ``z: (n, 3)`` and reweight the modes by likelihood.
+        time: float,
+        check: bool,
+        est: NDArray[np.intp],
+        allow: BoolArray | None = None,
+        lateral: tuple[FloatArray, BoolArray] | None = None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+        """Run :func:`_frame` on the given slots; the estimates of ``est``.
 
-        ``allow_map`` (n,) selects the vehicles that get the lane pseudo-measurements; None
-        means a plain update (also without a map).
+        Predicts ``pred``, updates ``meas`` with ``z: (len(meas), 3)`` (map aid where
+        ``allow``, default: where the map aid is not on hold), checks them against the
+        plain filter if ``check``. ``lateral`` (two (len(meas),) arrays) receives the
+        measured lateral offsets (m) from the chosen lanes and whether one was found.
+
+        Returns:
+            States (E, 5), covariances (E, 5, 5), mode probabilities (E, M) and whether
+            each was measured (E,), for the E slots ``est``.
         """
-        n, m = mu.shape
-        xf = x.reshape(n * m, STATE_DIM)
-        pf = p.reshape(n * m, STATE_DIM, STATE_DIM)
-        zf = np.repeat(z, m, axis=0)
-        if self._lane_table is None or allow_map is None:
-            xu, pu, y, s = self._ukf.update(xf, pf, zf, self._r)
-        else:
-            xu, pu, y, s = self._map_update(xf, pf, zf, np.repeat(allow_map, m))
-        if m > 1:
-            y3, s3 = y[:, :3], s[:, :3, :3]
-            sol = np.linalg.solve(s3, y3[..., None])[..., 0]
-            maha = np.einsum("ni,ni->n", y3, sol)
-            _, logdet = np.linalg.slogdet(s3)
-            loglik = (-0.5 * (maha + logdet)).reshape(n, m)
-            loglik -= np.max(loglik, axis=1, keepdims=True)
-            post = mu * np.exp(loglik)
-            mu = post / np.sum(post, axis=1, keepdims=True)
-            mu = np.maximum(mu, 1e-12)
-            mu /= np.sum(mu, axis=1, keepdims=True)
-        return xu.reshape(n, m, STATE_DIM), pu.reshape(n, m, STATE_DIM, STATE_DIM), mu
-
-    def _check_against_plain(self, slots: NDArray[np.intp], time: float) -> None:
-        """Fall back to the plain filter where the map-aided one has left its confidence region.
-
-        The map-aided and the plain (shadow) estimates see the same measurements; while the
-        map is right and the car keeps its lane they differ by about the plain filter's
-        own error. Where the position difference, in the plain filter's position
-        covariance, exceeds ``lane_consistency`` (chi-square, 2 dof) the car has taken
-        another lane than the one chosen, left its lane, or the map is wrong: the output
-        filter is reset to the plain one and the map aid stays off for ``lane_hold`` s.
-        """
-        xm, _ = _combine(self._x[0, slots], self._p[0, slots], self._mu[0, slots])
-        xp, pp = _combine(self._x[1, slots], self._p[1, slots], self._mu[1, slots])
-        d = xm[:, :2] - xp[:, :2]
-        d2 = np.einsum("ni,ni->n", d, np.linalg.solve(pp[:, :2, :2], d[..., None])[..., 0])
-        dh = wrap_angle(xm[:, 2] - xp[:, 2])
-        limit = self.params.lane_consistency
-        # the measured offset from the chosen lane, smoothed over about a second
-        lat, seen = self._last_lateral
-        upd = slots[seen]
-        self._lat_bias[upd] = 0.8 * self._lat_bias[upd] + 0.2 * lat[seen]
-        off_lane = np.abs(self._lat_bias[slots]) > self.params.lane_bias_limit
-        self._off_lane[slots[off_lane]] = True
-        back = np.abs(self._lat_bias[slots]) < 0.5 * self.params.lane_bias_limit
-        self._off_lane[slots[back]] = False
-        bad = slots[(d2 > limit) | (dh**2 > limit * pp[:, 2, 2]) | self._off_lane[slots]]
-        if bad.size:
-            self._x[0, bad] = self._x[1, bad]
-            self._p[0, bad] = self._p[1, bad]
-            self._mu[0, bad] = self._mu[1, bad]
-            self._map_hold[bad] = time + self.params.lane_hold
-            self.map_resets += int(bad.size)
-
-    def _map_update(
-        self, x: FloatArray, p: FloatArray, z: FloatArray, allow: BoolArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        prm = self.params
-        assert self._lane_table is not None
-        origin, tangent, lane_heading, found = self._lane_table.lookup(
-            x[:, :2], x[:, 2], prm.lane_max_angle, prm.lane_margin
-        )
-        normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
-        m = len(self.params.modes)
-        meas_lat = np.einsum("nj,nj->n", z[:, :2] - origin, normal).reshape(-1, m).mean(axis=1)
-        lane_seen: BoolArray = np.all(found.reshape(-1, m), axis=1)
-        self._last_lateral = (np.asarray(meas_lat, dtype=np.float64), lane_seen)
-        found &= allow
-
-        def hx(sigmas: FloatArray) -> FloatArray:
-            rel = sigmas[..., :2] - origin[:, None, :]
-            lateral = np.einsum("nsj,nj->ns", rel, normal)
-            dh = wrap_angle(sigmas[..., 2] - lane_heading[:, None])
-            out: FloatArray = np.concatenate(
-                [sigmas[..., :3], lateral[..., None], dh[..., None]], axis=-1
-            )
-            return out
-
-        n = len(x)
-        r = np.zeros((n, 5, 5))
-        r[:, :3, :3] = self._r
-        r[:, 3, 3] = prm.lane_std**2
-        r[:, 4, 4] = prm.lane_heading_std**2
-        # gate: the predicted pseudo-measurement against its innovation spread
-        var_lat = np.einsum("ni,nij,nj->n", normal, p[:, :2, :2], normal) + prm.lane_std**2
-        lat = np.einsum("nj,nj->n", x[:, :2] - origin, normal)
-        dh = wrap_angle(x[:, 2] - lane_heading)
-        var_h = p[:, 2, 2] + prm.lane_heading_std**2
-        use = found & (lat**2 <= prm.lane_gate**2 * var_lat) & (dh**2 <= prm.lane_gate**2 * var_h)
-        r[~use, 3, 3] = 1e12
-        r[~use, 4, 4] = 1e12
-        zz = np.column_stack([z, np.zeros(n), np.zeros(n)])
-        ukf = BatchUKF(self._points, ctrv_transition, hx, x_angles=(2,), z_angles=(2, 4))
-        out = ukf.update(x, p, zz, r)
-        self._ukf.repairs += ukf.repairs
-        return out
+        if allow is None:
+            allow = self._map_hold[meas] <= time
+        n = len(est)
+        out_x = np.empty((n, STATE_DIM))
+        out_p = np.empty((n, STATE_DIM, STATE_DIM))
+        out_mu = np.empty((n, self._m))
+        measured = np.empty(n, dtype=bool)
+        lat = np.zeros(len(meas)) if lateral is None else lateral[0]
+        seen = np.zeros(len(meas), dtype=bool) if lateral is None else lateral[1]
+        lanes = self._lanes
+        code = _frame(
+            self._x, self._p, self._mu, pred, meas, z, allow, time, check, est,
+            out_x, out_p, out_mu, measured, lat, seen, self._lat_bias, self._off_lane,
+            self._map_hold, self._cfg, self._wm, self._wc, self._pi, self._modes, self._r,
+            lanes.seg, lanes.owner, lanes.related, self._info,
+        )  # fmt: skip
+        if code != _OK:
+            # the row as the batched predict (banks x slots x modes) or update (slots x
+            # modes of one bank) would name it
+            phase, bank, pos, mode = (int(v) for v in self._info[_ERR_PHASE : _ERR_MODE + 1])
+            row = ((bank * len(pred) if phase == 0 else 0) + pos) * self._m + mode
+            raise FilterDivergedError([row], _ERRORS[code])
+        return out_x, out_p, out_mu, measured
 
     # ------------------------------------------------------------------ births and deaths
     def _buffer(self, tid: str, time: float, z: FloatArray) -> None:
@@ -558,31 +479,30 @@ class Tracker:
         zs = np.array(pend.z)
         x0, p0 = initial_state(t, zs, self.params)
         slot = self._free_slot()
-        for bank in range(self._banks):
-            allow = np.ones(1, dtype=bool) if bank == 0 and self._banks == 2 else None
-            xs = np.tile(x0, (1, self._m, 1))
-            ps = np.tile(p0, (1, self._m, 1, 1))
-            mu = np.array([self.params.mode_prior], dtype=np.float64)
-            hist_x, hist_p = [], []
-            for k in range(len(t)):
-                if k:
-                    xs, ps, mu = self._predict(xs, ps, mu)
-                xs, ps, mu = self._update(xs, ps, mu, zs[k : k + 1], allow)
-                xc, pc = _combine(xs, ps, mu)
-                hist_x.append(xc[0])
-                hist_p.append(pc[0])
-            self._x[bank, slot], self._p[bank, slot], self._mu[bank, slot] = xs[0], ps[0], mu[0]
-            if bank == 0:
-                self.backfill[tid] = (t, np.array(hist_x), np.array(hist_p))
-        self._active[slot] = True
-        self._last_seen[slot] = time
+        self._x[:, slot] = x0
+        self._p[:, slot] = p0
+        self._mu[:, slot] = self.params.mode_prior
         self._map_hold[slot] = -np.inf
         self._lat_bias[slot] = 0.0
         self._off_lane[slot] = False
+        # replay the buffered measurements through the same kernel, on this slot only
+        one = np.array([slot], dtype=np.intp)
+        allow = np.ones(1, dtype=bool)
+        lateral = (np.zeros(1), np.zeros(1, dtype=bool))
+        hist_x = np.empty((len(t), STATE_DIM))
+        hist_p = np.empty((len(t), STATE_DIM, STATE_DIM))
+        for k in range(len(t)):
+            xk, pk, _, _ = self._run(one if k else _NONE, one, zs[k : k + 1], time, False, one,
+                                     allow, lateral)  # fmt: skip
+            hist_x[k], hist_p[k] = xk[0], pk[0]
+        self.backfill[tid] = (t, hist_x, hist_p)
+        self._active[slot] = True
+        self._last_seen[slot] = time
         self._slot[tid] = slot
         self._id_of[slot] = tid
         if self._banks == 2:
-            self._check_against_plain(np.array([slot]), time)
+            _check_slots(self._x, self._p, self._mu, one, *lateral, time, self._lat_bias,
+                         self._off_lane, self._map_hold, self._cfg, self._info)  # fmt: skip
 
     def _free_slot(self) -> int:
         free = np.flatnonzero(~self._active)
@@ -618,53 +538,32 @@ class Tracker:
         for tid in [t for t, pend in self._pending.items() if time - pend.times[-1] > limit]:
             del self._pending[tid]
 
-    def _estimates(self, time: float, measured: set[int]) -> Estimates:
-        slots = [self._slot[t] for t in self._slot]
-        idx = np.array(slots, dtype=np.intp)
-        x, p = _combine(self._x[0, idx], self._p[0, idx], self._mu[0, idx])
-        return Estimates(
-            time=time,
-            ids=tuple(self._slot),
-            x=x,
-            P=p,
-            measured=np.array([s in measured for s in slots], dtype=bool),
-            mode_probabilities=self._mu[0, idx].copy(),
-        )
 
-
-def _mixture(x: FloatArray, p: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Moment-matched mixture of ``x: (n, M, 5)``, ``p: (n, M, 5, 5)`` with weights ``w: (n, M)``.
-
-    The heading is averaged as an angle: offsets from the first component, wrapped.
-    """
-    ref = x[:, :1, :]
-    d = x - ref
-    d[..., 2] = wrap_angle(d[..., 2])
-    mean_d = np.einsum("nm,nmd->nd", w, d)
-    mean = ref[:, 0] + mean_d
-    mean[:, 2] = wrap_angle(mean[:, 2])
-    spread = d - mean_d[:, None, :]
-    cov = np.einsum("nm,nmij->nij", w, p) + np.einsum("nm,nmi,nmj->nij", w, spread, spread)
-    return mean, symmetrise(cov)
-
-
-def _combine(x: FloatArray, p: FloatArray, mu: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """The IMM output: the mixture of the modes with their probabilities."""
-    if x.shape[1] == 1:
-        return x[:, 0].copy(), p[:, 0].copy()
-    return _mixture(x, p, mu)
+_NONE = np.zeros(0, dtype=np.intp)
+_NO_Z = np.zeros((0, 3))
 
 
 class _LaneTable:
-    """All lane segments of a map in arrays, for the most-plausible-lane lookup.
+    """All lane segments of a map in flat arrays, for the kernels' most-plausible-lane lookup.
 
     A lookup is ambiguous where two lanes that are not one after the other (a fork at
     the ring: stay on it or leave it; two lanes side by side) are both about as near
     as the nearest: there the map cannot tell which lane the car follows, and the
     pseudo-measurements are skipped.
+
+    Attributes:
+        seg: (S, 6) segments ``[start x m, start y m, unit tangent x, unit tangent y,
+            length m, heading rad]`` (no map: none).
+        owner: (S,) lane index of each segment.
+        related: (L, L) whether two lanes are the same or one directly after the other.
     """
 
-    def __init__(self, road: RoadMap) -> None:
+    def __init__(self, road: RoadMap | None) -> None:
+        if road is None:
+            self.seg = np.zeros((0, 6))
+            self.owner = np.zeros(0, dtype=np.int64)
+            self.related = np.ones((1, 1), dtype=bool)
+            return
         starts, ends, owner = [], [], []
         lane_ids = list(road.lanes)
         for li, lane in enumerate(road.lanes.values()):
@@ -675,10 +574,11 @@ class _LaneTable:
         seg = np.concatenate(ends) - start
         length = np.hypot(seg[:, 0], seg[:, 1])
         keep = length > 1e-6
-        self.start, seg, self.length = start[keep], seg[keep], length[keep]
-        self.owner = np.concatenate(owner)[keep]
-        self.tangent = seg / self.length[:, None]
-        self.heading = np.arctan2(self.tangent[:, 1], self.tangent[:, 0])
+        start, seg, length = start[keep], seg[keep], length[keep]
+        tangent = seg / length[:, None]
+        heading = np.arctan2(tangent[:, 1], tangent[:, 0])
+        self.seg = np.ascontiguousarray(np.column_stack([start, tangent, length, heading]))
+        self.owner = np.concatenate(owner)[keep].astype(np.int64)
         # lanes related to each other: the same lane, or one directly after the other
         index = {lid: i for i, lid in enumerate(lane_ids)}
         related = np.eye(len(lane_ids), dtype=bool)
@@ -688,31 +588,618 @@ class _LaneTable:
                 if a in index and b in index:
                     related[index[a], index[b]] = related[index[b], index[a]] = True
         self.related = related
-        self.n_lanes = len(lane_ids)
 
-    def lookup(
-        self, xy: FloatArray, heading: FloatArray, max_angle: float, margin: float = 1.0
-    ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
-        """For each point, the nearest segment whose direction is within ``max_angle``.
 
-        Returns the foot point (N, 2), the unit tangent (N, 2), the lane heading (N,)
-        and whether an unambiguous lane was found (N,): no unrelated lane within
-        ``margin`` m of the nearest distance.
-        """
-        rel = xy[:, None, :] - self.start[None, :, :]
-        t = np.clip(np.einsum("nsj,sj->ns", rel, self.tangent), 0.0, self.length[None, :])
-        foot = self.start[None] + t[..., None] * self.tangent[None]
-        dist2 = np.sum((xy[:, None, :] - foot) ** 2, axis=2)
-        dh = np.abs(wrap_angle(heading[:, None] - self.heading[None, :]))
-        dist2 = np.where(dh <= max_angle, dist2, np.inf)
-        best = np.argmin(dist2, axis=1)
-        n = np.arange(len(xy))
-        found = np.isfinite(dist2[n, best])
-        lane_dist_t = np.full((self.n_lanes, len(xy)), np.inf)  # lanes first, for ufunc.at
-        np.minimum.at(lane_dist_t, self.owner, np.sqrt(dist2).T)
-        lane_dist = lane_dist_t.T
-        best_lane = self.owner[best]
-        unrelated = ~self.related[best_lane]  # (N, lanes)
-        rival = np.min(np.where(unrelated, lane_dist, np.inf), axis=1)
-        clear = rival > np.sqrt(dist2[n, best]) + margin
-        return foot[n, best], self.tangent[best], self.heading[best], found & clear
+# ---------------------------------------------------------------------- compiled kernels
+# One implementation of the per-frame work, compiled by numba (see the module docstring).
+# Shapes: B banks, C slots, M modes, n = 5 state components, 2n + 1 = 11 sigma points.
+# The numerics follow predictor/ukf.py (BatchUKF) and predictor/ctrv.py step by step.
+
+_N = STATE_DIM
+_EPS = float(np.finfo(np.float64).eps)
+# _frame's return codes: what went wrong, as FilterDivergedError says it
+_OK, _COV_NOT_FINITE, _PRIOR_NOT_FINITE, _POST_NOT_FINITE, _NOT_POS_DEF = range(5)
+_ERRORS = {
+    _COV_NOT_FINITE: "covariance is not finite",
+    _PRIOR_NOT_FINITE: "predicted state is not finite",
+    _POST_NOT_FINITE: "updated state is not finite",
+    _NOT_POS_DEF: "covariance is not positive definite after the repair",
+}
+# indices into the float settings vector ``cfg`` handed to the kernels
+(_DT, _SCALE, _MIN_EIG, _LANE_VAR, _LANE_H_VAR, _GATE2, _MAX_ANGLE, _COS_MAX, _MARGIN,
+ _CONSISTENCY, _HOLD, _BIAS_LIMIT, _CFG_SIZE) = range(13)  # fmt: skip
+# the info vector the kernels count into: covariance repairs, map resets, failing row
+_REPAIRS, _RESETS, _ERR_PHASE, _ERR_BANK, _ERR_POS, _ERR_MODE, _INFO_SIZE = range(7)
+
+
+@njit
+def _wrap(a: float) -> float:
+    """:func:`predictor.tracks.wrap_angle` of one angle (rad), bit for bit."""
+    if -np.pi < a <= np.pi:
+        return a
+    w = (a + np.pi) % (2.0 * np.pi) - np.pi
+    if w <= -np.pi:
+        w += 2.0 * np.pi
+    return w
+
+
+@njit
+def _cholesky(a: FloatArray, lower: FloatArray) -> bool:
+    """Lower Cholesky factor of ``a: (d, d)`` into ``lower``; False if not positive definite."""
+    d = a.shape[0]
+    for j in range(d):
+        s = a[j, j]
+        for k in range(j):
+            s -= lower[j, k] * lower[j, k]
+        if not s > 0.0:
+            return False
+        root = np.sqrt(s)
+        lower[j, j] = root
+        for i in range(j + 1, d):
+            t = a[i, j]
+            for k in range(j):
+                t -= lower[i, k] * lower[j, k]
+            lower[i, j] = t / root
+        for i in range(j):
+            lower[i, j] = 0.0
+    return True
+
+
+@njit
+def _sigma_points(
+    x: FloatArray, p: FloatArray, cfg: FloatArray, a: FloatArray, lower: FloatArray,
+    sig: FloatArray, info: NDArray[np.int64],
+) -> int:  # fmt: skip
+    """Merwe sigma points (11, 5) of ``x: (5,)``, ``p: (5, 5)`` into ``sig``.
+
+    ``x``, ``x +- rows of U`` with ``U^T U = (n + lambda) P`` symmetrised; a factor that
+    fails is repaired by clipping the eigenvalues (counted in ``info``). Returns a code.
+    """
+    scale = cfg[_SCALE]
+    for i in range(_N):
+        for j in range(_N):
+            a[i, j] = 0.5 * (scale * p[i, j] + scale * p[j, i])
+            if not np.isfinite(a[i, j]):
+                return _COV_NOT_FINITE
+    if not _cholesky(a, lower):
+        w, v = np.linalg.eigh(a.copy())
+        floor = cfg[_MIN_EIG] * max(1.0, np.max(np.abs(w)))
+        clipped = np.maximum(w, floor)
+        fixed = np.zeros((_N, _N))
+        for i in range(_N):
+            for j in range(_N):
+                for k in range(_N):
+                    fixed[i, j] += v[i, k] * clipped[k] * v[j, k]
+        for i in range(_N):
+            for j in range(_N):
+                a[i, j] = 0.5 * (fixed[i, j] + fixed[j, i])
+        if not _cholesky(a, lower):
+            return _NOT_POS_DEF
+        info[_REPAIRS] += 1
+    for k in range(_N):
+        sig[0, k] = x[k]
+    for i in range(_N):  # row i of U = L^T is column i of L
+        for k in range(_N):
+            sig[1 + i, k] = x[k] + lower[k, i]
+            sig[1 + _N + i, k] = x[k] - lower[k, i]
+    return _OK
+
+
+@njit
+def _ctrv(sig: FloatArray, dt: float) -> None:
+    """:func:`predictor.ctrv.ctrv_transition` of every row of ``sig: (S, 5)``, in place."""
+    for s in range(sig.shape[0]):
+        theta, v, omega = sig[s, 2], sig[s, 3], sig[s, 4]
+        half = 0.5 * omega * dt
+        y = np.pi * (half / np.pi)  # np.sinc(half / pi), as numpy computes it
+        if y == 0.0:
+            y = _EPS
+        dist = v * dt * (np.sin(y) / y)
+        mid = theta + half
+        sig[s, 0] += dist * np.cos(mid)
+        sig[s, 1] += dist * np.sin(mid)
+        sig[s, 2] = _wrap(theta + omega * dt)
+
+
+@njit
+def _unscented(
+    sig: FloatArray, wm: FloatArray, wc: FloatArray, noise: FloatArray, angle2: int,
+    mean: FloatArray, cov: FloatArray, dev: FloatArray,
+) -> None:  # fmt: skip
+    """Weighted mean ``(d,)`` and covariance ``(d, d)`` (+ ``noise``) of ``sig: (S, d)``.
+
+    Component 2, and component ``angle2`` when it is >= 0, are angles: circular mean and
+    wrapped deviations.
+    """
+    ns, d = sig.shape
+    for k in range(d):
+        acc = 0.0
+        for s in range(ns):
+            acc += wm[s] * sig[s, k]
+        mean[k] = acc
+    for k in (2, angle2):
+        if k < 0:
+            continue
+        ss = 0.0
+        cc = 0.0
+        for s in range(ns):
+            ss += wm[s] * np.sin(sig[s, k])
+            cc += wm[s] * np.cos(sig[s, k])
+        mean[k] = np.arctan2(ss, cc)
+    for s in range(ns):
+        for k in range(d):
+            dev[s, k] = sig[s, k] - mean[k]
+        dev[s, 2] = _wrap(dev[s, 2])
+        if angle2 >= 0:
+            dev[s, angle2] = _wrap(dev[s, angle2])
+    for i in range(d):
+        for j in range(i, d):
+            acc = 0.0
+            for s in range(ns):
+                acc += wc[s] * dev[s, i] * dev[s, j]
+            cov[i, j] = acc + noise[i, j]
+            cov[j, i] = acc + noise[j, i]
+    for i in range(d):
+        for j in range(i + 1, d):
+            c = 0.5 * (cov[i, j] + cov[j, i])
+            cov[i, j] = c
+            cov[j, i] = c
+
+
+@njit
+def _process_covariance(theta: float, dt: float, accel_std: float, yaw_std: float,
+                        q: FloatArray, g: FloatArray) -> None:  # fmt: skip
+    """:func:`predictor.ctrv.process_covariance` for one heading, into ``q: (5, 5)``."""
+    half_dt2 = 0.5 * dt * dt
+    g[:] = 0.0
+    g[0, 0] = half_dt2 * np.cos(theta)
+    g[1, 0] = half_dt2 * np.sin(theta)
+    g[2, 1] = half_dt2
+    g[3, 0] = dt
+    g[4, 1] = dt
+    va = accel_std**2
+    vw = yaw_std**2
+    for i in range(_N):
+        for j in range(_N):
+            q[i, j] = g[i, 0] * va * g[j, 0] + g[i, 1] * vw * g[j, 1]
+
+
+@njit
+def _mixture(
+    x: FloatArray, p: FloatArray, w: FloatArray, out_x: FloatArray, out_p: FloatArray,
+    d: FloatArray,
+) -> None:  # fmt: skip
+    """Moment-matched mixture of ``x: (M, 5)``, ``p: (M, 5, 5)`` with weights ``w: (M,)``.
+
+    The heading is averaged as an angle: offsets from the first component, wrapped.
+    """
+    m = x.shape[0]
+    for i in range(m):
+        for k in range(_N):
+            d[i, k] = x[i, k] - x[0, k]
+        d[i, 2] = _wrap(d[i, 2])
+    for k in range(_N):
+        acc = 0.0
+        for i in range(m):
+            acc += w[i] * d[i, k]
+        out_x[k] = acc  # the mean offset for now
+    for i in range(_N):
+        for j in range(_N):
+            a = 0.0
+            b = 0.0
+            for c in range(m):
+                a += w[c] * p[c, i, j]
+                b += w[c] * (d[c, i] - out_x[i]) * (d[c, j] - out_x[j])
+            out_p[i, j] = a + b
+    for i in range(_N):
+        for j in range(i + 1, _N):
+            c2 = 0.5 * (out_p[i, j] + out_p[j, i])
+            out_p[i, j] = c2
+            out_p[j, i] = c2
+    for k in range(_N):
+        out_x[k] = x[0, k] + out_x[k]
+    out_x[2] = _wrap(out_x[2])
+
+
+@njit
+def _combine(
+    x: FloatArray, p: FloatArray, mu: FloatArray, out_x: FloatArray, out_p: FloatArray,
+    d: FloatArray,
+) -> None:  # fmt: skip
+    """The IMM output: the mixture of the modes ``x: (M, 5)`` with probabilities ``mu``."""
+    if x.shape[0] == 1:
+        out_x[:] = x[0]
+        out_p[:, :] = p[0]
+    else:
+        _mixture(x, p, mu, out_x, out_p, d)
+
+
+@njit
+def _lu_solve(
+    a: FloatArray, b: FloatArray, d: int, lu: FloatArray, piv: NDArray[np.int64]
+) -> float:
+    """Solve ``a[:d, :d] X = b[:d, :]`` in place of ``b``; returns ``log |det a[:d, :d]|``.
+
+    LU with partial pivoting, as LAPACK's ``gesv`` (numpy's ``solve``) does it.
+    """
+    for i in range(d):
+        for j in range(d):
+            lu[i, j] = a[i, j]
+    logdet = 0.0
+    for k in range(d):
+        big = k
+        for i in range(k + 1, d):
+            if abs(lu[i, k]) > abs(lu[big, k]):
+                big = i
+        piv[k] = big
+        if big != k:
+            for j in range(d):
+                lu[k, j], lu[big, j] = lu[big, j], lu[k, j]
+            for j in range(b.shape[1]):
+                b[k, j], b[big, j] = b[big, j], b[k, j]
+        logdet += np.log(abs(lu[k, k]))
+        for i in range(k + 1, d):
+            f = lu[i, k] / lu[k, k]
+            lu[i, k] = f
+            for j in range(k + 1, d):
+                lu[i, j] -= f * lu[k, j]
+            for j in range(b.shape[1]):
+                b[i, j] -= f * b[k, j]
+    for k in range(d - 1, -1, -1):
+        for j in range(b.shape[1]):
+            t = b[k, j]
+            for i in range(k + 1, d):
+                t -= lu[k, i] * b[i, j]
+            b[k, j] = t / lu[k, k]
+    return logdet
+
+
+@njit
+def _lookup(
+    px: float, py: float, heading: float, cfg: FloatArray, seg: FloatArray,
+    owner: NDArray[np.int64], related: BoolArray, lane_d2: FloatArray, out: FloatArray,
+) -> bool:  # fmt: skip
+    """The most plausible lane segment for a position (m) and heading (rad).
+
+    The nearest segment of ``seg: (S, 6) [start x, start y, tangent x, tangent y, length,
+    heading]`` whose direction is within ``max_angle`` of ``heading``. Writes the foot
+    point, the unit tangent and the lane heading into ``out: (5,)``; returns whether an
+    unambiguous lane was found (no unrelated lane within ``margin`` of the nearest).
+    Where no segment is within ``max_angle``, ``out`` is that of segment 0 (as numpy's
+    argmin of all-inf distances gives).
+    """
+    max_angle = cfg[_MAX_ANGLE]
+    cos_max = cfg[_COS_MAX]
+    ch = np.cos(heading)
+    sh = np.sin(heading)
+    lane_d2[:] = np.inf
+    best = -1
+    best_d2 = np.inf
+    for s in range(seg.shape[0]):
+        tx = seg[s, 2]
+        ty = seg[s, 3]
+        c = ch * tx + sh * ty  # cos of the heading difference, to about 1e-15
+        if c < cos_max - 1e-9:
+            continue
+        if c <= cos_max + 1e-9 and not abs(_wrap(heading - seg[s, 5])) <= max_angle:
+            continue  # near the limit: the exact test decides
+        t = (px - seg[s, 0]) * tx + (py - seg[s, 1]) * ty
+        t = min(max(t, 0.0), seg[s, 4])
+        fx = seg[s, 0] + t * tx
+        fy = seg[s, 1] + t * ty
+        d2 = (px - fx) ** 2 + (py - fy) ** 2
+        if d2 < best_d2:
+            best_d2 = d2
+            best = s
+        lane = owner[s]
+        if d2 < lane_d2[lane]:
+            lane_d2[lane] = d2
+    found = best >= 0
+    if not found:
+        best = 0
+    t = (px - seg[best, 0]) * seg[best, 2] + (py - seg[best, 1]) * seg[best, 3]
+    t = min(max(t, 0.0), seg[best, 4])
+    out[0] = seg[best, 0] + t * seg[best, 2]
+    out[1] = seg[best, 1] + t * seg[best, 3]
+    out[2] = seg[best, 2]
+    out[3] = seg[best, 3]
+    out[4] = seg[best, 5]
+    if not found:
+        return False
+    rival = np.inf
+    best_lane = owner[best]
+    for lane in range(lane_d2.shape[0]):
+        if not related[best_lane, lane] and lane_d2[lane] < rival:
+            rival = lane_d2[lane]
+    return bool(np.sqrt(rival) > np.sqrt(best_d2) + cfg[_MARGIN])
+
+
+@njit
+def _ukf_update(
+    x: FloatArray, p: FloatArray, z: FloatArray, r: FloatArray, lane: FloatArray, dz: int,
+    cfg: FloatArray, wm: FloatArray, wc: FloatArray, work: FloatArray,
+    piv: NDArray[np.int64], info: NDArray[np.int64],
+) -> tuple[int, float]:  # fmt: skip
+    """UKF update of ``x: (5,)``, ``p: (5, 5)`` in place with ``z: (dz,)``, ``r: (dz, dz)``.
+
+    ``dz`` is 3 (``[x, y, theta]``) or 5 (also the lateral offset from the lane through
+    ``lane[:2]`` with unit tangent ``lane[2:4]``, and the heading relative to ``lane[4]``;
+    components 2 and 4 are angles). Returns a code and the log likelihood of the first
+    three innovation components (up to the constant), as the IMM reweighting uses it.
+    """
+    a = work[0, :_N, :_N]
+    lower = work[1, :_N, :_N]
+    sig = work[2, :11, :_N]
+    hs = work[3, :11, :dz]
+    dev = work[4, :11, :dz]
+    dx = work[5, :11, :_N]
+    s_mat = work[6, :dz, :dz]
+    kt = work[7, :dz, :_N]  # K^T
+    lu = work[8, :dz, :dz]
+    vec = work[9]  # zp, y, x_post, S3^-1 y3
+    zp = vec[0, :dz]
+    y = vec[1, :dz]
+    ks = work[10, :_N, :dz]
+    code = _sigma_points(x, p, cfg, a, lower, sig, info)
+    if code != _OK:
+        return code, 0.0
+    n0 = -lane[3]
+    n1 = lane[2]
+    for s in range(11):
+        for k in range(3):
+            hs[s, k] = sig[s, k]
+        if dz == 5:
+            hs[s, 3] = (sig[s, 0] - lane[0]) * n0 + (sig[s, 1] - lane[1]) * n1
+            hs[s, 4] = _wrap(sig[s, 2] - lane[4])
+    _unscented(hs, wm, wc, r, 4 if dz == 5 else -1, zp, s_mat, dev)
+    for s in range(11):
+        for k in range(_N):
+            dx[s, k] = sig[s, k] - x[k]
+        dx[s, 2] = _wrap(dx[s, 2])
+    for i in range(dz):  # K^T = S^-1 Pzx  (S symmetric)
+        for k in range(_N):
+            acc = 0.0
+            for s in range(11):
+                acc += wc[s] * dx[s, k] * dev[s, i]
+            kt[i, k] = acc
+    _lu_solve(s_mat, kt, dz, lu, piv)
+    for k in range(dz):
+        y[k] = z[k] - zp[k]
+    y[2] = _wrap(y[2])
+    if dz == 5:
+        y[4] = _wrap(y[4])
+    # the likelihood of [x, y, theta]: S3^-1 y3 and log |det S3|
+    sol = work[9, 3:6, :1]
+    for k in range(3):
+        sol[k, 0] = y[k]
+    logdet = _lu_solve(s_mat, sol, 3, lu, piv)
+    maha = 0.0
+    for k in range(3):
+        maha += y[k] * sol[k, 0]
+    for k in range(_N):
+        acc = 0.0
+        for i in range(dz):
+            acc += kt[i, k] * y[i]
+        x[k] = x[k] + acc
+    x[2] = _wrap(x[2])
+    for k in range(_N):  # K S
+        for j in range(dz):
+            acc = 0.0
+            for i in range(dz):
+                acc += kt[i, k] * s_mat[i, j]
+            ks[k, j] = acc
+    for i in range(_N):
+        for j in range(i, _N):
+            acc = 0.0
+            for k in range(dz):
+                acc += ks[i, k] * kt[k, j]
+            p[i, j] = p[i, j] - acc
+            if j > i:
+                acc2 = 0.0
+                for k in range(dz):
+                    acc2 += ks[j, k] * kt[k, i]
+                p[j, i] = p[j, i] - acc2
+    for i in range(_N):
+        for j in range(i + 1, _N):
+            c = 0.5 * (p[i, j] + p[j, i])
+            p[i, j] = c
+            p[j, i] = c
+    for k in range(_N):
+        if not np.isfinite(x[k]):
+            return _POST_NOT_FINITE, 0.0
+    return _OK, -0.5 * (maha + logdet)
+
+
+@njit
+def _reweight(mu: FloatArray, loglik: FloatArray) -> None:
+    """Multiply the mode probabilities ``mu: (M,)`` by the likelihoods, normalise, floor."""
+    m = mu.shape[0]
+    if m == 1:
+        return
+    top = np.max(loglik)
+    total = 0.0
+    for j in range(m):
+        mu[j] = mu[j] * np.exp(loglik[j] - top)
+        total += mu[j]
+    total2 = 0.0
+    for j in range(m):
+        mu[j] = max(mu[j] / total, 1e-12)
+        total2 += mu[j]
+    for j in range(m):
+        mu[j] /= total2
+
+
+@njit
+def _check_slots(
+    x: FloatArray, p: FloatArray, mu: FloatArray, slots: NDArray[np.intp], lat: FloatArray,
+    seen: BoolArray, time: float, lat_bias: FloatArray, off_lane: BoolArray,
+    map_hold: FloatArray, cfg: FloatArray, info: NDArray[np.int64],
+) -> None:  # fmt: skip
+    """The guards of the map aid: fall back to the plain filter where needed.
+
+    For each slot of ``slots``, the map-aided bank 0 is replaced by the plain bank 1 (and
+    the map aid rests for ``lane_hold`` s) where its position or heading has left the
+    plain filter's confidence region (``lane_consistency``), or while the smoothed
+    lateral offset from the chosen lane (``lat``, m, taken in where ``seen``) says the
+    car drives beside its lane (``lane_bias_limit``).
+    """
+    m = x.shape[2]
+    xm = np.empty(_N)
+    pm = np.empty((_N, _N))
+    xp = np.empty(_N)
+    pp = np.empty((_N, _N))
+    d = np.empty((m, _N))
+    limit = cfg[_CONSISTENCY]
+    for a in range(slots.shape[0]):
+        s = slots[a]
+        _combine(x[0, s], p[0, s], mu[0, s], xm, pm, d)
+        _combine(x[1, s], p[1, s], mu[1, s], xp, pp, d)
+        d0 = xm[0] - xp[0]
+        d1 = xm[1] - xp[1]
+        det = pp[0, 0] * pp[1, 1] - pp[0, 1] * pp[1, 0]
+        d2 = (d0 * (pp[1, 1] * d0 - pp[0, 1] * d1) + d1 * (pp[0, 0] * d1 - pp[1, 0] * d0)) / det
+        dh = _wrap(xm[2] - xp[2])
+        if seen[a]:
+            lat_bias[s] = 0.8 * lat_bias[s] + 0.2 * lat[a]
+        if abs(lat_bias[s]) > cfg[_BIAS_LIMIT]:
+            off_lane[s] = True
+        if abs(lat_bias[s]) < 0.5 * cfg[_BIAS_LIMIT]:
+            off_lane[s] = False
+        if d2 > limit or dh**2 > limit * pp[2, 2] or off_lane[s]:
+            x[0, s] = x[1, s]
+            p[0, s] = p[1, s]
+            mu[0, s] = mu[1, s]
+            map_hold[s] = time + cfg[_HOLD]
+            info[_RESETS] += 1
+
+
+@njit
+def _frame(
+    x: FloatArray, p: FloatArray, mu: FloatArray, pred: NDArray[np.intp],
+    meas: NDArray[np.intp], z: FloatArray, allow: BoolArray, time: float, check: bool,
+    est: NDArray[np.intp], out_x: FloatArray, out_p: FloatArray, out_mu: FloatArray,
+    out_measured: BoolArray, lat: FloatArray, seen: BoolArray, lat_bias: FloatArray,
+    off_lane: BoolArray, map_hold: FloatArray, cfg: FloatArray, wm: FloatArray,
+    wc: FloatArray, pi: FloatArray, modes: FloatArray, r3: FloatArray, seg: FloatArray,
+    owner: NDArray[np.int64], related: BoolArray, info: NDArray[np.int64],
+) -> int:  # fmt: skip
+    """One tracker step of the given slots, in place on the filter banks.
+
+    The banks are ``x: (B, C, M, 5)``, ``p: (B, C, M, 5, 5)``, ``mu: (B, C, M)``. Returns
+    ``_OK`` or the code of what diverged (its bank, slot position and mode in ``info``).
+    Steps:
+
+    1. predict the slots ``pred`` of every bank (IMM mixing with the Markov matrix
+       ``pi: (M, M)``, UKF predict with the process noise of ``modes: (M, 2)``);
+    2. update the slots ``meas`` with ``z: (len(meas), 3)``: bank 0 with the lane
+       pseudo-measurements where ``allow`` and there is a map (B = 2), bank 1 plainly;
+       reweight the modes; ``lat`` and ``seen`` get the measured lateral offset (m) from
+       the chosen lane and whether every mode found one;
+    3. with ``check``, the guards against the plain filter (:func:`_check_slots`);
+    4. the combined estimates of the slots ``est`` into ``out_x: (E, 5)``,
+       ``out_p: (E, 5, 5)``, ``out_mu: (E, M)``, and whether each was in ``meas``.
+    """
+    banks, _, m, _ = x.shape
+    dt = cfg[_DT]
+    work = np.empty((11, 11, _N))
+    piv = np.empty(_N, dtype=np.int64)
+    xm = np.empty((m, _N))
+    pm = np.empty((m, _N, _N))
+    w = np.empty(m)
+    c = np.empty(m)
+    d = np.empty((m, _N))
+    q = np.empty((_N, _N))
+    g = np.empty((_N, 2))
+    loglik = np.empty(m)
+    lane = np.empty(_N)
+    lane_d2 = np.empty(related.shape[0])
+    z5 = np.zeros(_N)
+    r5 = np.zeros((_N, _N))
+    r5[:3, :3] = r3
+    sig = work[2, :11, :_N]
+    a_mat = work[0, :_N, :_N]
+    lower = work[1, :_N, :_N]
+    dev = work[4, :11, :_N]
+    # 1. predict
+    for b in range(banks):
+        for ai in range(pred.shape[0]):
+            s = pred[ai]
+            if m > 1:
+                for j in range(m):
+                    acc = 0.0
+                    for i in range(m):
+                        acc += mu[b, s, i] * pi[i, j]
+                    c[j] = acc
+                for j in range(m):
+                    for i in range(m):
+                        w[i] = mu[b, s, i] * pi[i, j] / max(c[j], 1e-300)
+                    _mixture(x[b, s], p[b, s], w, xm[j], pm[j], d)
+                mu[b, s] = c
+            else:
+                xm[0] = x[b, s, 0]
+                pm[0] = p[b, s, 0]
+            for j in range(m):
+                _process_covariance(xm[j, 2], dt, modes[j, 0], modes[j, 1], q, g)
+                code = _sigma_points(xm[j], pm[j], cfg, a_mat, lower, sig, info)
+                if code == _OK:
+                    _ctrv(sig, dt)
+                    _unscented(sig, wm, wc, q, -1, x[b, s, j], p[b, s, j], dev)
+                    for k in range(_N):
+                        if not np.isfinite(x[b, s, j, k]):
+                            code = _PRIOR_NOT_FINITE
+                if code != _OK:
+                    info[_ERR_PHASE], info[_ERR_BANK], info[_ERR_POS], info[_ERR_MODE] = 0, b, ai, j
+                    return code
+    # 2. update
+    for b in range(banks):
+        for ai in range(meas.shape[0]):
+            s = meas[ai]
+            lat_sum = 0.0
+            all_found = True
+            for j in range(m):
+                xj = x[b, s, j]
+                pj = p[b, s, j]
+                if b == 0 and banks == 2:
+                    found = _lookup(xj[0], xj[1], xj[2], cfg, seg, owner, related, lane_d2, lane)
+                    n0 = -lane[3]
+                    n1 = lane[2]
+                    lat_sum += (z[ai, 0] - lane[0]) * n0 + (z[ai, 1] - lane[1]) * n1
+                    all_found = all_found and found
+                    found = found and allow[ai]
+                    quad = n0 * pj[0, 0] * n0 + n0 * pj[0, 1] * n1
+                    quad += n1 * pj[1, 0] * n0
+                    quad += n1 * pj[1, 1] * n1
+                    var_lat = quad + cfg[_LANE_VAR]
+                    off = (xj[0] - lane[0]) * n0 + (xj[1] - lane[1]) * n1
+                    dh = _wrap(xj[2] - lane[4])
+                    var_h = pj[2, 2] + cfg[_LANE_H_VAR]
+                    use = (found and off**2 <= cfg[_GATE2] * var_lat
+                           and dh**2 <= cfg[_GATE2] * var_h)  # fmt: skip
+                    r5[3, 3] = cfg[_LANE_VAR] if use else 1e12
+                    r5[4, 4] = cfg[_LANE_H_VAR] if use else 1e12
+                    z5[:3] = z[ai]
+                    code, loglik[j] = _ukf_update(xj, pj, z5, r5, lane, 5, cfg, wm, wc, work,
+                                                  piv, info)  # fmt: skip
+                else:
+                    code, loglik[j] = _ukf_update(xj, pj, z[ai], r3, lane, 3, cfg, wm, wc, work,
+                                                  piv, info)  # fmt: skip
+                if code != _OK:
+                    info[_ERR_PHASE], info[_ERR_BANK], info[_ERR_POS], info[_ERR_MODE] = 1, b, ai, j
+                    return code
+            _reweight(mu[b, s], loglik)
+            if b == 0:
+                lat[ai] = lat_sum / m
+                seen[ai] = all_found
+    # 3. the guards against the plain filter
+    if check and banks == 2:
+        _check_slots(x, p, mu, meas, lat, seen, time, lat_bias, off_lane, map_hold, cfg, info)
+    # 4. the estimates
+    flag = np.zeros(x.shape[1], dtype=np.bool_)
+    for ai in range(meas.shape[0]):
+        flag[meas[ai]] = True
+    for ai in range(est.shape[0]):
+        s = est[ai]
+        _combine(x[0, s], p[0, s], mu[0, s], out_x[ai], out_p[ai], d)
+        out_mu[ai] = mu[0, s]
+        out_measured[ai] = flag[s]
+    return _OK

@@ -1,15 +1,17 @@
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from predictor.ctrv import ctrv_transition, process_covariance
 from predictor.estimation import estimate_tracks, run_filter
-from predictor.roadmap import synthesize_map
+from predictor.roadmap import load_sumo_net, synthesize_map
 from predictor.tracker import PAPER_UKF, FilterParams, Tracker, initial_state
 from predictor.tracks import Tracks, wrap_angle
 from predictor.ukf import BatchUKF, MerweSigmaPoints
+from roundabout_env.scenarios import get_scenario
 
 DT = 0.1
 
@@ -203,3 +205,36 @@ def test_estimate_tracks_writes_estimates_and_stds() -> None:
     assert np.all(est.extra["std_x"] > 0) and np.all(est.extra["std_x"] < 0.5)
     assert np.all(np.abs(est.heading) <= math.pi)
     assert dataclasses.replace(FilterParams(), xy_std=1.0).xy_std == 1.0
+
+
+REFERENCE = Path(__file__).parent / "data" / "stack_reference.npz"
+
+
+@pytest.mark.parametrize("scenario", ["paper", "two-lane", "three-arm"])
+def test_map_aided_tracker_gives_the_old_codes_answers(scenario: str) -> None:
+    """Frame by frame, the same estimates as the numpy tracker before the compiled kernels.
+
+    ``tests/data/stack_reference.npz`` holds the inputs and the old tracker's outputs
+    (``scripts/make_stack_reference.py``); they agree to about 1e-11, tested to 1e-9.
+    """
+    ref = np.load(REFERENCE)
+    road = load_sumo_net(get_scenario(scenario).net_file)
+    dt = float(ref[f"{scenario}/dt"])
+    ids = ref[f"{scenario}/meas_id"]
+    z = ref[f"{scenario}/meas_z"]
+    tick = np.rint(ref[f"{scenario}/meas_time"] / dt).astype(int)
+    tracker = Tracker(dt, road=road)
+    frames, out_ids, xs, ps, mus = [], [], [], [], []
+    for f, k in enumerate(range(int(tick.min()), int(tick.max()) + 1)):
+        rows = np.flatnonzero(tick == k)
+        est = tracker.step(k * dt, [str(i) for i in ids[rows]], z[rows])
+        frames += [f] * len(est.ids)
+        out_ids += est.ids
+        xs.append(est.x)
+        ps.append(est.P)
+        mus.append(est.mode_probabilities)
+    np.testing.assert_array_equal(frames, ref[f"{scenario}/frame"])
+    assert out_ids == [str(i) for i in ref[f"{scenario}/id"]]
+    np.testing.assert_allclose(np.concatenate(xs), ref[f"{scenario}/x"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.concatenate(ps), ref[f"{scenario}/P"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.concatenate(mus), ref[f"{scenario}/mu"], rtol=0, atol=1e-9)
