@@ -34,16 +34,30 @@ the MAP change points and segment policies by backtracking the Viterbi path.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from predictor.policies import POLICY_K, POLICY_NAMES, PolicyFit, PolicyLibrary, PolicyParams
+from predictor._jit import njit
+from predictor.lanematch import LaneMatcher
+from predictor.policies import (
+    CONNECTION,
+    POLICY_K,
+    POLICY_NAMES,
+    RING,
+    Path,
+    PolicyError,
+    PolicyLibrary,
+    PolicyParams,
+)
 from predictor.roadmap import RoadMap
 from predictor.validation import require_positive
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 NEG_INF = -math.inf
 
 
@@ -133,14 +147,6 @@ class LengthPrior:
         return got
 
 
-@dataclass
-class _Particle:
-    start: int  # first sample of the segment
-    prev_map: float  # log P^MAP of the sample before the segment
-    fits: dict[str, PolicyFit | None] = field(default_factory=dict)
-    value: dict[str, float] = field(default_factory=dict)  # log P_t(j, pi)
-
-
 @dataclass(frozen=True)
 class Segment:
     """One segment of a track: samples ``start..end`` (inclusive) under ``policy``."""
@@ -150,17 +156,668 @@ class Segment:
     policy: str
 
 
-class OnlineChamp:
-    """Online CHAMP for one track.
+# ---------------------------------------------------------------------------- kernels
+# Float arithmetic below is written operation for operation as the per-car reference
+# (Python floats: math.remainder, math.hypot, min/max, numpy's pairwise np.sum), so the
+# answers are the same bit for bit, not only close.
+
+_SIM_X, _SIM_Y, _SIM_TH, _SIM_E2, _SIM_EN, _SIM_H2 = 0, 1, 2, 3, 4, 5
+_ST_HAS, _ST_CURSOR, _ST_N, _ST_STOPPED, _ST_M, _ST_STOP_END = 0, 1, 2, 3, 4, 5
+_LANE_KEEP, _MERGE = 0, 1
+_ERR_PATH = 1  # a reference path with fewer than two distinct points
+
+
+@njit
+def _pymin(a: float, b: float) -> float:
+    """Python's ``min(a, b)`` on floats (``a`` unless ``b < a``)."""
+    return b if b < a else a
+
+
+@njit
+def _pymax(a: float, b: float) -> float:
+    """Python's ``max(a, b)`` on floats (``a`` unless ``b > a``)."""
+    return b if b > a else a
+
+
+@njit
+def _wrap(angle: float) -> float:
+    """Wrap to (-pi, pi]: ``math.remainder(angle, 2 pi)`` as CPython computes it."""
+    y = 2.0 * math.pi
+    absx = abs(angle)
+    m = np.fmod(absx, y)
+    c = y - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:
+        r = m - 2.0 * np.fmod(0.5 * (absx - m), y)
+    out = math.copysign(1.0, angle) * r
+    return math.pi if out == -math.pi else out
+
+
+@njit
+def _two_product(x: float, y: float) -> tuple[float, float]:
+    """``x * y`` and its exact rounding error (Dekker's split)."""
+    z = x * y
+    t = x * 134217729.0
+    xh = t - (t - x)
+    xl = x - xh
+    t = y * 134217729.0
+    yh = t - (t - y)
+    yl = y - yh
+    return z, ((xh * yh - z) + xh * yl + xl * yh) + xl * yl
+
+
+@njit
+def _py_hypot(x: float, y: float) -> float:
+    """``math.hypot(x, y)`` as CPython 3.10+ computes it (its ``vector_norm``)."""
+    ax, ay = abs(x), abs(y)
+    mx = ay if ay > ax else ax
+    if math.isinf(mx):
+        return mx
+    if math.isnan(ax) or math.isnan(ay):
+        return math.nan
+    if mx == 0.0:
+        return mx
+    factor = 1.0
+    _, e = math.frexp(mx)
+    if e < -1023:  # subnormal: CPython scales by DBL_MIN and recurses once
+        factor = 2.2250738585072014e-308
+        ax, ay, mx = ax / factor, ay / factor, mx / factor
+        _, e = math.frexp(mx)
+    scale = math.ldexp(1.0, -e)
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for v in (ax, ay):
+        hi, lo = _two_product(v * scale, v * scale)
+        total = csum + hi
+        frac2 += (csum - total) + hi
+        csum = total
+        frac1 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _two_product(-h, h)
+    total = csum + hi
+    frac2 += (csum - total) + hi
+    csum = total
+    frac1 += lo
+    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return factor * (h / scale)
+
+
+@njit
+def _np_block_sum(a: FloatArray, lo: int, n: int) -> float:
+    """Numpy's pairwise-summation leaf: ``n <= 128`` values, eight accumulators."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return float(res)
+
+
+@njit
+def _np_sum(a: FloatArray, lo: int, n: int) -> float:
+    """``np.sum(a[lo : lo + n])`` as numpy computes it (pairwise, float64).
+
+    numpy halves blocks longer than 128 (the first half a multiple of 8) and adds the
+    halves' sums; done here with an explicit stack (numba's cache cannot hold a
+    recursive function safely).
+    """
+    task_lo = np.empty(64, dtype=np.int64)
+    task_n = np.empty(64, dtype=np.int64)  # -1: add the two sums on top of the stack
+    vals = np.empty(64)
+    nt, nv = 1, 0
+    task_lo[0], task_n[0] = lo, n
+    while nt:
+        nt -= 1
+        tl, tn = task_lo[nt], task_n[nt]
+        if tn < 0:
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+        elif tn <= 128:
+            vals[nv] = _np_block_sum(a, tl, tn)
+            nv += 1
+        else:
+            n2 = tn // 2
+            n2 -= n2 % 8
+            task_lo[nt], task_n[nt] = 0, -1
+            task_lo[nt + 1], task_n[nt + 1] = tl + n2, tn - n2
+            task_lo[nt + 2], task_n[nt + 2] = tl, n2
+            nt += 3
+    return float(vals[0])
+
+
+@njit
+def _lane_point(
+    pool_xy: FloatArray, pool_cum: FloatArray, pool_seg: FloatArray, p0: int, npt: int, s: float
+) -> tuple[float, float, int]:
+    """Point at arc ``s`` of a lane and the index of its segment (``_lane_from``)."""
+    count = 0  # np.searchsorted(cum, s, side="right")
+    while count < npt and pool_cum[p0 + count] <= s:
+        count += 1
+    i = min(max(count - 1, 0), npt - 2)
+    f = (s - pool_cum[p0 + i]) / _pymax(pool_seg[p0 + i], 1e-12)
+    g = _pymin(_pymax(f, 0.0), 1.0)
+    ax, ay = pool_xy[p0 + i, 0], pool_xy[p0 + i, 1]
+    bx, by = pool_xy[p0 + i + 1, 0], pool_xy[p0 + i + 1, 1]
+    return ax + g * (bx - ax), ay + g * (by - ay), i
+
+
+@njit
+def _push(
+    px: FloatArray, py: FloatArray, ps: FloatArray, m: int, x: float, y: float, rx: float, ry: float
+) -> int:
+    """Append raw point ``(x, y)`` after raw point ``(rx, ry)`` (``Path.from_points``).
+
+    A point within 1e-6 m of the raw point before it is dropped; arc lengths are summed
+    over the kept points. Returns the new number of kept points.
+    """
+    if m == 0:
+        px[0], py[0], ps[0] = x, y, 0.0
+        return 1
+    if not (math.hypot(x - rx, y - ry) > 1e-6):
+        return m
+    ps[m] = ps[m - 1] + math.hypot(x - px[m - 1], y - py[m - 1])
+    px[m], py[m] = x, y
+    return m + 1
+
+
+@njit
+def _push_fixed(
+    px: FloatArray, py: FloatArray, ps: FloatArray, fix_xy: FloatArray, f0: int, fn: int
+) -> int:
+    """Make the path of a fixed polyline; returns its number of kept points."""
+    m = _push(px, py, ps, 0, fix_xy[f0, 0], fix_xy[f0, 1], 0.0, 0.0)
+    for k in range(f0 + 1, f0 + fn):
+        m = _push(px, py, ps, m, fix_xy[k, 0], fix_xy[k, 1], fix_xy[k - 1, 0], fix_xy[k - 1, 1])
+    return m
+
+
+@njit
+def _build_paths(
+    lane: int,
+    s: float,
+    horizon: float,
+    merge_reach: float,
+    kind: IntArray,
+    approach: IntArray,
+    length: FloatArray,
+    pt0: IntArray,
+    npt: IntArray,
+    pool_xy: FloatArray,
+    pool_cum: FloatArray,
+    pool_seg: FloatArray,
+    ring_next: IntArray,
+    conn_next: IntArray,
+    exit_fix: IntArray,
+    entry_fix: IntArray,
+    fix0: IntArray,
+    fixn: IntArray,
+    fix_xy: FloatArray,
+    px: FloatArray,
+    py: FloatArray,
+    ps: FloatArray,
+    scratch: FloatArray,
+) -> tuple[int, int, int]:
+    """Both reference paths of a car matched at arc ``s`` (m) of ``lane``.
+
+    Writes lane keep into ``px[0], py[0], ps[0]`` and merge into ``[1]`` ((2, M) each:
+    points, m, and arc lengths, m) as ``PolicyLibrary.paths`` made them. Returns the
+    number of points of each (0: no such path) and whether merge stops at its end (1).
+    """
+    p0, n0 = pt0[lane], npt[lane]
+    lk, mg, stop = 0, 0, 0
+    if kind[lane] == CONNECTION:
+        ax, ay, i = _lane_point(pool_xy, pool_cum, pool_seg, p0, n0, _pymin(s, length[lane] - 0.5))
+        rx, ry = ax, ay
+        mg = _push(px[1], py[1], ps[1], 0, ax, ay, 0.0, 0.0)
+        for k in range(p0 + i + 1, p0 + n0):
+            mg = _push(px[1], py[1], ps[1], mg, pool_xy[k, 0], pool_xy[k, 1], rx, ry)
+            rx, ry = pool_xy[k, 0], pool_xy[k, 1]
+        cur, guard = lane, 0
+        while conn_next[cur] >= 0 and guard < 64:
+            guard += 1
+            cur = conn_next[cur]
+            for k in range(pt0[cur] + 1, pt0[cur] + npt[cur]):
+                mg = _push(px[1], py[1], ps[1], mg, pool_xy[k, 0], pool_xy[k, 1], rx, ry)
+                rx, ry = pool_xy[k, 0], pool_xy[k, 1]
+        stop = 1
+        k = p0 + i + 1
+        theta = math.atan2(pool_xy[k, 1] - ay, pool_xy[k, 0] - ax)
+        ex, ey = ax + horizon * math.cos(theta), ay + horizon * math.sin(theta)
+        lk = _push(px[0], py[0], ps[0], 0, ax, ay, 0.0, 0.0)
+        lk = _push(px[0], py[0], ps[0], lk, ex, ey, ax, ay)
+        return lk, mg, stop
+    ax, ay, i = _lane_point(pool_xy, pool_cum, pool_seg, p0, n0, s)
+    lk = _push(px[0], py[0], ps[0], 0, ax, ay, 0.0, 0.0)
+    rx, ry = ax, ay
+    for k in range(p0 + i + 1, p0 + n0):
+        lk = _push(px[0], py[0], ps[0], lk, pool_xy[k, 0], pool_xy[k, 1], rx, ry)
+        rx, ry = pool_xy[k, 0], pool_xy[k, 1]
+    if kind[lane] == RING:
+        # length of the lane from s (np.sum of the rest's segment lengths, pairwise)
+        k = p0 + i + 1
+        scratch[0] = math.hypot(pool_xy[k, 0] - ax, pool_xy[k, 1] - ay)
+        count = 1
+        for k in range(p0 + i + 1, p0 + n0 - 1):
+            scratch[count] = pool_seg[k]
+            count += 1
+        total = _np_sum(scratch, 0, count)
+        cur, guard, exit_path = lane, 0, -1
+        while total < horizon and guard < 64:
+            guard += 1
+            nxt = ring_next[cur]
+            if exit_path < 0 and total <= merge_reach:
+                exit_path = exit_fix[cur]
+            if nxt < 0:
+                break
+            for k in range(pt0[nxt] + 1, pt0[nxt] + npt[nxt]):
+                lk = _push(px[0], py[0], ps[0], lk, pool_xy[k, 0], pool_xy[k, 1], rx, ry)
+                rx, ry = pool_xy[k, 0], pool_xy[k, 1]
+            total += length[nxt]
+            cur = nxt
+        if exit_path >= 0:
+            mg = _push_fixed(px[1], py[1], ps[1], fix_xy, fix0[exit_path], fixn[exit_path])
+            stop = 1
+        return lk, mg, stop
+    # approach, exit, other: along the lane, then straight on
+    lx, ly = pool_xy[p0 + n0 - 1, 0], pool_xy[p0 + n0 - 1, 1]
+    if i + 1 < n0 - 1:
+        bx, by = pool_xy[p0 + n0 - 2, 0], pool_xy[p0 + n0 - 2, 1]
+    else:
+        bx, by = ax, ay
+    theta = math.atan2(ly - by, lx - bx)
+    ex, ey = lx + horizon * math.cos(theta), ly + horizon * math.sin(theta)
+    lk = _push(px[0], py[0], ps[0], lk, ex, ey, lx, ly)
+    f = entry_fix[lane]
+    if approach[lane] and length[lane] - s <= merge_reach and f >= 0:
+        mg = _push_fixed(px[1], py[1], ps[1], fix_xy, fix0[f], fixn[f])
+        stop = 1
+    return lk, mg, stop
+
+
+@njit
+def _advance(
+    sim: FloatArray,
+    st: IntArray,
+    px: FloatArray,
+    py: FloatArray,
+    ps: FloatArray,
+    speed: float,
+    dt: float,
+    ctrl: FloatArray,
+) -> None:
+    """One closed-loop step of a policy's simulation (CTRV under pure pursuit).
+
+    Args:
+        sim: (6,) x m, y m, theta rad and the residual sums, updated in place.
+        st: (6,) flags and counters (has, cursor, n, stopped, points, stop at end).
+        px: (M,) x of the reference path's points, m.
+        py: (M,) their y, m.
+        ps: (M,) arc length at each point, m.
+        speed: m/s.
+        dt: s.
+        ctrl: (4,) lookahead time s, lookahead min m, lookahead max m, max yaw rate rad/s.
+    """
+    x, y, theta = sim[_SIM_X], sim[_SIM_Y], sim[_SIM_TH]
+    m = st[_ST_M]
+    path_len = ps[m - 1]
+    # foot point, searched in a window of 6 segments from the cursor
+    last = m - 2
+    i0 = min(st[_ST_CURSOR], last)
+    best_d, s_here, best_i = np.inf, 0.0, i0
+    for i in range(i0, min(i0 + 6, last + 1)):
+        ax, ay = px[i], py[i]
+        dx, dy = px[i + 1] - ax, py[i + 1] - ay
+        l2 = dx * dx + dy * dy
+        t = ((x - ax) * dx + (y - ay) * dy) / l2 if l2 > 1e-12 else 0.0
+        t = _pymin(_pymax(t, 0.0), 1.0)
+        fx, fy = ax + t * dx - x, ay + t * dy - y
+        d = fx * fx + fy * fy
+        if d < best_d:
+            best_d, s_here, best_i = d, ps[i] + t * math.sqrt(l2), i
+    st[_ST_CURSOR] = best_i
+    stop_end = st[_ST_STOP_END] != 0
+    if stop_end and s_here >= path_len - 1e-6:
+        st[_ST_STOPPED] = 1
+    if st[_ST_STOPPED]:
+        return
+    look = _pymin(_pymax(speed * ctrl[0], ctrl[1]), ctrl[2])
+    if stop_end and s_here + look > path_len:
+        # aim along the end tangent so the car does not cut the last metres
+        extra = s_here + look - path_len
+        ax, ay, bx, by = px[m - 2], py[m - 2], px[m - 1], py[m - 1]
+        norm = _pymax(_py_hypot(bx - ax, by - ay), 1e-12)
+        tx, ty = bx + extra * (bx - ax) / norm, by + extra * (by - ay) / norm
+    else:
+        sq = _pymin(_pymax(s_here + look, 0.0), path_len)
+        i = best_i  # bisect_right(s, sq) - 1: sq >= s_here >= ps[best_i]
+        while i + 1 < m and ps[i + 1] <= sq:
+            i += 1
+        i = min(max(i, 0), m - 2)
+        f = (sq - ps[i]) / _pymax(ps[i + 1] - ps[i], 1e-12)
+        tx, ty = px[i] + f * (px[i + 1] - px[i]), py[i] + f * (py[i + 1] - py[i])
+    alpha = math.atan2(ty - y, tx - x) - theta
+    omega = 2.0 * speed * math.sin(alpha) / look
+    omega = _pymin(_pymax(omega, -ctrl[3]), ctrl[3])
+    half = 0.5 * omega * dt
+    dist = speed * dt * (math.sin(half) / half if abs(half) > 1e-9 else 1.0)
+    sim[_SIM_X] = x + dist * math.cos(theta + half)
+    sim[_SIM_Y] = y + dist * math.sin(theta + half)
+    sim[_SIM_TH] = _wrap(theta + omega * dt)
+
+
+@njit
+def _add(
+    sim: FloatArray,
+    st: IntArray,
+    px: FloatArray,
+    py: FloatArray,
+    ps: FloatArray,
+    ox: float,
+    oy: float,
+    heading: float,
+    speed: float,
+    dt: float,
+    ctrl: FloatArray,
+) -> None:
+    """Advance a policy's simulation by ``dt`` and add the observation's residuals."""
+    if st[_ST_N] > 0:
+        _advance(sim, st, px, py, ps, speed, dt, ctrl)
+    theta = sim[_SIM_TH]
+    ex, ey = ox - sim[_SIM_X], oy - sim[_SIM_Y]
+    nx, ny = -math.sin(theta), math.cos(theta)
+    st[_ST_N] += 1
+    sim[_SIM_E2] += ex * ex + ey * ey
+    sim[_SIM_EN] += ex * nx + ey * ny
+    eh = _wrap(heading - theta)
+    sim[_SIM_H2] += eh * eh
+
+
+@njit
+def _log_likelihood(sim: FloatArray, n: int, noise: FloatArray) -> float:
+    """Max log p(o | policy, offset) of a policy's samples so far (eqs. 44-45).
+
+    ``noise`` is (3,): x/y residual variance m^2, heading variance rad^2, and the
+    per-sample normaliser log(2 pi var_xy) + 0.5 log(2 pi var_h).
+    """
+    if n == 0:
+        return 0.0
+    offset = sim[_SIM_EN] / n
+    sse = _pymax(sim[_SIM_E2] - n * offset * offset, 0.0)
+    return float(-0.5 * sse / noise[0] - 0.5 * sim[_SIM_H2] / noise[1] - n * noise[2])
+
+
+@njit
+def _current(value: FloatArray, order: IntArray, npart: int) -> tuple[int, float]:
+    """Policy of the most probable current segment and its posterior probability.
+
+    Args:
+        value: (P, 2) log P_t(j, pi) of each particle slot.
+        order: (P,) particle slots in list order; the first ``npart`` are used.
+        npart: Particles kept.
+    """
+    tot = np.empty(2)
+    for pol in range(2):
+        m = -np.inf
+        for k in range(npart):
+            m = _pymax(m, value[order[k], pol])
+        if m > -np.inf:
+            acc = 0.0
+            for k in range(npart):
+                acc += math.exp(value[order[k], pol] - m)
+            tot[pol] = m + math.log(acc)
+        else:
+            tot[pol] = -np.inf
+    top = _pymax(tot[0], tot[1])
+    norm = 0.0
+    for pol in range(2):
+        if tot[pol] > -np.inf:
+            norm += math.exp(tot[pol] - top)
+    return (1 if tot[1] > tot[0] else 0), 1.0 / norm
+
+
+@njit
+def _reset_kernel(
+    slots: IntArray, t: IntArray, nsamp: IntArray, npart: IntArray, last_map: FloatArray
+) -> None:
+    """Start empty tracks in ``slots``."""
+    for c in slots:
+        t[c], nsamp[c], npart[c], last_map[c] = -1, 0, 0, 0.0
+
+
+@njit
+def _update_kernel(
+    slots: IntArray,
+    xy: FloatArray,
+    heading: FloatArray,
+    speed: FloatArray,
+    lane: IntArray,
+    along: FloatArray,
+    dt: float,
+    stop_speed: float,
+    prune_nats: float,
+    max_particles: int,
+    log_ppi: FloatArray,
+    half_k: FloatArray,
+    log_g: FloatArray,
+    log_surv: FloatArray,
+    ctrl: FloatArray,
+    noise: FloatArray,
+    geo: FloatArray,
+    kind: IntArray,
+    approach: IntArray,
+    length: FloatArray,
+    pt0: IntArray,
+    npt: IntArray,
+    pool_xy: FloatArray,
+    pool_cum: FloatArray,
+    pool_seg: FloatArray,
+    ring_next: IntArray,
+    conn_next: IntArray,
+    exit_fix: IntArray,
+    entry_fix: IntArray,
+    fix0: IntArray,
+    fixn: IntArray,
+    fix_xy: FloatArray,
+    t_of: IntArray,
+    nsamp: IntArray,
+    npart: IntArray,
+    last_map: FloatArray,
+    order: IntArray,
+    start: IntArray,
+    prev_map: FloatArray,
+    value: FloatArray,
+    sim: FloatArray,
+    st: IntArray,
+    path_x: FloatArray,
+    path_y: FloatArray,
+    path_s: FloatArray,
+    back_start: IntArray,
+    back_pol: IntArray,
+    first_sample: IntArray,
+    scratch: FloatArray,
+    used: IntArray,
+    score: FloatArray,
+    out_policy: IntArray,
+    out_p: FloatArray,
+) -> int:
+    """One observation for each car in ``slots``: the online Viterbi step (eqs. 38-39).
+
+    Per car: a new particle (candidate change point) at this step with both policies'
+    reference paths, every particle's policies advanced and scored, P^MAP and its
+    argmax stored for backtracking, pruning, and the current policy written to
+    ``out_policy``/``out_p``. Standing samples (speed < stop_speed) only join the step
+    before them. Returns 0, or an error code.
+    """
+    for r in range(slots.shape[0]):
+        c = slots[r]
+        ox, oy, h, v = xy[r, 0], xy[r, 1], heading[r], speed[r]
+        if v < stop_speed and t_of[c] >= 0:
+            nsamp[c] += 1
+            out_policy[r], out_p[r] = _current(value[c], order[c], npart[c])
+            continue
+        t_of[c] += 1
+        tt = t_of[c]
+        first_sample[c, tt] = nsamp[c]
+        nsamp[c] += 1
+        pm = last_map[c] if tt > 0 else 0.0
+        # a new segment may start here: the free particle slot gets both paths
+        used[:] = 0
+        for k in range(npart[c]):
+            used[order[c, k]] = 1
+        j = 0
+        while used[j]:
+            j += 1
+        lk, mg, stop = _build_paths(
+            lane[r], along[r], geo[0], geo[1], kind, approach, length, pt0, npt, pool_xy,
+            pool_cum, pool_seg, ring_next, conn_next, exit_fix, entry_fix, fix0, fixn,
+            fix_xy, path_x[c, j], path_y[c, j], path_s[c, j], scratch,
+        )  # fmt: skip
+        if lk == 1 or mg == 1:
+            return _ERR_PATH
+        for pol in range(2):
+            m = lk if pol == _LANE_KEEP else mg
+            st[c, j, pol, _ST_HAS] = 1 if m > 0 else 0
+            st[c, j, pol, _ST_CURSOR] = 0
+            st[c, j, pol, _ST_N] = 0
+            st[c, j, pol, _ST_STOPPED] = 0
+            st[c, j, pol, _ST_M] = m
+            st[c, j, pol, _ST_STOP_END] = stop if pol == _MERGE else 0
+            sim[c, j, pol, _SIM_X] = ox
+            sim[c, j, pol, _SIM_Y] = oy
+            sim[c, j, pol, _SIM_TH] = h
+            sim[c, j, pol, _SIM_E2] = 0.0
+            sim[c, j, pol, _SIM_EN] = 0.0
+            sim[c, j, pol, _SIM_H2] = 0.0
+        start[c, j] = tt
+        prev_map[c, j] = pm
+        order[c, npart[c]] = j
+        npart[c] += 1
+        best_map, best_start, best_pol = -np.inf, tt, 0
+        for k in range(npart[c]):
+            q = order[c, k]
+            n = tt - start[c, q] + 1
+            ls, lg = log_surv[n - 1], log_g[n]
+            for pol in range(2):
+                if st[c, q, pol, _ST_HAS] == 0:
+                    value[c, q, pol] = -np.inf
+                    continue
+                sq, tq = sim[c, q, pol], st[c, q, pol]
+                _add(sq, tq, path_x[c, q, pol], path_y[c, q, pol], path_s[c, q, pol],
+                     ox, oy, h, v, dt, ctrl)  # fmt: skip
+                evidence = _log_likelihood(sq, tq[_ST_N], noise) - half_k[pol] * math.log(n)
+                base = evidence + log_ppi[pol] + prev_map[c, q]
+                value[c, q, pol] = ls + base
+                cand = lg + base
+                if cand > best_map:
+                    best_map, best_start, best_pol = cand, start[c, q], pol
+        last_map[c] = best_map
+        back_start[c, tt] = best_start
+        back_pol[c, tt] = best_pol
+        # prune: within prune_nats of the best, then the max_particles best (stable)
+        cnt = npart[c]
+        best = -np.inf
+        for k in range(cnt):
+            q = order[c, k]
+            score[k] = _pymax(value[c, q, 0], value[c, q, 1])
+            best = _pymax(best, score[k])
+        kept = 0
+        for k in range(cnt):
+            if score[k] >= best - prune_nats:
+                order[c, kept] = order[c, k]
+                score[kept] = score[k]
+                kept += 1
+        if kept > max_particles:
+            for k in range(1, kept):  # insertion sort, descending, stable
+                q, sk = order[c, k], score[k]
+                i = k - 1
+                while i >= 0 and score[i] < sk:
+                    order[c, i + 1] = order[c, i]
+                    score[i + 1] = score[i]
+                    i -= 1
+                order[c, i + 1] = q
+                score[i + 1] = sk
+            kept = max_particles
+        npart[c] = kept
+        out_policy[r], out_p[r] = _current(value[c], order[c], npart[c])
+    return 0
+
+
+# ---------------------------------------------------------------------------- Python API
+def reference_paths(
+    library: PolicyLibrary, xy: FloatArray, heading: float
+) -> dict[str, Path | None]:
+    """Reference path of each policy for a car at ``xy`` (2,) m with ``heading`` rad.
+
+    The same paths the CHAMP kernel makes for a new candidate change point (what
+    :meth:`PolicyLibrary.paths` returns); for inspection, tests and figures.
+    """
+    road, prm, tab = library.road, library.params, library.tables
+    ids, _, along = road.nearest_lane(
+        np.asarray(xy, dtype=np.float64)[None], np.array([heading]), prm.max_angle
+    )
+    lane = list(road.lanes).index(ids[0])
+    m = max(tab.max_points, 2)
+    px, py, ps = np.zeros((2, m)), np.zeros((2, m)), np.zeros((2, m))
+    lk, mg, stop = _build_paths(
+        lane, float(along[0]), prm.horizon, prm.merge_reach, tab.kind, tab.approach, tab.length,
+        tab.pt0, tab.npt, tab.pool_xy, tab.pool_cum, tab.pool_seg, tab.ring_next,
+        tab.conn_next, tab.exit_fix, tab.entry_fix, tab.fix0, tab.fixn, tab.fix_xy,
+        px, py, ps, np.zeros(m),
+    )  # fmt: skip
+    out: dict[str, Path | None] = {}
+    for pol, count, stops in ((0, lk, False), (1, mg, bool(stop))):
+        if count == 1:
+            raise PolicyError("a reference path needs two distinct points")
+        out[POLICY_NAMES[pol]] = (
+            Path(np.column_stack([px[pol, :count], py[pol, :count]]), ps[pol, :count].copy(), stops)
+            if count
+            else None
+        )
+    return out
+
+
+class BatchChamp:
+    """Online CHAMP for many tracks at once: one compiled kernel call per frame.
+
+    Every car's candidate change points ("particles") and, for each, both policies'
+    simulations and running residual sums live in arrays (cars x particles x policies);
+    :meth:`update` advances all cars of a frame in one call of a numba kernel, which also
+    makes a new particle's two reference paths from the lane tables of the
+    :class:`~predictor.policies.PolicyLibrary`. The answers are those of the per-car
+    recursion of the module docstring, bit for bit.
 
     Args:
         library: Reference paths on the road map.
         dt: Sample period, s.
         params: Prior and pruning.
+        capacity: Cars to allocate for at first (grows as needed).
     """
 
     def __init__(
-        self, library: PolicyLibrary, dt: float, params: ChampParams | None = None
+        self,
+        library: PolicyLibrary,
+        dt: float,
+        params: ChampParams | None = None,
+        capacity: int = 16,
     ) -> None:
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
@@ -168,23 +825,254 @@ class OnlineChamp:
         self.dt = dt
         self.params = params or ChampParams()
         self.prior = LengthPrior(self.params, dt)
-        priors = zip(POLICY_NAMES, self.params.policy_prior, strict=True)
-        self._log_ppi = {p: math.log(w) if w > 0 else NEG_INF for p, w in priors}
-        self._particles: list[_Particle] = []
-        self._t = -1
-        self._map: list[float] = []  # log P_t^MAP per step of the recursion
-        self._back: list[tuple[int, str]] = []  # argmax (segment start, policy) per step
-        self._step_of: list[int] = []  # recursion step of every sample taken
+        self.matcher = LaneMatcher(library.road)
+        prm, pp = self.params, library.params
+        self._log_ppi = np.array([math.log(w) if w > 0 else NEG_INF for w in prm.policy_prior])
+        self._half_k = np.array([0.5 * POLICY_K[p] for p in POLICY_NAMES])
+        var_xy, var_h = pp.xy_std**2, pp.heading_std**2
+        norm = math.log(2 * math.pi * var_xy) + 0.5 * math.log(2 * math.pi * var_h)
+        self._noise = np.array([var_xy, var_h, norm])
+        self._ctrl = np.array(
+            [pp.lookahead_time, pp.lookahead_min, pp.lookahead_max, pp.max_yaw_rate]
+        )
+        self._geo = np.array([pp.horizon, pp.merge_reach])
+        self._m = max(library.tables.max_points, 2)
+        self._pp = prm.max_particles + 1
+        self._slot: dict[str, int] = {}
+        self._free: list[int] = []
+        self._cap = 0
+        self._hist = 0
+        self._log_g = np.zeros(0)
+        self._log_surv = np.zeros(0)
+        self._scratch = np.zeros(self._m)
+        self._used = np.zeros(self._pp, dtype=np.int64)
+        self._score = np.zeros(self._pp)
+        self._grow_cars(max(int(capacity), 1))
+        self._grow_history(64)
+        self._grow_prior(256)
+
+    # ------------------------------------------------------------------ storage
+    def _grow_cars(self, cap: int) -> None:
+        old, pp, m, h = self._cap, self._pp, self._m, self._hist
+
+        def grown(a: NDArray[Any] | None, shape: tuple[int, ...], dtype: type, fill: float) -> Any:
+            out: NDArray[Any] = np.full((cap, *shape), fill, dtype=dtype)
+            if a is not None and old:
+                out[:old] = a
+            return out
+
+        g = getattr
+        self._t = grown(g(self, "_t", None), (), np.int64, -1)
+        self._nsamp = grown(g(self, "_nsamp", None), (), np.int64, 0)
+        self._npart = grown(g(self, "_npart", None), (), np.int64, 0)
+        self._last_map = grown(g(self, "_last_map", None), (), np.float64, 0.0)
+        self._order = grown(g(self, "_order", None), (pp,), np.int64, 0)
+        self._start = grown(g(self, "_start", None), (pp,), np.int64, 0)
+        self._prev_map = grown(g(self, "_prev_map", None), (pp,), np.float64, 0.0)
+        self._value = grown(g(self, "_value", None), (pp, 2), np.float64, NEG_INF)
+        self._sim = grown(g(self, "_sim", None), (pp, 2, 6), np.float64, 0.0)
+        self._st = grown(g(self, "_st", None), (pp, 2, 6), np.int64, 0)
+        self._path_x = grown(g(self, "_path_x", None), (pp, 2, m), np.float64, 0.0)
+        self._path_y = grown(g(self, "_path_y", None), (pp, 2, m), np.float64, 0.0)
+        self._path_s = grown(g(self, "_path_s", None), (pp, 2, m), np.float64, 0.0)
+        if h:
+            self._back_start = grown(g(self, "_back_start", None), (h,), np.int64, 0)
+            self._back_pol = grown(g(self, "_back_pol", None), (h,), np.int64, 0)
+            self._first = grown(g(self, "_first", None), (h,), np.int64, 0)
+        self._free.extend(range(cap - 1, old - 1, -1))
+        self._cap = cap
+
+    def _grow_history(self, h: int) -> None:
+        old = self._hist
+
+        def grown(a: NDArray[np.int64] | None) -> NDArray[np.int64]:
+            out = np.zeros((self._cap, h), dtype=np.int64)
+            if a is not None and old:
+                out[:, :old] = a
+            return out
+
+        self._back_start = grown(getattr(self, "_back_start", None))
+        self._back_pol = grown(getattr(self, "_back_pol", None))
+        self._first = grown(getattr(self, "_first", None))
+        self._hist = h
+
+    def _grow_prior(self, n: int) -> None:
+        start = len(self._log_g)
+        new = range(start, n)
+        self._log_g = np.concatenate([self._log_g, [self.prior.log_g(k) for k in new]])
+        self._log_surv = np.concatenate([self._log_surv, [self.prior.log_survival(k) for k in new]])
+
+    # ------------------------------------------------------------------ API
+    @property
+    def track_ids(self) -> tuple[str, ...]:
+        """Tracks currently held, oldest first."""
+        return tuple(self._slot)
+
+    def samples(self, track_id: str) -> int:
+        """Observations taken so far of ``track_id``."""
+        return int(self._nsamp[self._slot_of(track_id)])
+
+    def particles(self, track_id: str) -> int:
+        """Candidate change points currently kept for ``track_id``."""
+        return int(self._npart[self._slot_of(track_id)])
+
+    def _slot_of(self, track_id: str) -> int:
+        try:
+            return self._slot[track_id]
+        except KeyError:
+            raise KeyError(f"CHAMP holds no track {track_id!r}") from None
+
+    def update(
+        self,
+        ids: Sequence[str],
+        xy: FloatArray,
+        heading: FloatArray,
+        speed: FloatArray,
+        match: tuple[NDArray[np.intp], FloatArray] | None = None,
+    ) -> tuple[NDArray[np.intp], FloatArray]:
+        """Take one observation of each listed car (new ids start new tracks).
+
+        Args:
+            ids: (N,) track ids, each at most once.
+            xy: (N, 2) positions, m.
+            heading: (N,) rad.
+            speed: (N,) m/s (drives the policies' simulations).
+            match: Lane index into ``list(road.lanes)`` (N,) and arc position on it (N,,
+                m) of each car's ``xy``/``heading`` with ``max_angle =
+                library.params.max_angle``, if the caller has it (else computed).
+
+        Returns:
+            Index into POLICY_NAMES of each car's current policy (N,) and its posterior
+            probability (N,).
+
+        Raises:
+            SegmentationError: A non-finite observation (nothing is updated then).
+        """
+        n = len(ids)
+        xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(n, 2))
+        heading = np.ascontiguousarray(np.asarray(heading, dtype=np.float64).reshape(n))
+        speed = np.ascontiguousarray(np.asarray(speed, dtype=np.float64).reshape(n))
+        out_policy = np.zeros(n, dtype=np.intp)
+        out_p = np.zeros(n)
+        if n == 0:
+            return out_policy, out_p
+        finite = np.isfinite(xy).all(axis=1) & np.isfinite(heading) & np.isfinite(speed)
+        if not finite.all():
+            bad = ids[int(np.argmin(finite))]
+            at = self._nsamp[self._slot[bad]] if bad in self._slot else 0
+            raise SegmentationError(f"non-finite observation of track {bad!r} at sample {at}")
+        if len(set(ids)) != n:
+            raise ValueError("update: each track id may appear at most once per frame")
+        slot_of = self._slot
+        new = [car for car in ids if car not in slot_of]
+        if new:
+            if len(new) > len(self._free):
+                self._grow_cars(max(2 * self._cap, self._cap + len(new)))
+            fresh = [self._free.pop() for _ in new]
+            slot_of.update(zip(new, fresh, strict=True))
+            _reset_kernel(np.array(fresh, dtype=np.int64), self._t, self._nsamp, self._npart,
+                          self._last_map)  # fmt: skip
+        slots = np.array([slot_of[car] for car in ids], dtype=np.int64)
+        top = int(self._t[slots].max()) + 2  # the highest step this frame can reach, + 1
+        if top >= self._hist:
+            self._grow_history(max(2 * self._hist, top + 1))
+        if top + 1 >= len(self._log_g):
+            self._grow_prior(max(2 * len(self._log_g), top + 2))
+        if match is None:
+            lane, _, along = self.matcher.match(xy, heading, self.library.params.max_angle)
+        else:
+            lane = np.ascontiguousarray(match[0], dtype=np.intp).reshape(n)
+            along = np.ascontiguousarray(match[1], dtype=np.float64).reshape(n)
+        tab, prm = self.library.tables, self.params
+        err = _update_kernel(
+            slots, xy, heading, speed, lane, along, self.dt, prm.stop_speed, prm.prune_nats,
+            prm.max_particles, self._log_ppi, self._half_k, self._log_g, self._log_surv,
+            self._ctrl, self._noise, self._geo, tab.kind, tab.approach, tab.length, tab.pt0,
+            tab.npt, tab.pool_xy, tab.pool_cum, tab.pool_seg, tab.ring_next, tab.conn_next,
+            tab.exit_fix, tab.entry_fix, tab.fix0, tab.fixn, tab.fix_xy, self._t, self._nsamp,
+            self._npart, self._last_map, self._order, self._start, self._prev_map,
+            self._value, self._sim, self._st, self._path_x, self._path_y, self._path_s,
+            self._back_start, self._back_pol, self._first, self._scratch, self._used,
+            self._score, out_policy, out_p,
+        )  # fmt: skip
+        if err == _ERR_PATH:
+            raise PolicyError("a reference path needs two distinct points")
+        return out_policy, out_p
+
+    def current(self, track_id: str) -> tuple[int, float]:
+        """Index into POLICY_NAMES of ``track_id``'s current policy, and its probability."""
+        c = self._slot_of(track_id)
+        if self._npart[c] == 0:
+            raise SegmentationError("no observation yet")
+        pol, p = _current(self._value[c], self._order[c], int(self._npart[c]))
+        return int(pol), float(p)
+
+    def drop(self, ids: Iterable[str]) -> None:
+        """Forget the tracks ``ids`` (their tracks ended); unknown ids are ignored."""
+        for car in ids:
+            c = self._slot.pop(car, None)
+            if c is not None:
+                self._free.append(c)
+
+    def segments(self, track_id: str) -> list[Segment]:
+        """MAP segmentation of ``track_id``'s samples so far (Viterbi backtracking)."""
+        c = self._slot_of(track_id)
+        npart = int(self._npart[c])
+        if npart == 0:
+            return []
+        t = int(self._t[c])
+        best, arg = NEG_INF, (0, 0)
+        for q in self._order[c, :npart]:  # the last segment is still open: survival prior
+            for pol in range(len(POLICY_NAMES)):
+                val = float(self._value[c, q, pol])
+                if val > best:
+                    best, arg = val, (int(self._start[c, q]), pol)
+        steps = [(arg[0], t, arg[1])]
+        start = arg[0]
+        back_start, back_pol = self._back_start[c], self._back_pol[c]
+        while start > 0:
+            prev_start, pol = int(back_start[start - 1]), int(back_pol[start - 1])
+            steps.append((prev_start, start - 1, pol))
+            start = prev_start
+        steps.reverse()
+        # back from recursion steps to samples: standing samples join the step before them
+        first, total = self._first[c], int(self._nsamp[c])
+        return [
+            Segment(int(first[a]), int(first[b + 1]) - 1 if b < t else total - 1,
+                    POLICY_NAMES[pol])
+            for a, b, pol in steps
+        ]  # fmt: skip
+
+
+class OnlineChamp:
+    """Online CHAMP for one track (a one-car view of :class:`BatchChamp`).
+
+    Args:
+        library: Reference paths on the road map.
+        dt: Sample period, s.
+        params: Prior and pruning.
+    """
+
+    _ID = "track"
+
+    def __init__(
+        self, library: PolicyLibrary, dt: float, params: ChampParams | None = None
+    ) -> None:
+        self._batch = BatchChamp(library, dt, params, capacity=1)
+        self.library = library
+        self.dt = dt
+        self.params = self._batch.params
+        self.prior = self._batch.prior
 
     @property
     def samples(self) -> int:
         """Observations taken so far."""
-        return len(self._step_of)
+        return self._batch.samples(self._ID) if self._ID in self._batch.track_ids else 0
 
     @property
     def particles(self) -> int:
         """Candidate change points currently kept."""
-        return len(self._particles)
+        return self._batch.particles(self._ID) if self._ID in self._batch.track_ids else 0
 
     def update(self, xy: FloatArray, heading: float, speed: float) -> tuple[str, float]:
         """Take the next observation; return the current policy and its probability.
@@ -194,96 +1082,24 @@ class OnlineChamp:
             heading: rad.
             speed: m/s (drives the policies' simulations).
         """
-        if not (np.all(np.isfinite(xy)) and math.isfinite(heading) and math.isfinite(speed)):
+        pt = np.asarray(xy, dtype=np.float64).reshape(1, 2)
+        if not (np.all(np.isfinite(pt)) and math.isfinite(heading) and math.isfinite(speed)):
             raise SegmentationError(f"non-finite observation at sample {self.samples}")
-        if speed < self.params.stop_speed and self._t >= 0:
-            self._step_of.append(self._t)  # standing: no new evidence about the policy
-            return self.current()
-        self._t += 1
-        self._step_of.append(self._t)
-        t = self._t
-        prev_map = self._map[-1] if self._map else 0.0
-        xy = np.asarray(xy, dtype=np.float64)
-        # a new segment may start here
-        paths = self.library.paths(xy, heading)
-        prm = self.library.params
-        fits: dict[str, PolicyFit | None] = {
-            p: (PolicyFit(path, prm, float(xy[0]), float(xy[1]), float(heading)) if path else None)
-            for p, path in paths.items()
-        }
-        self._particles.append(_Particle(t, prev_map, fits))
-        best_map, best_arg = NEG_INF, (t, POLICY_NAMES[0])
-        for part in self._particles:
-            n = t - part.start + 1
-            log_surv = self.prior.log_survival(n - 1)
-            log_g = self.prior.log_g(n)
-            for pol in POLICY_NAMES:
-                fit = part.fits.get(pol)
-                if fit is None:
-                    part.value[pol] = NEG_INF
-                    continue
-                fit.add(xy, heading, speed, self.dt)
-                evidence = fit.log_likelihood() - 0.5 * POLICY_K[pol] * math.log(n)
-                base = evidence + self._log_ppi[pol] + part.prev_map
-                part.value[pol] = log_surv + base
-                cand = log_g + base
-                if cand > best_map:
-                    best_map, best_arg = cand, (part.start, pol)
-        self._map.append(best_map)
-        self._back.append(best_arg)
-        self._prune()
-        return self.current()
+        pol, p = self._batch.update([self._ID], pt, np.array([heading]), np.array([speed]))
+        return POLICY_NAMES[int(pol[0])], float(p[0])
 
     def current(self) -> tuple[str, float]:
         """Policy of the most probable current segment, and its posterior probability."""
-        if not self._particles:
+        if self._ID not in self._batch.track_ids:
             raise SegmentationError("no observation yet")
-        totals = {}
-        for pol in POLICY_NAMES:
-            vals = [p.value.get(pol, NEG_INF) for p in self._particles]
-            m = max(vals)
-            totals[pol] = (
-                m + math.log(sum(math.exp(v - m) for v in vals)) if m > NEG_INF else NEG_INF
-            )
-        top = max(totals.values())
-        norm = sum(math.exp(v - top) for v in totals.values() if v > NEG_INF)
-        pol = max(totals, key=lambda k: totals[k])
-        return pol, 1.0 / norm
-
-    def _prune(self) -> None:
-        prm = self.params
-        parts = self._particles
-        score = [max(p.value.values()) for p in parts]
-        best = max(score)
-        keep = [p for p, s in zip(parts, score, strict=True) if s >= best - prm.prune_nats]
-        if len(keep) > prm.max_particles:
-            keep.sort(key=lambda p: max(p.value.values()), reverse=True)
-            keep = keep[: prm.max_particles]
-        self._particles = keep
+        pol, p = self._batch.current(self._ID)
+        return POLICY_NAMES[pol], p
 
     def segments(self) -> list[Segment]:
         """MAP segmentation of the samples so far (Viterbi backtracking)."""
-        if not self._particles:
+        if self._ID not in self._batch.track_ids:
             return []
-        best, arg = NEG_INF, (0, POLICY_NAMES[0])
-        for part in self._particles:  # the last segment is still open: survival prior
-            for pol, val in part.value.items():
-                if val > best:
-                    best, arg = val, (part.start, pol)
-        steps = [Segment(arg[0], self._t, arg[1])]
-        start = arg[0]
-        while start > 0:
-            prev_start, pol = self._back[start - 1]
-            steps.append(Segment(prev_start, start - 1, pol))
-            start = prev_start
-        steps.reverse()
-        # back from recursion steps to samples: standing samples join the step before them
-        step_of = np.array(self._step_of)
-        out = []
-        for seg in steps:
-            rows = np.flatnonzero((step_of >= seg.start) & (step_of <= seg.end))
-            out.append(Segment(int(rows[0]), int(rows[-1]), seg.policy))
-        return out
+        return self._batch.segments(self._ID)
 
 
 def merge_probability(policy: str, probability: float) -> float:

@@ -38,10 +38,8 @@ curves (radius about 8-12 m) with under 0.2 m of cross-track error.
 
 from __future__ import annotations
 
-import bisect
 import itertools
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -102,9 +100,68 @@ class PolicyParams:
                          "merge_reach")  # fmt: skip
 
 
-@dataclass
+#: Kinds of lane for the path tables: along the lane then straight on, the ring, a junction
+#: connection (entry or exit).
+ALONG, RING, CONNECTION = 0, 1, 2
+
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class PathTables:
+    """Everything the reference paths need, as flat arrays (built once per library).
+
+    Lanes are indexed in ``list(road.lanes)`` order (as :class:`~predictor.lanematch.
+    LaneMatcher` numbers them). A lane's centreline is ``pool_xy[pt0[l] : pt0[l] +
+    npt[l]]``; fixed polylines (the merge paths that do not depend on where the car is:
+    an approach's entry connection, a ring lane's exit connection) are ``fix_xy[fix0[f] :
+    fix0[f] + fixn[f]]``, the junction lanes' shapes stacked as they are (duplicate points
+    at the joins are dropped when a path is made, as ``Path.from_points`` does).
+
+    Attributes:
+        kind: (L,) ALONG, RING or CONNECTION.
+        approach: (L,) 1 for approach lanes (whose merge is their entry connection).
+        length: (L,) lane length, m (``Lane.length``).
+        pt0: (L,) first point of each lane in the pool.
+        npt: (L,) its number of points.
+        pool_xy: (P, 2) centreline points, m.
+        pool_cum: (P,) arc length of each point along its lane, m.
+        pool_seg: (P,) length of the segment from each point to the next of its lane, m.
+        ring_next: (L,) the ring lane (or ring junction lane) after a ring lane, or -1.
+        conn_next: (L,) the next junction lane of the same kind after a connection lane,
+            or -1.
+        exit_fix: (L,) fixed polyline of a ring lane's exit connection, or -1.
+        entry_fix: (L,) fixed polyline of an approach lane's entry connection, or -1.
+        fix0: (F,) first point of each fixed polyline in ``fix_xy``.
+        fixn: (F,) its number of points.
+        fix_xy: (Q, 2) points of the fixed polylines, m.
+        max_points: Most points any reference path can have.
+    """
+
+    kind: IntArray
+    approach: IntArray
+    length: FloatArray
+    pt0: IntArray
+    npt: IntArray
+    pool_xy: FloatArray
+    pool_cum: FloatArray
+    pool_seg: FloatArray
+    ring_next: IntArray
+    conn_next: IntArray
+    exit_fix: IntArray
+    entry_fix: IntArray
+    fix0: IntArray
+    fixn: IntArray
+    fix_xy: FloatArray
+    max_points: int
+
+
+@dataclass(frozen=True)
 class Path:
     """A reference polyline with cumulative arc length.
+
+    What :meth:`PolicyLibrary.paths` reports; the CHAMP kernel builds the same points in
+    its own buffers.
 
     Attributes:
         points: (M, 2) m.
@@ -116,78 +173,17 @@ class Path:
     s: FloatArray
     stop_at_end: bool = False
 
-    @classmethod
-    def from_points(cls, points: FloatArray, stop_at_end: bool = False) -> Path:
-        """A path through ``points`` (duplicates removed)."""
-        pts = np.asarray(points, dtype=np.float64)
-        keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
-        pts = pts[keep]
-        if len(pts) < 2:
-            raise PolicyError("a reference path needs two distinct points")
-        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        return cls(pts, s, stop_at_end)
-
-    def __post_init__(self) -> None:
-        self.length = float(self.s[-1])  #: Total length, m.
-        # plain Python copies: a step touches a few points, where numpy's call overhead
-        # would cost more than the arithmetic
-        self._pts: list[tuple[float, float]] = [(float(a), float(b)) for a, b in self.points]
-        self._s: list[float] = [float(v) for v in self.s]
-
-    def point_at(self, s: float) -> tuple[float, float]:
-        """Point ``(x, y)`` at arc length ``s`` (clamped to the path), m."""
-        s = min(max(s, 0.0), self.length)
-        i = bisect.bisect_right(self._s, s) - 1
-        i = min(max(i, 0), len(self._s) - 2)
-        f = (s - self._s[i]) / max(self._s[i + 1] - self._s[i], 1e-12)
-        (ax, ay), (bx, by) = self._pts[i], self._pts[i + 1]
-        return ax + f * (bx - ax), ay + f * (by - ay)
-
-    def project(self, x: float, y: float, start: int = 0, window: int = 6) -> tuple[float, int]:
-        """Arc length of the foot point of ``(x, y)`` searched from segment ``start`` onward.
-
-        Only ``window`` segments from ``start`` are searched (the simulated car moves
-        forward), so a step costs O(1). Returns the arc length and the segment index.
-        """
-        pts, cum = self._pts, self._s
-        last = len(pts) - 2
-        i0 = min(start, last)
-        best_d, best_s, best_i = math.inf, 0.0, i0
-        for i in range(i0, min(i0 + window, last + 1)):
-            (ax, ay), (bx, by) = pts[i], pts[i + 1]
-            dx, dy = bx - ax, by - ay
-            l2 = dx * dx + dy * dy
-            t = ((x - ax) * dx + (y - ay) * dy) / l2 if l2 > 1e-12 else 0.0
-            t = min(max(t, 0.0), 1.0)
-            fx, fy = ax + t * dx - x, ay + t * dy - y
-            d = fx * fx + fy * fy
-            if d < best_d:
-                best_d, best_s, best_i = d, cum[i] + t * math.sqrt(l2), i
-        return best_s, best_i
-
-
-def _wrap(angle: float) -> float:
-    """Wrap one angle (rad) to (-pi, pi]."""
-    out = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if out == -math.pi else out
-
-
-def _straight(origin: FloatArray, heading: float, length: float) -> FloatArray:
-    return np.array([origin, origin + length * np.array([math.cos(heading), math.sin(heading)])])
-
-
-def _lane_from(lane: Lane, s: float) -> FloatArray:
-    """The lane's centreline from arc length ``s`` on."""
-    seg = np.hypot(*np.diff(lane.shape, axis=0).T)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    i = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1))
-    f = (s - cum[i]) / max(seg[i], 1e-12)
-    start = lane.shape[i] + min(max(f, 0.0), 1.0) * (lane.shape[i + 1] - lane.shape[i])
-    return np.vstack([start, lane.shape[i + 1 :]])
+    @property
+    def length(self) -> float:
+        """Total length, m."""
+        return float(self.s[-1])
 
 
 class PolicyLibrary:
     """Reference paths of the policies on one road map.
+
+    The paths themselves are made by the CHAMP kernel (:mod:`predictor.champ`) from
+    :attr:`tables`, for every new candidate change point, without Python per path.
 
     Args:
         road: The roundabout.
@@ -206,6 +202,74 @@ class PolicyLibrary:
             chain = [*c.via, c.to_lane]
             for a, b in itertools.pairwise(chain):
                 self._via_next[a] = b
+        self.tables = self._build_tables()
+
+    def _build_tables(self) -> PathTables:
+        road = self.road
+        ids = list(road.lanes)
+        index = {lid: i for i, lid in enumerate(ids)}
+        n = len(ids)
+        kind = np.zeros(n, dtype=np.int64)
+        approach = np.zeros(n, dtype=np.int64)
+        length = np.zeros(n)
+        pt0, npt = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+        ring_next, conn_next = np.full(n, -1, np.int64), np.full(n, -1, np.int64)
+        exit_fix, entry_fix = np.full(n, -1, np.int64), np.full(n, -1, np.int64)
+        xy, cum, seg = [], [], []
+        fixes: list[FloatArray] = []
+        at = 0
+        for i, lane in enumerate(road.lanes.values()):
+            if lane.kind in ("entry_connection", "exit_connection"):
+                kind[i] = CONNECTION
+            elif lane.kind in RING_KINDS:
+                kind[i] = RING
+            approach[i] = lane.kind == "approach"
+            length[i] = lane.length
+            pt0[i], npt[i] = at, len(lane.shape)
+            at += len(lane.shape)
+            lens = np.hypot(*np.diff(lane.shape, axis=0).T)
+            xy.append(lane.shape)
+            cum.append(np.concatenate([[0.0], np.cumsum(lens)]))
+            seg.append(np.concatenate([lens, [0.0]]))
+            nxt = self._ring_successor(lane.id) if lane.kind in RING_KINDS else None
+            ring_next[i] = -1 if nxt is None else index[nxt]
+            follow = self._via_next.get(lane.id)
+            if follow is not None and road.lane(follow).kind == lane.kind:
+                conn_next[i] = index[follow]
+            for pk, _, via in self._next.get(lane.id, []):
+                if pk == "exit_connection" and via and exit_fix[i] < 0:
+                    exit_fix[i] = len(fixes)
+                    fixes.append(np.vstack([road.lane(v).shape for v in via]))
+                if pk == "entry_connection" and via and entry_fix[i] < 0 and approach[i]:
+                    entry_fix[i] = len(fixes)
+                    fixes.append(np.vstack([road.lane(v).shape for v in via]))
+        fixn = np.array([len(f) for f in fixes], dtype=np.int64)
+        fix0 = np.concatenate([[0], np.cumsum(fixn)[:-1]]).astype(np.int64)
+        # the most points a path can have: a lane (plus a straight tail), a connection
+        # chain, a fixed polyline, or a ring lane and the ring lanes after it up to the
+        # horizon (counted from the lane's end, the longest case)
+        most = int(max(npt.max() + 1, fixn.max(initial=2)))
+        for i in range(n):
+            count, cur, guard, total = int(npt[i]), i, 0, 0.0
+            step = ring_next if kind[i] == RING else conn_next if kind[i] == CONNECTION else None
+            while (
+                step is not None and guard < 64 and (kind[i] != RING or total < self.params.horizon)
+            ):
+                guard += 1
+                cur = int(step[cur])
+                if cur < 0:
+                    break
+                count += int(npt[cur]) - 1
+                total += float(length[cur])
+            most = max(most, count + 1)
+        return PathTables(
+            kind, approach, length, pt0, npt,
+            np.ascontiguousarray(np.vstack(xy), dtype=np.float64),
+            np.concatenate(cum), np.concatenate(seg),
+            ring_next, conn_next, exit_fix, entry_fix, fix0, fixn,
+            np.ascontiguousarray(np.vstack(fixes) if fixes else np.zeros((0, 2))),
+            most,
+        )  # fmt: skip
 
     def match(self, xy: FloatArray, heading: float) -> tuple[Lane, float]:
         """The lane a car at ``xy`` with ``heading`` is on, and its arc position on it (m)."""
@@ -215,56 +279,13 @@ class PolicyLibrary:
         return self.road.lane(ids[0]), float(along[0])
 
     def paths(self, xy: FloatArray, heading: float) -> dict[str, Path | None]:
-        """Reference path of each policy for a car at ``xy`` (m) with ``heading`` (rad)."""
-        lane, s = self.match(xy, heading)
-        horizon = self.params.horizon
-        out: dict[str, Path | None] = {"lane_keep": None, "merge": None}
-        if lane.kind in ("entry_connection", "exit_connection"):
-            rest = _lane_from(lane, min(s, lane.length - 0.5))
-            pts = rest
-            cur = lane.id
-            while cur in self._via_next and self.road.lane(cur).kind == lane.kind:
-                cur = self._via_next[cur]
-                if self.road.lane(cur).kind != lane.kind:
-                    break
-                pts = np.vstack([pts, self.road.lane(cur).shape[1:]])
-            out["merge"] = Path.from_points(pts, stop_at_end=True)
-            d = rest[1] - rest[0]
-            out["lane_keep"] = Path.from_points(_straight(rest[0], math.atan2(d[1], d[0]), horizon))
-            return out
-        if lane.kind in RING_KINDS:
-            pts = _lane_from(lane, s)
-            total = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
-            cur = lane.id
-            exit_path: FloatArray | None = None
-            guard = 0
-            while total < horizon and guard < 64:
-                guard += 1
-                nxt = self._ring_successor(cur)
-                if exit_path is None and total <= self.params.merge_reach:
-                    exit_path = self._exit_from(cur)
-                if nxt is None:
-                    break
-                shape = self.road.lane(nxt).shape
-                pts = np.vstack([pts, shape[1:]])
-                total += float(np.sum(np.hypot(*np.diff(shape, axis=0).T)))
-                cur = nxt
-            out["lane_keep"] = Path.from_points(pts)
-            if exit_path is not None:
-                out["merge"] = Path.from_points(exit_path, stop_at_end=True)
-            return out
-        # approach, exit, other: along the lane, then straight on
-        rest = _lane_from(lane, s)
-        d = rest[-1] - rest[-2]
-        tail = _straight(rest[-1], math.atan2(d[1], d[0]), horizon)
-        out["lane_keep"] = Path.from_points(np.vstack([rest, tail[1:]]))
-        if lane.kind == "approach" and lane.length - s <= self.params.merge_reach:
-            for kind, _, via in self._next.get(lane.id, []):
-                if kind == "entry_connection" and via:
-                    pts = np.vstack([self.road.lane(v).shape for v in via])
-                    out["merge"] = Path.from_points(pts, stop_at_end=True)
-                    break
-        return out
+        """Reference path of each policy for a car at ``xy`` (m) with ``heading`` (rad).
+
+        Made by the CHAMP kernel's path builder, for inspection and figures.
+        """
+        from predictor.champ import reference_paths  # the kernels live with CHAMP
+
+        return reference_paths(self, xy, heading)
 
     def _ring_successor(self, lane_id: str) -> str | None:
         lane = self.road.lane(lane_id)
@@ -275,83 +296,6 @@ class PolicyLibrary:
             if kind == "ring_connection":
                 return via[0] if via else to_lane
         return None
-
-    def _exit_from(self, lane_id: str) -> FloatArray | None:
-        for kind, _, via in self._next.get(lane_id, []):
-            if kind == "exit_connection" and via:
-                return np.vstack([self.road.lane(v).shape for v in via])
-        return None
-
-
-@dataclass
-class PolicyFit:
-    """One policy simulated from a segment start, with running residual sums.
-
-    Feed observations with :meth:`add`; :meth:`log_likelihood` is the maximised
-    log-likelihood of eqs. 44-45 over the segment so far (lateral offset fitted).
-    """
-
-    path: Path
-    params: PolicyParams
-    x: float
-    y: float
-    theta: float
-    cursor: int = 0
-    n: int = 0
-    sum_e2: float = 0.0
-    sum_en: float = 0.0
-    sum_h2: float = 0.0
-    stopped: bool = field(default=False)
-
-    def add(self, xy: FloatArray, heading: float, speed: float, dt: float) -> None:
-        """Advance the simulation by ``dt`` at ``speed`` and score the observation."""
-        if self.n > 0:
-            self._advance(speed, dt)
-        ex, ey = float(xy[0]) - self.x, float(xy[1]) - self.y
-        nx, ny = -math.sin(self.theta), math.cos(self.theta)
-        self.n += 1
-        self.sum_e2 += ex * ex + ey * ey
-        self.sum_en += ex * nx + ey * ny
-        eh = _wrap(heading - self.theta)
-        self.sum_h2 += eh * eh
-
-    def _advance(self, speed: float, dt: float) -> None:
-        prm = self.params
-        s_here, self.cursor = self.path.project(self.x, self.y, self.cursor)
-        if self.path.stop_at_end and s_here >= self.path.length - 1e-6:
-            self.stopped = True
-        if self.stopped:
-            return
-        look = min(max(speed * prm.lookahead_time, prm.lookahead_min), prm.lookahead_max)
-        target = self.path.point_at(s_here + look)
-        if self.path.stop_at_end and s_here + look > self.path.length:
-            # aim along the end tangent so the car does not cut the last metres
-            extra = s_here + look - self.path.length
-            (ax, ay), (bx, by) = self.path._pts[-2], self.path._pts[-1]
-            norm = max(math.hypot(bx - ax, by - ay), 1e-12)
-            target = (bx + extra * (bx - ax) / norm, by + extra * (by - ay) / norm)
-        alpha = math.atan2(target[1] - self.y, target[0] - self.x) - self.theta
-        omega = 2.0 * speed * math.sin(alpha) / look
-        omega = min(max(omega, -prm.max_yaw_rate), prm.max_yaw_rate)
-        half = 0.5 * omega * dt
-        dist = speed * dt * (math.sin(half) / half if abs(half) > 1e-9 else 1.0)
-        self.x += dist * math.cos(self.theta + half)
-        self.y += dist * math.sin(self.theta + half)
-        self.theta = _wrap(self.theta + omega * dt)
-
-    def log_likelihood(self) -> float:
-        """Max log p(o | policy, offset) of the samples so far (eqs. 44-45)."""
-        if self.n == 0:
-            return 0.0
-        prm = self.params
-        offset = self.sum_en / self.n
-        sse = max(self.sum_e2 - self.n * offset * offset, 0.0)
-        var_xy, var_h = prm.xy_std**2, prm.heading_std**2
-        return (
-            -0.5 * sse / var_xy
-            - 0.5 * self.sum_h2 / var_h
-            - self.n * (math.log(2 * math.pi * var_xy) + 0.5 * math.log(2 * math.pi * var_h))
-        )
 
 
 #: Residual model for tracker estimates (filtered or smoothed) rather than clean tracks:

@@ -1,15 +1,32 @@
 import itertools
 import math
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
-from predictor.champ import ChampParams, LengthPrior, OnlineChamp, SegmentationError, segment_track
-from predictor.policies import PolicyError, PolicyLibrary, PolicyParams, check_policy
-from predictor.roadmap import RoadMap, synthesize_map
+from predictor.champ import (
+    BatchChamp,
+    ChampParams,
+    LengthPrior,
+    OnlineChamp,
+    SegmentationError,
+    segment_track,
+)
+from predictor.policies import (
+    ESTIMATE_RESIDUALS,
+    POLICY_NAMES,
+    PolicyError,
+    PolicyLibrary,
+    PolicyParams,
+    check_policy,
+)
+from predictor.roadmap import RoadMap, load_sumo_net, synthesize_map
 from predictor.segment_metrics import SegmentScore, runs
 from predictor.segmentation import merge_runs, segment_tracks
 from predictor.tracks import Tracks
+from roundabout_env.scenarios import get_scenario
 
 DT = 0.1
 
@@ -185,3 +202,54 @@ def test_merge_probability_from_the_current_answer() -> None:
 
     assert merge_probability("merge", 0.8) == pytest.approx(0.8)
     assert merge_probability("lane_keep", 0.8) == pytest.approx(0.2)
+
+
+# --------------------------------------------------------------------------- batched CHAMP
+REFERENCE = Path(__file__).parent / "data" / "stack_reference.npz"
+SCENARIOS = ("paper", "two-lane", "three-arm")
+
+
+def _replay(name: str, ref: Any, break_kernel: bool = False) -> tuple[Any, ...]:
+    """Feed the stored estimate rows frame by frame into one BatchChamp."""
+    road = load_sumo_net(get_scenario(name).net_file)
+    champ = BatchChamp(PolicyLibrary(road, ESTIMATE_RESIDUALS), float(ref[f"{name}/dt"]))
+    frame, ids, x = ref[f"{name}/frame"], ref[f"{name}/id"], ref[f"{name}/x"]
+    policy = np.full(len(frame), -1)
+    posterior = np.full(len(frame), np.nan)
+    segments: dict[str, list[tuple[int, int, int]]] = {}
+
+    def close(car: str) -> None:
+        segs = champ.segments(car)
+        segments[car] = [(s.start, s.end, POLICY_NAMES.index(s.policy)) for s in segs]
+        champ.drop([car])
+
+    for f in range(int(frame.max()) + 1):
+        rows = np.flatnonzero(frame == f)
+        now = [str(c) for c in ids[rows]]
+        for gone in [c for c in champ.track_ids if c not in now]:
+            close(gone)
+        if len(rows):
+            pol, p = champ.update(now, x[rows, :2], x[rows, 2], x[rows, 3])
+            policy[rows], posterior[rows] = pol, p
+    for car in champ.track_ids:
+        close(car)
+    return policy, posterior, segments
+
+
+@pytest.fixture(scope="module")
+def reference() -> Any:
+    return np.load(REFERENCE)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_batch_champ_gives_the_per_car_reference_answers(name: str, reference: Any) -> None:
+    """One BatchChamp over every car of 20 s of traffic = the old per-car OnlineChamp."""
+    policy, posterior, segments = _replay(name, reference)
+    np.testing.assert_array_equal(policy, reference[f"{name}/policy"])
+    # bit for bit in practice; 1e-12 leaves room for a libm that rounds differently
+    np.testing.assert_allclose(posterior, reference[f"{name}/posterior"], rtol=0, atol=1e-12)
+    want: dict[str, list[tuple[int, int, int]]] = {}
+    for car, a, b, pol in zip(*(reference[f"{name}/seg_{k}"] for k in
+                                ("id", "start", "end", "policy")), strict=True):  # fmt: skip
+        want.setdefault(str(car), []).append((int(a), int(b), int(pol)))
+    assert segments == want
