@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 
 from predictor._jit import njit
 from predictor.exit_intent import exits_passed
+from predictor.lanematch import LaneMatcher
 from predictor.roadmap import RoadMap
 from predictor.tracks import Tracks
 from predictor.ukf import MerweSigmaPoints
@@ -186,6 +187,7 @@ class Forecaster:
         lane (:meth:`_prepare`).
         """
         road = self.road
+        self._matcher = LaneMatcher(road)
         self._lane_ids = list(road.lanes)
         self._lane_index = {lid: i for i, lid in enumerate(self._lane_ids)}
         kinds = {"approach": _APPROACH, "entry_connection": _APPROACH, "ring": _RING,
@@ -262,9 +264,8 @@ class Forecaster:
             if len(lanes) != n or len(along) != n:
                 raise ValueError(f"{n} states but a match of {len(lanes)} lanes")
             return lanes, along
-        ids, _, along = self.road.nearest_lane(states[:, :2], states[:, 2], self.params.max_angle)
-        index = self._lane_index
-        return np.array([index[i] for i in ids], dtype=np.intp), along
+        lanes, _, along = self._matcher.match(states[:, :2], states[:, 2], self.params.max_angle)
+        return lanes, along
 
     # ------------------------------------------------------------------ routes
     def routes(
@@ -285,12 +286,13 @@ class Forecaster:
         """
         xy = np.asarray(xy, dtype=np.float64)
         if match is None:
-            ids, _, along = self.road.nearest_lane(
+            lanes, _, along = self._matcher.match(
                 xy[None], np.array([heading]), self.params.max_angle
             )
-            match = (ids[0], float(along[0]))
-        lanes = np.array([self._lane_index[match[0]]], dtype=np.intp)
-        s = float(match[1])
+            s = float(along[0])
+        else:
+            lanes = np.array([self._lane_index[match[0]]], dtype=np.intp)
+            s = float(match[1])
         self._prepare(lanes)
         entry, passed, merge = _context_arrays([context])
         _, code, arm, col, prob = _hypotheses(
@@ -714,22 +716,61 @@ def _rank(offsets: IntArray, prob: FloatArray) -> tuple[IntArray, FloatArray]:
 
 
 @njit
+def _cos_sin(h: float) -> tuple[float, float]:
+    """``cos h`` and ``sin h``; for ``|h| <= 0.25`` by their Taylor series (error < 2e-16)."""
+    if abs(h) > 0.25:
+        return math.cos(h), math.sin(h)
+    h2 = h * h
+    c = 1.0 + h2 * (
+        -1.0 / 2.0
+        + h2
+        * (
+            1.0 / 24.0
+            + h2
+            * (
+                -1.0 / 720.0
+                + h2 * (1.0 / 40320.0 + h2 * (-1.0 / 3628800.0 + h2 * (1.0 / 479001600.0)))
+            )
+        )
+    )
+    s = h * (
+        1.0
+        + h2
+        * (
+            -1.0 / 6.0
+            + h2
+            * (
+                1.0 / 120.0
+                + h2 * (-1.0 / 5040.0 + h2 * (1.0 / 362880.0 + h2 * (-1.0 / 39916800.0)))
+            )
+        )
+    )
+    return c, s  # fmt: skip
+
+
+@njit
 def _ctrv_step(
-    x: float, y: float, th: float, v: float, omega: float, dt: float
-) -> tuple[float, float, float]:
-    """One CTRV step (eqs. 7-8), sinc by its series (relative error < 2e-8 for |omega dt| < 0.4)."""
+    x: float, y: float, c: float, s: float, v: float, omega: float, dt: float
+) -> tuple[float, float, float, float]:
+    """One CTRV step (eqs. 7-8) from position ``x, y`` (m) and heading ``(c, s)`` (its cos, sin).
+
+    The sinc is its series (relative error < 2e-8 for |omega dt| < 0.4); the heading
+    turns by rotations, without angles. Returns the new position and heading.
+    """
     half = 0.5 * omega * dt
     h2 = half * half
     dist = v * dt * (1.0 - h2 / 6.0 + h2 * h2 / 120.0)
-    mid = th + half
-    return x + dist * math.cos(mid), y + dist * math.sin(mid), th + omega * dt
+    ch, sh = _cos_sin(half)
+    cm, sm = c * ch - s * sh, s * ch + c * sh  # the heading at mid-step
+    return x + dist * cm, y + dist * sm, cm * ch - sm * sh, sm * ch + cm * sh
 
 
 @njit
 def _moments(
     px: FloatArray,
     py: FloatArray,
-    heading: FloatArray,
+    cos_heading: FloatArray,
+    sin_heading: FloatArray,
     wm: FloatArray,
     wc: FloatArray,
     var_along: FloatArray,
@@ -740,8 +781,8 @@ def _moments(
     """Mean (H, 2) and covariance (H, 2, 2) of sigma-point positions ``px, py`` (S, H), m.
 
     The covariance adds the growth of future accelerations along the central point's
-    ``heading`` (H,) and of lateral wandering across it (``var_along``, ``var_across``,
-    (H,), m^2). Writes into ``mean`` and ``cov``.
+    heading (its cos and sin, (H,) each) and of lateral wandering across it
+    (``var_along``, ``var_across``, (H,), m^2). Writes into ``mean`` and ``cov``.
     """
     s_count, h_count = px.shape
     for h in range(h_count):
@@ -755,7 +796,7 @@ def _moments(
             sxx += wc[j] * (dx * dx)
             syy += wc[j] * (dy * dy)
             sxy += wc[j] * (dx * dy)
-        c, s = math.cos(heading[h]), math.sin(heading[h])
+        c, s = cos_heading[h], sin_heading[h]
         a, b = var_along[h], var_across[h]
         mean[h, 0], mean[h, 1] = mx, my
         cov[h, 0, 0] = a * c * c + b * s * s + sxx
@@ -785,17 +826,26 @@ def _forecast_ctrv(
     mean = np.empty((n, steps, 2))
     cov = np.empty((n, steps, 2, 2))
     px, py = np.empty((s_count, steps)), np.empty((s_count, steps))
-    heading = np.empty(steps)
+    hc, hs = np.empty(steps), np.empty(steps)  # cos, sin of the central point's heading
     for i in range(n):
         for j in range(s_count):
             x, y, th, v = sig[i, j, 0], sig[i, j, 1], sig[i, j, 2], sig[i, j, 3]
             om = sig[i, j, 4] if yaw_rate else 0.0
+            # constant speed and yaw rate: every step turns the heading by om dt
+            half = 0.5 * om * dt
+            h2 = half * half
+            dist = v * dt * (1.0 - h2 / 6.0 + h2 * h2 / 120.0)
+            ch, sh = math.cos(half), math.sin(half)
+            cf, sf = math.cos(om * dt), math.sin(om * dt)
+            c, s = math.cos(th), math.sin(th)
             for k in range(steps):
-                x, y, th = _ctrv_step(x, y, th, v, om, dt)
+                x += dist * (c * ch - s * sh)  # at the mid-step heading
+                y += dist * (s * ch + c * sh)
+                c, s = c * cf - s * sf, s * cf + c * sf
                 px[j, k], py[j, k] = x, y
                 if j == 0:
-                    heading[k] = th
-        _moments(px, py, heading, wm, wc, var_along, var_across, mean[i], cov[i])
+                    hc[k], hs[k] = c, s
+        _moments(px, py, hc, hs, wm, wc, var_along, var_across, mean[i], cov[i])
     return mean, cov
 
 
@@ -844,7 +894,7 @@ def _forecast_policy(
         position mean (R, H, 2) m and covariance (R, H, 2, 2) m^2.
     """
     ds, inv_ds, dt, look_t, look_min = sim[0], sim[1], sim[2], sim[3], sim[4]
-    tau, max_acc, max_dec = sim[5], sim[6], sim[7]
+    inv_tau, max_acc, max_dec = 1.0 / sim[5], sim[6], sim[7]
     sig = _sigma_points(states, covs, 4)
     offsets, code_raw, arm_raw, col_raw, prob_raw = _hypotheses(
         lanes, along, entry, passed, merge, kind, lane_arm, next_exit, lane_len, chain_off,
@@ -858,7 +908,11 @@ def _forecast_policy(
     mean = np.empty((n_hyp, steps, 2))
     cov = np.empty((n_hyp, steps, 2, 2))
     px, py = np.empty((s_count, steps)), np.empty((s_count, steps))
-    heading = np.empty(steps)
+    hc, hs = np.empty(steps), np.empty(steps)  # cos, sin of the central point's heading
+    # per sigma point: position m, heading's cos and sin, speed m/s, arc length m, ...
+    x, y, c, s = np.empty(s_count), np.empty(s_count), np.empty(s_count), np.empty(s_count)
+    v, prog, factor = np.empty(s_count), np.empty(s_count), np.empty(s_count)
+    known = np.empty(s_count, dtype=np.bool_)
     for i in range(lanes.shape[0]):
         for r in range(offsets[i], offsets[i + 1]):
             src = order[r]
@@ -872,33 +926,41 @@ def _forecast_policy(
             allow0 = flat[base + 1, 2]
             limited = math.isfinite(allow0)
             for j in range(s_count):
-                x, y, th, v0 = sig[i, j, 0], sig[i, j, 1], sig[i, j, 2], sig[i, j, 3]
-                v = v0
+                x[j], y[j], v[j] = sig[i, j, 0], sig[i, j, 1], sig[i, j, 3]
+                c[j], s[j] = math.cos(sig[i, j, 2]), math.sin(sig[i, j, 2])  # of the heading
                 # the driver's own speed relative to what the road allows (SUMO's
                 # speedFactor); a car slower than 2 m/s (queued, yielding) keeps its speed
-                known = limited and v0 > 2.0
-                factor = _clip(v0 / (allow0 if limited else 1.0), 0.6, 1.4)
-                prog = 0.0  # arc length travelled along the route, m
-                for k in range(steps):
-                    if known:
-                        p = min(int(prog * inv_ds), last)
+                known[j] = limited and v[j] > 2.0
+                factor[j] = _clip(v[j] / (allow0 if limited else 1.0), 0.6, 1.4)
+                prog[j] = 0.0  # arc length travelled along the route, m
+            for k in range(steps):
+                # the sigma points side by side: independent chains of work for the CPU
+                for j in range(s_count):
+                    vj, pj = v[j], prog[j]
+                    if known[j]:
+                        p = min(int(pj * inv_ds), last)
                         here = allow0 if p == 0 else flat[base + p, 2]
-                        acc = _clip((factor * here - v) / tau, -max_dec, max_acc)
-                        v = _max(v + acc * dt, 0.0)
-                    look = _max(v * look_t, look_min)
-                    p = min(int((prog + look) * inv_ds), last)
+                        acc = _clip((factor[j] * here - vj) * inv_tau, -max_dec, max_acc)
+                        vj = _max(vj + acc * dt, 0.0)
+                    look = _max(vj * look_t, look_min)
+                    p = min(int((pj + look) * inv_ds), last)
                     if p == 0:
-                        tx, ty = states[i, 0], states[i, 1]
+                        dx, dy = states[i, 0] - x[j], states[i, 1] - y[j]
                     else:
-                        tx, ty = flat[base + p, 0], flat[base + p, 1]
-                    alpha = math.atan2(ty - y, tx - x) - th
-                    omega = 2.0 * v * math.sin(alpha) / look
-                    x, y, th = _ctrv_step(x, y, th, v, omega, dt)
-                    prog += v * dt
-                    px[j, k], py[j, k] = x, y
-                    if j == 0:
-                        heading[k] = th
-            _moments(px, py, heading, wm, wc, var_along, var_across, mean[r], cov[r])
+                        dx, dy = flat[base + p, 0] - x[j], flat[base + p, 1] - y[j]
+                    # pure pursuit: sin of the angle from the heading to the lookahead point
+                    # (omega = 2 v sin(alpha) / look, one division)
+                    dist = math.sqrt(dx * dx + dy * dy)
+                    if dist > 0.0:
+                        omega = 2.0 * vj * (dy * c[j] - dx * s[j]) / (dist * look)
+                    else:
+                        omega = -2.0 * vj * s[j] / look
+                    x[j], y[j], c[j], s[j] = _ctrv_step(x[j], y[j], c[j], s[j], vj, omega, dt)
+                    prog[j] = pj + vj * dt
+                    v[j] = vj
+                    px[j, k], py[j, k] = x[j], y[j]
+                hc[k], hs[k] = c[0], s[0]
+            _moments(px, py, hc, hs, wm, wc, var_along, var_across, mean[r], cov[r])
     return offsets, code, arm, prob, mean, cov
 
 
