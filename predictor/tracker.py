@@ -1,9 +1,10 @@
 """Multi-vehicle tracker: batched CTRV UKFs, births, deaths, gaps, optional map aid.
 
 :class:`Tracker` keeps every tracked vehicle in a slot of preallocated arrays and, at
-each time step, predicts all of them and updates the measured ones with one
-:class:`~predictor.ukf.BatchUKF` call each (no loop over vehicles). Capacity doubles when
-full, so growing the number of vehicles does not reallocate every step.
+each time step, predicts all of them and updates the measured ones in one call of a
+compiled kernel (see Speed below), with the numerics of :class:`~predictor.ukf.BatchUKF`.
+Capacity doubles when full, so growing the number of vehicles does not reallocate every
+step.
 
 Modes (interacting multiple models). ``FilterParams.modes`` lists CTRV process noises
 ``(accel_std m/s^2, yaw_accel_std rad/s^2)``. With one mode the tracker is the paper's
@@ -50,6 +51,31 @@ with std ``lane_heading_std``. Four guards keep a wrong lane from doing harm:
 Evidence (``scripts/tune_ukf.py``, ``tests/test_tracker.py``): on the shipped scenarios the
 map aid takes the causal average error from 0.33-0.34 m to 0.25-0.26 m; on a ring map
 shifted by 0.5 to 4 m the error stays within 1.1 times the plain filter's.
+
+Speed. The per-frame work (IMM mixing, CTRV sigma-point prediction with each mode's
+process noise, the plain and the map-aided updates with the lane lookup over the map's
+segments, the mode reweighting, the guards against the plain filter, the combined
+estimates) is one numba-compiled kernel call per frame for all slots (:func:`_frame`);
+births replay their buffered measurements through the same kernel on their one slot.
+Why numba: the numpy version (one :class:`~predictor.ukf.BatchUKF` call per step and
+bank) was dominated by the per-call overhead of many small array operations on
+(N, 3, 5, 5) arrays, about 34 us per car per frame at 50 cars plus about 0.3 ms per
+frame whatever the number of cars; compiled loops over the slots do the same arithmetic
+without that overhead, in one implementation (no numpy copy to keep in step), typed for
+mypy through :func:`predictor._jit.njit`. The kernels follow ``predictor/ukf.py`` and
+``predictor/ctrv.py`` operation by operation (sigma points from the upper Cholesky
+factor, circular means, wrapped residuals, symmetrisation, the eigenvalue-clipping
+repair, :class:`~predictor.ukf.FilterDivergedError`); ``tests/test_tracker.py`` checks
+them against the numpy tracker's stored outputs to 1e-9 (they agree to about 1e-11).
+
+Numbers (``scripts/bench_ukf.py``, us per car per frame at N = 1, 10, 50, 200 cars, on a
+shared 2-core machine, so +-30 %): the numpy tracker took 663, 90, 35, 33 without a map
+and 1549, 267, 123, 147 with the paper scenario's map; these kernels take about 40, 15,
+12, 12 without and 55, 25, 28, 28 with it. The cost per car is flat from 50 to 200 cars.
+The per-car cost is the arithmetic itself now (with a map, 2 banks x 3 modes of 11-point
+UKFs and 3 lane lookups over the map's segments per car and frame); the fixed cost of a
+frame is about 20 us of Python bookkeeping around the one kernel call. The first call
+compiles the kernels (15-35 s); numba caches them on disk, so later processes do not.
 """
 
 from __future__ import annotations
@@ -702,6 +728,18 @@ def _ctrv(sig: FloatArray, dt: float) -> None:
 
 
 @njit
+def _circular_mean(sig: FloatArray, wm: FloatArray, k: int) -> float:
+    """Weighted circular mean (rad) of column ``k`` of ``sig: (S, d)``."""
+    ss = 0.0
+    cc = 0.0
+    for s in range(sig.shape[0]):
+        a = sig[s, k]
+        ss += wm[s] * np.sin(a)
+        cc += wm[s] * np.cos(a)
+    return float(np.arctan2(ss, cc))
+
+
+@njit
 def _unscented(
     sig: FloatArray, wm: FloatArray, wc: FloatArray, noise: FloatArray, angle2: int,
     mean: FloatArray, cov: FloatArray, dev: FloatArray,
@@ -713,19 +751,13 @@ def _unscented(
     """
     ns, d = sig.shape
     for k in range(d):
-        acc = 0.0
-        for s in range(ns):
-            acc += wm[s] * sig[s, k]
-        mean[k] = acc
-    for k in (2, angle2):
-        if k < 0:
-            continue
-        ss = 0.0
-        cc = 0.0
-        for s in range(ns):
-            ss += wm[s] * np.sin(sig[s, k])
-            cc += wm[s] * np.cos(sig[s, k])
-        mean[k] = np.arctan2(ss, cc)
+        mean[k] = 0.0
+    for s in range(ns):
+        for k in range(d):
+            mean[k] += wm[s] * sig[s, k]
+    mean[2] = _circular_mean(sig, wm, 2)
+    if angle2 >= 0:
+        mean[angle2] = _circular_mean(sig, wm, angle2)
     for s in range(ns):
         for k in range(d):
             dev[s, k] = sig[s, k] - mean[k]
@@ -733,12 +765,19 @@ def _unscented(
         if angle2 >= 0:
             dev[s, angle2] = _wrap(dev[s, angle2])
     for i in range(d):
+        for j in range(d):
+            cov[i, j] = 0.0
+    for s in range(ns):  # the sums over s in the same order as numpy's einsum
+        ws = wc[s]
+        for i in range(d):
+            wi = ws * dev[s, i]
+            for j in range(i, d):
+                cov[i, j] += wi * dev[s, j]
+    for i in range(d):
         for j in range(i, d):
-            acc = 0.0
-            for s in range(ns):
-                acc += wc[s] * dev[s, i] * dev[s, j]
-            cov[i, j] = acc + noise[i, j]
-            cov[j, i] = acc + noise[j, i]
+            c = cov[i, j]
+            cov[i, j] = c + noise[i, j]
+            cov[j, i] = c + noise[j, i]
     for i in range(d):
         for j in range(i + 1, d):
             c = 0.5 * (cov[i, j] + cov[j, i])

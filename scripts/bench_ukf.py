@@ -14,6 +14,13 @@ turning, dt = 0.1 s, paper eq. 14 measurement noise), at N = 1, 10, 50, 200 vehi
   default ``FilterParams()`` (an IMM of several CTRV UKF modes, so several UKFs per
   vehicle, plus the mode mixing and the bookkeeping), for information.
 
+Then the tracker alone, per vehicle per frame, at the same N, without a map (the
+vehicles above) and with the paper scenario's map (each vehicle drives along a lane of
+it, so the map aid's lane lookup, gates and guards all work as on a recording; two
+filter banks per vehicle): the per-frame kernels are compiled by numba, and their
+first-call compile time is measured in a fresh process with an empty numba cache
+(``NUMBA_CACHE_DIR`` pointed at a new temporary folder).
+
 Each figure is the best of ``--repeats`` timed runs of at least ``--min-time`` seconds
 (fewer steps for large N with filterpy), each on freshly initialised filters after a
 few warm-up steps; ``time.perf_counter`` wall time divided by steps and by N. The
@@ -27,6 +34,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 
@@ -35,9 +46,11 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 from numpy.typing import NDArray
 
 from predictor.ctrv import ctrv_transition, process_covariance
+from predictor.roadmap import RoadMap, load_sumo_net
 from predictor.tracker import FilterParams, Tracker
 from predictor.tracks import wrap_angle
 from predictor.ukf import BatchUKF, MerweSigmaPoints
+from roundabout_env.scenarios import get_scenario
 
 FloatArray = NDArray[np.float64]
 
@@ -196,6 +209,75 @@ def setup_tracker(n: int, steps: int, seed: int) -> Runner:
     return run
 
 
+def lane_scenario(road: RoadMap, n: int, steps: int, seed: int) -> FloatArray:
+    """Measurements (steps, n, 3) of n vehicles each driving along a lane of ``road``.
+
+    Each vehicle starts at a random point of a random lane (of at least 20 m) and drives
+    along its centreline at 5-12 m/s, back to the lane's start at its end; measured with
+    the paper's noise (std 0.5 m, 0.5 rad).
+    """
+    rng = np.random.default_rng(seed)
+    lanes = [lane.shape for lane in road.lanes.values()]
+    lanes = [s for s in lanes if np.sum(np.hypot(*np.diff(s, axis=0).T)) >= 20.0]
+    z = np.empty((steps, n, 3))
+    for i in range(n):
+        shape = lanes[rng.integers(len(lanes))]
+        seg = np.diff(shape, axis=0)
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
+        s = (rng.uniform(0.0, cum[-1]) + rng.uniform(5.0, 12.0) * DT * np.arange(steps)) % cum[-1]
+        k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+        frac = (s - cum[k]) / np.maximum(cum[k + 1] - cum[k], 1e-9)
+        z[:, i, :2] = shape[k] + frac[:, None] * seg[k]
+        z[:, i, 2] = np.arctan2(seg[k, 1], seg[k, 0])
+    z += rng.normal(0.0, 0.5, z.shape)
+    z[..., 2] = wrap_angle(z[..., 2])
+    return z
+
+
+def paper_road() -> RoadMap:
+    """The paper scenario's road map."""
+    return load_sumo_net(get_scenario("paper").net_file)
+
+
+def setup_tracker_map(n: int, steps: int, seed: int) -> Runner:
+    road = paper_road()
+    z = lane_scenario(road, n, WARMUP_STEPS + steps, seed)
+    tracker = Tracker(DT, FilterParams(), road=road)
+    ids = [f"veh{i}" for i in range(n)]
+    for k in range(WARMUP_STEPS):
+        tracker.step(k * DT, ids, z[k])
+    assert len(tracker.track_ids) == n
+
+    def run() -> None:
+        for k in range(WARMUP_STEPS, WARMUP_STEPS + steps):
+            tracker.step(k * DT, ids, z[k])
+
+    return run
+
+
+def compile_time() -> float:
+    """Seconds of the tracker's first steps (with a map) in a fresh process, empty numba cache.
+
+    That is the numba compile time of the kernels plus a few milliseconds of work.
+    """
+    code = (
+        "import time; t0 = time.perf_counter(); import numpy as np; "
+        "from predictor.tracker import Tracker; import scripts.bench_ukf as b; "
+        "road = b.paper_road(); z = b.lane_scenario(road, 2, 10, 0); "
+        "t0 = time.perf_counter(); tr = Tracker(b.DT, road=road)\n"
+        "for k in range(10): tr.step(k * b.DT, ['a', 'b'], z[k])\n"
+        "print(time.perf_counter() - t0)"
+    )
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = subprocess.run(
+            [sys.executable, "-c", code], env=env, cwd=root, capture_output=True, text=True,
+            check=True,
+        )  # fmt: skip
+    return float(out.stdout.strip().splitlines()[-1])
+
+
 # ---------------------------------------------------------------------- timing
 def measure(
     setup: Callable[[int, int, int], Runner], n: int, min_time: float, repeats: int, seed: int
@@ -274,6 +356,18 @@ def main() -> None:
             f"   (steps timed: {s_fp}, {s_b}, {s_tr})",
             flush=True,
         )
+    print()
+    print("Tracker.step alone, us per vehicle per frame (total us per frame in brackets):")
+    print(f"{'N':>5} | {'no map':>20} | {'paper map':>20}")
+    for n in args.sizes:
+        t_plain, _ = measure(setup_tracker, n, args.min_time, args.repeats, args.seed)
+        t_map, _ = measure(setup_tracker_map, n, args.min_time, args.repeats, args.seed)
+        print(
+            f"{n:>5} | {t_plain:>8.1f} ({t_plain * n:>8.0f}) | {t_map:>8.1f} ({t_map * n:>8.0f})",
+            flush=True,
+        )
+    print(f"numba compile time of the tracker kernels (fresh process, empty cache): "
+          f"{compile_time():.1f} s")  # fmt: skip
     print(f"\ntotal benchmark time {time.perf_counter() - t_start:.0f} s")
     if TARGET_N in ratios:
         met = ratios[TARGET_N] >= TARGET_RATIO
