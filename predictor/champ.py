@@ -182,8 +182,10 @@ def _pymax(a: float, b: float) -> float:
 @njit
 def _wrap(angle: float) -> float:
     """Wrap to (-pi, pi]: ``math.remainder(angle, 2 pi)`` as CPython computes it."""
-    y = 2.0 * math.pi
     absx = abs(angle)
+    if absx < math.pi:  # the remainder is the angle itself (exactly: 2 pi - |x| > |x|)
+        return angle
+    y = 2.0 * math.pi
     m = np.fmod(absx, y)
     c = y - m
     if m < c:
@@ -322,7 +324,17 @@ def _lane_point(
 
 @njit
 def _push(
-    px: FloatArray, py: FloatArray, ps: FloatArray, m: int, x: float, y: float, rx: float, ry: float
+    px: FloatArray,
+    py: FloatArray,
+    ps: FloatArray,
+    c: int,
+    j: int,
+    pol: int,
+    m: int,
+    x: float,
+    y: float,
+    rx: float,
+    ry: float,
 ) -> int:
     """Append raw point ``(x, y)`` after raw point ``(rx, ry)`` (``Path.from_points``).
 
@@ -330,23 +342,76 @@ def _push(
     over the kept points. Returns the new number of kept points.
     """
     if m == 0:
-        px[0], py[0], ps[0] = x, y, 0.0
+        px[c, j, pol, 0], py[c, j, pol, 0], ps[c, j, pol, 0] = x, y, 0.0
         return 1
     if not (math.hypot(x - rx, y - ry) > 1e-6):
         return m
-    ps[m] = ps[m - 1] + math.hypot(x - px[m - 1], y - py[m - 1])
-    px[m], py[m] = x, y
+    ps[c, j, pol, m] = ps[c, j, pol, m - 1] + math.hypot(
+        x - px[c, j, pol, m - 1], y - py[c, j, pol, m - 1]
+    )
+    px[c, j, pol, m], py[c, j, pol, m] = x, y
     return m + 1
 
 
 @njit
+def _push_lane(
+    px: FloatArray,
+    py: FloatArray,
+    ps: FloatArray,
+    c: int,
+    j: int,
+    pol: int,
+    m: int,
+    pool_xy: FloatArray,
+    pool_seg: FloatArray,
+    k0: int,
+    k1: int,
+    rx: float,
+    ry: float,
+) -> tuple[int, float, float]:
+    """Append pool points ``k0..k1-1`` (one lane's) after raw point ``(rx, ry)``.
+
+    As :func:`_push` point by point, but the distance from a point to the raw point
+    before it is the lane's stored segment length (the same ``np.hypot`` of the same
+    difference) for all points but the first, and it is also the arc step when that raw
+    point was kept. Returns the new number of kept points and the last raw point.
+    """
+    kept = True
+    for k in range(k0, k1):
+        x, y = pool_xy[k, 0], pool_xy[k, 1]
+        d = pool_seg[k - 1] if k > k0 else math.hypot(x - rx, y - ry)
+        if not (d > 1e-6):
+            kept = False
+            continue
+        if not (kept and k > k0):
+            d = math.hypot(x - px[c, j, pol, m - 1], y - py[c, j, pol, m - 1])
+        ps[c, j, pol, m] = ps[c, j, pol, m - 1] + d
+        px[c, j, pol, m], py[c, j, pol, m] = x, y
+        m += 1
+        kept = True
+    if k1 > k0:
+        rx, ry = pool_xy[k1 - 1, 0], pool_xy[k1 - 1, 1]
+    return m, rx, ry
+
+
+@njit
 def _push_fixed(
-    px: FloatArray, py: FloatArray, ps: FloatArray, fix_xy: FloatArray, f0: int, fn: int
+    px: FloatArray,
+    py: FloatArray,
+    ps: FloatArray,
+    c: int,
+    j: int,
+    pol: int,
+    fix_xy: FloatArray,
+    f0: int,
+    fn: int,
 ) -> int:
     """Make the path of a fixed polyline; returns its number of kept points."""
-    m = _push(px, py, ps, 0, fix_xy[f0, 0], fix_xy[f0, 1], 0.0, 0.0)
+    m = _push(px, py, ps, c, j, pol, 0, fix_xy[f0, 0], fix_xy[f0, 1], 0.0, 0.0)
     for k in range(f0 + 1, f0 + fn):
-        m = _push(px, py, ps, m, fix_xy[k, 0], fix_xy[k, 1], fix_xy[k - 1, 0], fix_xy[k - 1, 1])
+        m = _push(
+            px, py, ps, c, j, pol, m, fix_xy[k, 0], fix_xy[k, 1], fix_xy[k - 1, 0], fix_xy[k - 1, 1]
+        )
     return m
 
 
@@ -374,12 +439,15 @@ def _build_paths(
     px: FloatArray,
     py: FloatArray,
     ps: FloatArray,
+    c: int,
+    j: int,
     scratch: FloatArray,
 ) -> tuple[int, int, int]:
     """Both reference paths of a car matched at arc ``s`` (m) of ``lane``.
 
-    Writes lane keep into ``px[0], py[0], ps[0]`` and merge into ``[1]`` ((2, M) each:
-    points, m, and arc lengths, m) as ``PolicyLibrary.paths`` made them. Returns the
+    Writes lane keep into ``px[c, j, 0], py[c, j, 0], ps[c, j, 0]`` and merge into
+    ``[c, j, 1]`` ((C, P, 2, M) arrays: points, m, and arc lengths, m), the paths the
+    per-car ``PolicyLibrary.paths`` made. Returns the
     number of points of each (0: no such path) and whether merge stops at its end (1).
     """
     p0, n0 = pt0[lane], npt[lane]
@@ -387,30 +455,26 @@ def _build_paths(
     if kind[lane] == CONNECTION:
         ax, ay, i = _lane_point(pool_xy, pool_cum, pool_seg, p0, n0, _pymin(s, length[lane] - 0.5))
         rx, ry = ax, ay
-        mg = _push(px[1], py[1], ps[1], 0, ax, ay, 0.0, 0.0)
-        for k in range(p0 + i + 1, p0 + n0):
-            mg = _push(px[1], py[1], ps[1], mg, pool_xy[k, 0], pool_xy[k, 1], rx, ry)
-            rx, ry = pool_xy[k, 0], pool_xy[k, 1]
+        mg = _push(px, py, ps, c, j, 1, 0, ax, ay, 0.0, 0.0)
+        k0, k1 = p0 + i + 1, p0 + n0
+        mg, rx, ry = _push_lane(px, py, ps, c, j, 1, mg, pool_xy, pool_seg, k0, k1, rx, ry)
         cur, guard = lane, 0
         while conn_next[cur] >= 0 and guard < 64:
             guard += 1
             cur = conn_next[cur]
-            for k in range(pt0[cur] + 1, pt0[cur] + npt[cur]):
-                mg = _push(px[1], py[1], ps[1], mg, pool_xy[k, 0], pool_xy[k, 1], rx, ry)
-                rx, ry = pool_xy[k, 0], pool_xy[k, 1]
+            k0, k1 = pt0[cur] + 1, pt0[cur] + npt[cur]
+            mg, rx, ry = _push_lane(px, py, ps, c, j, 1, mg, pool_xy, pool_seg, k0, k1, rx, ry)
         stop = 1
         k = p0 + i + 1
         theta = math.atan2(pool_xy[k, 1] - ay, pool_xy[k, 0] - ax)
         ex, ey = ax + horizon * math.cos(theta), ay + horizon * math.sin(theta)
-        lk = _push(px[0], py[0], ps[0], 0, ax, ay, 0.0, 0.0)
-        lk = _push(px[0], py[0], ps[0], lk, ex, ey, ax, ay)
+        lk = _push(px, py, ps, c, j, 0, 0, ax, ay, 0.0, 0.0)
+        lk = _push(px, py, ps, c, j, 0, lk, ex, ey, ax, ay)
         return lk, mg, stop
     ax, ay, i = _lane_point(pool_xy, pool_cum, pool_seg, p0, n0, s)
-    lk = _push(px[0], py[0], ps[0], 0, ax, ay, 0.0, 0.0)
-    rx, ry = ax, ay
-    for k in range(p0 + i + 1, p0 + n0):
-        lk = _push(px[0], py[0], ps[0], lk, pool_xy[k, 0], pool_xy[k, 1], rx, ry)
-        rx, ry = pool_xy[k, 0], pool_xy[k, 1]
+    lk = _push(px, py, ps, c, j, 0, 0, ax, ay, 0.0, 0.0)
+    k0, k1 = p0 + i + 1, p0 + n0
+    lk, rx, ry = _push_lane(px, py, ps, c, j, 0, lk, pool_xy, pool_seg, k0, k1, ax, ay)
     if kind[lane] == RING:
         # length of the lane from s (np.sum of the rest's segment lengths, pairwise)
         k = p0 + i + 1
@@ -428,13 +492,12 @@ def _build_paths(
                 exit_path = exit_fix[cur]
             if nxt < 0:
                 break
-            for k in range(pt0[nxt] + 1, pt0[nxt] + npt[nxt]):
-                lk = _push(px[0], py[0], ps[0], lk, pool_xy[k, 0], pool_xy[k, 1], rx, ry)
-                rx, ry = pool_xy[k, 0], pool_xy[k, 1]
+            k0, k1 = pt0[nxt] + 1, pt0[nxt] + npt[nxt]
+            lk, rx, ry = _push_lane(px, py, ps, c, j, 0, lk, pool_xy, pool_seg, k0, k1, rx, ry)
             total += length[nxt]
             cur = nxt
         if exit_path >= 0:
-            mg = _push_fixed(px[1], py[1], ps[1], fix_xy, fix0[exit_path], fixn[exit_path])
+            mg = _push_fixed(px, py, ps, c, j, 1, fix_xy, fix0[exit_path], fixn[exit_path])
             stop = 1
         return lk, mg, stop
     # approach, exit, other: along the lane, then straight on
@@ -445,114 +508,97 @@ def _build_paths(
         bx, by = ax, ay
     theta = math.atan2(ly - by, lx - bx)
     ex, ey = lx + horizon * math.cos(theta), ly + horizon * math.sin(theta)
-    lk = _push(px[0], py[0], ps[0], lk, ex, ey, lx, ly)
+    lk = _push(px, py, ps, c, j, 0, lk, ex, ey, lx, ly)
     f = entry_fix[lane]
     if approach[lane] and length[lane] - s <= merge_reach and f >= 0:
-        mg = _push_fixed(px[1], py[1], ps[1], fix_xy, fix0[f], fixn[f])
+        mg = _push_fixed(px, py, ps, c, j, 1, fix_xy, fix0[f], fixn[f])
         stop = 1
     return lk, mg, stop
 
 
 @njit
-def _advance(
+def _pursuit(
     sim: FloatArray,
     st: IntArray,
     px: FloatArray,
     py: FloatArray,
     ps: FloatArray,
+    c: int,
+    j: int,
+    pol: int,
     speed: float,
-    dt: float,
     ctrl: FloatArray,
-) -> None:
-    """One closed-loop step of a policy's simulation (CTRV under pure pursuit).
+) -> tuple[bool, float, float, float]:
+    """First half of a policy's closed-loop step: foot point and pure-pursuit target.
+
+    Moves the path cursor to the foot point of the simulated car (searched in a window
+    of 6 segments from the cursor) and stops a merge at its path's end. The step itself
+    (CTRV at the commanded yaw rate) is done by the kernel for all policies of a car at
+    once, so the libm calls of different particles overlap.
 
     Args:
-        sim: (6,) x m, y m, theta rad and the residual sums, updated in place.
-        st: (6,) flags and counters (has, cursor, n, stopped, points, stop at end).
-        px: (M,) x of the reference path's points, m.
-        py: (M,) their y, m.
-        ps: (M,) arc length at each point, m.
+        sim: (C, P, 2, 6) x m, y m, theta rad and the residual sums of each car's
+            particles' policies.
+        st: (C, P, 2, 6) flags and counters (has, cursor, n, stopped, points, stop at end);
+            ``[c, j, pol]`` is updated in place.
+        px: (C, P, 2, M) x of the reference paths' points, m.
+        py: (C, P, 2, M) their y, m.
+        ps: (C, P, 2, M) arc length at each point, m.
+        c: Car slot.
+        j: Particle slot.
+        pol: Policy index.
         speed: m/s.
-        dt: s.
         ctrl: (4,) lookahead time s, lookahead min m, lookahead max m, max yaw rate rad/s.
+
+    Returns:
+        Whether the simulated car moves, the target's offset from it (m, m) and the
+        lookahead (m).
     """
-    x, y, theta = sim[_SIM_X], sim[_SIM_Y], sim[_SIM_TH]
-    m = st[_ST_M]
-    path_len = ps[m - 1]
-    # foot point, searched in a window of 6 segments from the cursor
+    x, y = sim[c, j, pol, _SIM_X], sim[c, j, pol, _SIM_Y]
+    m = st[c, j, pol, _ST_M]
+    path_len = ps[c, j, pol, m - 1]
     last = m - 2
-    i0 = min(st[_ST_CURSOR], last)
+    i0 = min(st[c, j, pol, _ST_CURSOR], last)
     best_d, s_here, best_i = np.inf, 0.0, i0
     for i in range(i0, min(i0 + 6, last + 1)):
-        ax, ay = px[i], py[i]
-        dx, dy = px[i + 1] - ax, py[i + 1] - ay
+        ax, ay = px[c, j, pol, i], py[c, j, pol, i]
+        dx, dy = px[c, j, pol, i + 1] - ax, py[c, j, pol, i + 1] - ay
         l2 = dx * dx + dy * dy
         t = ((x - ax) * dx + (y - ay) * dy) / l2 if l2 > 1e-12 else 0.0
         t = _pymin(_pymax(t, 0.0), 1.0)
         fx, fy = ax + t * dx - x, ay + t * dy - y
         d = fx * fx + fy * fy
         if d < best_d:
-            best_d, s_here, best_i = d, ps[i] + t * math.sqrt(l2), i
-    st[_ST_CURSOR] = best_i
-    stop_end = st[_ST_STOP_END] != 0
+            best_d, s_here, best_i = d, ps[c, j, pol, i] + t * math.sqrt(l2), i
+    st[c, j, pol, _ST_CURSOR] = best_i
+    stop_end = st[c, j, pol, _ST_STOP_END] != 0
     if stop_end and s_here >= path_len - 1e-6:
-        st[_ST_STOPPED] = 1
-    if st[_ST_STOPPED]:
-        return
+        st[c, j, pol, _ST_STOPPED] = 1
+    if st[c, j, pol, _ST_STOPPED]:
+        return False, 0.0, 0.0, 0.0
     look = _pymin(_pymax(speed * ctrl[0], ctrl[1]), ctrl[2])
     if stop_end and s_here + look > path_len:
         # aim along the end tangent so the car does not cut the last metres
         extra = s_here + look - path_len
-        ax, ay, bx, by = px[m - 2], py[m - 2], px[m - 1], py[m - 1]
+        ax, ay = px[c, j, pol, m - 2], py[c, j, pol, m - 2]
+        bx, by = px[c, j, pol, m - 1], py[c, j, pol, m - 1]
         norm = _pymax(_py_hypot(bx - ax, by - ay), 1e-12)
         tx, ty = bx + extra * (bx - ax) / norm, by + extra * (by - ay) / norm
     else:
         sq = _pymin(_pymax(s_here + look, 0.0), path_len)
-        i = best_i  # bisect_right(s, sq) - 1: sq >= s_here >= ps[best_i]
-        while i + 1 < m and ps[i + 1] <= sq:
+        i = best_i  # bisect_right(s, sq) - 1, as sq >= s_here >= s[best_i]
+        while i + 1 < m and ps[c, j, pol, i + 1] <= sq:
             i += 1
         i = min(max(i, 0), m - 2)
-        f = (sq - ps[i]) / _pymax(ps[i + 1] - ps[i], 1e-12)
-        tx, ty = px[i] + f * (px[i + 1] - px[i]), py[i] + f * (py[i + 1] - py[i])
-    alpha = math.atan2(ty - y, tx - x) - theta
-    omega = 2.0 * speed * math.sin(alpha) / look
-    omega = _pymin(_pymax(omega, -ctrl[3]), ctrl[3])
-    half = 0.5 * omega * dt
-    dist = speed * dt * (math.sin(half) / half if abs(half) > 1e-9 else 1.0)
-    sim[_SIM_X] = x + dist * math.cos(theta + half)
-    sim[_SIM_Y] = y + dist * math.sin(theta + half)
-    sim[_SIM_TH] = _wrap(theta + omega * dt)
+        f = (sq - ps[c, j, pol, i]) / _pymax(ps[c, j, pol, i + 1] - ps[c, j, pol, i], 1e-12)
+        ax, ay = px[c, j, pol, i], py[c, j, pol, i]
+        tx = ax + f * (px[c, j, pol, i + 1] - ax)
+        ty = ay + f * (py[c, j, pol, i + 1] - ay)
+    return True, ty - y, tx - x, look
 
 
 @njit
-def _add(
-    sim: FloatArray,
-    st: IntArray,
-    px: FloatArray,
-    py: FloatArray,
-    ps: FloatArray,
-    ox: float,
-    oy: float,
-    heading: float,
-    speed: float,
-    dt: float,
-    ctrl: FloatArray,
-) -> None:
-    """Advance a policy's simulation by ``dt`` and add the observation's residuals."""
-    if st[_ST_N] > 0:
-        _advance(sim, st, px, py, ps, speed, dt, ctrl)
-    theta = sim[_SIM_TH]
-    ex, ey = ox - sim[_SIM_X], oy - sim[_SIM_Y]
-    nx, ny = -math.sin(theta), math.cos(theta)
-    st[_ST_N] += 1
-    sim[_SIM_E2] += ex * ex + ey * ey
-    sim[_SIM_EN] += ex * nx + ey * ny
-    eh = _wrap(heading - theta)
-    sim[_SIM_H2] += eh * eh
-
-
-@njit
-def _log_likelihood(sim: FloatArray, n: int, noise: FloatArray) -> float:
+def _log_likelihood(sim: FloatArray, c: int, j: int, pol: int, n: int, noise: FloatArray) -> float:
     """Max log p(o | policy, offset) of a policy's samples so far (eqs. 44-45).
 
     ``noise`` is (3,): x/y residual variance m^2, heading variance rad^2, and the
@@ -560,29 +606,30 @@ def _log_likelihood(sim: FloatArray, n: int, noise: FloatArray) -> float:
     """
     if n == 0:
         return 0.0
-    offset = sim[_SIM_EN] / n
-    sse = _pymax(sim[_SIM_E2] - n * offset * offset, 0.0)
-    return float(-0.5 * sse / noise[0] - 0.5 * sim[_SIM_H2] / noise[1] - n * noise[2])
+    offset = sim[c, j, pol, _SIM_EN] / n
+    sse = _pymax(sim[c, j, pol, _SIM_E2] - n * offset * offset, 0.0)
+    return float(-0.5 * sse / noise[0] - 0.5 * sim[c, j, pol, _SIM_H2] / noise[1] - n * noise[2])
 
 
 @njit
-def _current(value: FloatArray, order: IntArray, npart: int) -> tuple[int, float]:
+def _current(value: FloatArray, order: IntArray, c: int, npart: int) -> tuple[int, float]:
     """Policy of the most probable current segment and its posterior probability.
 
     Args:
-        value: (P, 2) log P_t(j, pi) of each particle slot.
-        order: (P,) particle slots in list order; the first ``npart`` are used.
-        npart: Particles kept.
+        value: (C, P, 2) log P_t(j, pi) of each car's particle slots.
+        order: (C, P) each car's particle slots in list order.
+        c: The car's slot.
+        npart: Its particles kept (the first ``npart`` of ``order[c]``).
     """
     tot = np.empty(2)
     for pol in range(2):
         m = -np.inf
         for k in range(npart):
-            m = _pymax(m, value[order[k], pol])
+            m = _pymax(m, value[c, order[c, k], pol])
         if m > -np.inf:
             acc = 0.0
             for k in range(npart):
-                acc += math.exp(value[order[k], pol] - m)
+                acc += math.exp(value[c, order[c, k], pol] - m)
             tot[pol] = m + math.log(acc)
         else:
             tot[pol] = -np.inf
@@ -619,6 +666,7 @@ def _update_kernel(
     half_k: FloatArray,
     log_g: FloatArray,
     log_surv: FloatArray,
+    log_n: FloatArray,
     ctrl: FloatArray,
     noise: FloatArray,
     geo: FloatArray,
@@ -656,6 +704,8 @@ def _update_kernel(
     scratch: FloatArray,
     used: IntArray,
     score: FloatArray,
+    sims: IntArray,
+    work: FloatArray,
     out_policy: IntArray,
     out_p: FloatArray,
 ) -> int:
@@ -672,7 +722,7 @@ def _update_kernel(
         ox, oy, h, v = xy[r, 0], xy[r, 1], heading[r], speed[r]
         if v < stop_speed and t_of[c] >= 0:
             nsamp[c] += 1
-            out_policy[r], out_p[r] = _current(value[c], order[c], npart[c])
+            out_policy[r], out_p[r] = _current(value, order, c, npart[c])
             continue
         t_of[c] += 1
         tt = t_of[c]
@@ -689,7 +739,7 @@ def _update_kernel(
         lk, mg, stop = _build_paths(
             lane[r], along[r], geo[0], geo[1], kind, approach, length, pt0, npt, pool_xy,
             pool_cum, pool_seg, ring_next, conn_next, exit_fix, entry_fix, fix0, fixn,
-            fix_xy, path_x[c, j], path_y[c, j], path_s[c, j], scratch,
+            fix_xy, path_x, path_y, path_s, c, j, scratch,
         )  # fmt: skip
         if lk == 1 or mg == 1:
             return _ERR_PATH
@@ -711,24 +761,61 @@ def _update_kernel(
         prev_map[c, j] = pm
         order[c, npart[c]] = j
         npart[c] += 1
-        best_map, best_start, best_pol = -np.inf, tt, 0
+        # every kept policy of every particle, in list order
+        ns = 0
         for k in range(npart[c]):
             q = order[c, k]
-            n = tt - start[c, q] + 1
-            ls, lg = log_surv[n - 1], log_g[n]
             for pol in range(2):
                 if st[c, q, pol, _ST_HAS] == 0:
                     value[c, q, pol] = -np.inf
-                    continue
-                sq, tq = sim[c, q, pol], st[c, q, pol]
-                _add(sq, tq, path_x[c, q, pol], path_y[c, q, pol], path_s[c, q, pol],
-                     ox, oy, h, v, dt, ctrl)  # fmt: skip
-                evidence = _log_likelihood(sq, tq[_ST_N], noise) - half_k[pol] * math.log(n)
-                base = evidence + log_ppi[pol] + prev_map[c, q]
-                value[c, q, pol] = ls + base
-                cand = lg + base
-                if cand > best_map:
-                    best_map, best_start, best_pol = cand, start[c, q], pol
+                else:
+                    sims[ns, 0], sims[ns, 1], sims[ns, 2] = q, pol, k
+                    ns += 1
+        # the closed-loop step (CTRV under pure pursuit), in phases over all of them so
+        # that independent libm calls overlap: targets, commanded yaw rate, step
+        for u in range(ns):
+            q, pol = sims[u, 0], sims[u, 1]
+            moving = False
+            if st[c, q, pol, _ST_N] > 0:
+                moving, dy, dx, look = _pursuit(sim, st, path_x, path_y, path_s, c, q, pol, v,
+                                                ctrl)  # fmt: skip
+            work[u, 0] = 1.0 if moving else 0.0
+            if moving:
+                alpha = math.atan2(dy, dx) - sim[c, q, pol, _SIM_TH]
+                omega = 2.0 * v * math.sin(alpha) / look
+                work[u, 1] = _pymin(_pymax(omega, -ctrl[3]), ctrl[3])
+        for u in range(ns):
+            if work[u, 0] != 0.0:
+                half = 0.5 * work[u, 1] * dt
+                work[u, 2] = half
+                work[u, 3] = v * dt * (math.sin(half) / half if abs(half) > 1e-9 else 1.0)
+        for u in range(ns):
+            if work[u, 0] != 0.0:
+                q, pol = sims[u, 0], sims[u, 1]
+                theta, half, dist = sim[c, q, pol, _SIM_TH], work[u, 2], work[u, 3]
+                sim[c, q, pol, _SIM_X] += dist * math.cos(theta + half)
+                sim[c, q, pol, _SIM_Y] += dist * math.sin(theta + half)
+                sim[c, q, pol, _SIM_TH] = _wrap(theta + work[u, 1] * dt)
+        # residuals of this observation (eqs. 44-45), evidence and the recursion
+        best_map, best_start, best_pol = -np.inf, tt, 0
+        for u in range(ns):
+            q, pol = sims[u, 0], sims[u, 1]
+            theta = sim[c, q, pol, _SIM_TH]
+            ex, ey = ox - sim[c, q, pol, _SIM_X], oy - sim[c, q, pol, _SIM_Y]
+            nx, ny = -math.sin(theta), math.cos(theta)
+            st[c, q, pol, _ST_N] += 1
+            sim[c, q, pol, _SIM_E2] += ex * ex + ey * ey
+            sim[c, q, pol, _SIM_EN] += ex * nx + ey * ny
+            eh = _wrap(h - theta)
+            sim[c, q, pol, _SIM_H2] += eh * eh
+            n = tt - start[c, q] + 1
+            nq = st[c, q, pol, _ST_N]
+            evidence = _log_likelihood(sim, c, q, pol, nq, noise) - half_k[pol] * log_n[n]
+            base = evidence + log_ppi[pol] + prev_map[c, q]
+            value[c, q, pol] = log_surv[n - 1] + base
+            cand = log_g[n] + base
+            if cand > best_map:
+                best_map, best_start, best_pol = cand, start[c, q], pol
         last_map[c] = best_map
         back_start[c, tt] = best_start
         back_pol[c, tt] = best_pol
@@ -757,7 +844,7 @@ def _update_kernel(
                 score[i + 1] = sk
             kept = max_particles
         npart[c] = kept
-        out_policy[r], out_p[r] = _current(value[c], order[c], npart[c])
+        out_policy[r], out_p[r] = _current(value, order, c, npart[c])
     return 0
 
 
@@ -776,19 +863,23 @@ def reference_paths(
     )
     lane = list(road.lanes).index(ids[0])
     m = max(tab.max_points, 2)
-    px, py, ps = np.zeros((2, m)), np.zeros((2, m)), np.zeros((2, m))
+    px, py, ps = np.zeros((1, 1, 2, m)), np.zeros((1, 1, 2, m)), np.zeros((1, 1, 2, m))
     lk, mg, stop = _build_paths(
         lane, float(along[0]), prm.horizon, prm.merge_reach, tab.kind, tab.approach, tab.length,
         tab.pt0, tab.npt, tab.pool_xy, tab.pool_cum, tab.pool_seg, tab.ring_next,
         tab.conn_next, tab.exit_fix, tab.entry_fix, tab.fix0, tab.fixn, tab.fix_xy,
-        px, py, ps, np.zeros(m),
+        px, py, ps, 0, 0, np.zeros(m),
     )  # fmt: skip
     out: dict[str, Path | None] = {}
     for pol, count, stops in ((0, lk, False), (1, mg, bool(stop))):
         if count == 1:
             raise PolicyError("a reference path needs two distinct points")
         out[POLICY_NAMES[pol]] = (
-            Path(np.column_stack([px[pol, :count], py[pol, :count]]), ps[pol, :count].copy(), stops)
+            Path(
+                np.column_stack([px[0, 0, pol, :count], py[0, 0, pol, :count]]),
+                ps[0, 0, pol, :count].copy(),
+                stops,
+            )
             if count
             else None
         )
@@ -844,9 +935,12 @@ class BatchChamp:
         self._hist = 0
         self._log_g = np.zeros(0)
         self._log_surv = np.zeros(0)
+        self._log_n = np.zeros(0)
         self._scratch = np.zeros(self._m)
         self._used = np.zeros(self._pp, dtype=np.int64)
         self._score = np.zeros(self._pp)
+        self._sims = np.zeros((2 * self._pp, 3), dtype=np.int64)
+        self._work = np.zeros((2 * self._pp, 4))
         self._grow_cars(max(int(capacity), 1))
         self._grow_history(64)
         self._grow_prior(256)
@@ -900,6 +994,8 @@ class BatchChamp:
         start = len(self._log_g)
         new = range(start, n)
         self._log_g = np.concatenate([self._log_g, [self.prior.log_g(k) for k in new]])
+        # math.log of the segment length, as the per-car code took it (log 0 unused)
+        self._log_n = np.concatenate([self._log_n, [math.log(k) if k else 0.0 for k in new]])
         self._log_surv = np.concatenate([self._log_surv, [self.prior.log_survival(k) for k in new]])
 
     # ------------------------------------------------------------------ API
@@ -987,13 +1083,14 @@ class BatchChamp:
         err = _update_kernel(
             slots, xy, heading, speed, lane, along, self.dt, prm.stop_speed, prm.prune_nats,
             prm.max_particles, self._log_ppi, self._half_k, self._log_g, self._log_surv,
-            self._ctrl, self._noise, self._geo, tab.kind, tab.approach, tab.length, tab.pt0,
-            tab.npt, tab.pool_xy, tab.pool_cum, tab.pool_seg, tab.ring_next, tab.conn_next,
+            self._log_n, self._ctrl, self._noise, self._geo, tab.kind, tab.approach,
+            tab.length, tab.pt0, tab.npt, tab.pool_xy, tab.pool_cum, tab.pool_seg,
+            tab.ring_next, tab.conn_next,
             tab.exit_fix, tab.entry_fix, tab.fix0, tab.fixn, tab.fix_xy, self._t, self._nsamp,
             self._npart, self._last_map, self._order, self._start, self._prev_map,
             self._value, self._sim, self._st, self._path_x, self._path_y, self._path_s,
             self._back_start, self._back_pol, self._first, self._scratch, self._used,
-            self._score, out_policy, out_p,
+            self._score, self._sims, self._work, out_policy, out_p,
         )  # fmt: skip
         if err == _ERR_PATH:
             raise PolicyError("a reference path needs two distinct points")
@@ -1004,7 +1101,7 @@ class BatchChamp:
         c = self._slot_of(track_id)
         if self._npart[c] == 0:
             raise SegmentationError("no observation yet")
-        pol, p = _current(self._value[c], self._order[c], int(self._npart[c]))
+        pol, p = _current(self._value, self._order, c, int(self._npart[c]))
         return int(pol), float(p)
 
     def drop(self, ids: Iterable[str]) -> None:

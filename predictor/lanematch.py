@@ -73,9 +73,9 @@ def _match_kernel(
             d2 = fx * fx + fy * fy
             if d2 < d_all or best_all < 0:
                 best_all, d_all, t_all = k, d2, t
-            if use_angle:
+            if use_angle and (d2 < d_ok or best_ok < 0):  # the angle only when it matters
                 diff = ((h - seg_heading[k]) + math.pi) % two_pi - math.pi
-                if abs(diff) <= max_angle and (d2 < d_ok or best_ok < 0):
+                if abs(diff) <= max_angle:
                     best_ok, d_ok, t_ok = k, d2, t
         if use_angle and best_ok >= 0:
             best, d2, t = best_ok, d_ok, t_ok
