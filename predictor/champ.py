@@ -23,12 +23,35 @@ long approaches and moved merges earlier (clean-track merge F1 0.93 instead of 1
 
 Cost per step is bounded: candidate change points ("particles") are pruned to those within
 ``prune_nats`` of the best and at most ``max_particles``, and each particle's policies
-are simulated and scored incrementally (:class:`~predictor.policies.PolicyFit`), so a step
-costs O(max_particles) whatever the track's length.
+are simulated and scored incrementally (running residual sums), so a step costs
+O(max_particles) whatever the track's length.
 
-:class:`OnlineChamp` takes one observation at a time and reports the current policy and
-its posterior probability; :func:`segment_track` runs it over a whole track and recovers
-the MAP change points and segment policies by backtracking the Viterbi path.
+Implementation. :class:`BatchChamp` holds the particles of all cars in arrays (cars x
+particles x policies: simulated state, path cursor, running sums, each policy's
+reference path as points and arc lengths) and advances every car of a frame in one call
+of a numba kernel, which also makes a new particle's two reference paths from the flat
+lane tables of :class:`~predictor.policies.PolicyLibrary` (lanes matched by
+:class:`~predictor.lanematch.LaneMatcher`). :class:`OnlineChamp` is a one-car view of it;
+:func:`segment_track` runs that over a whole track and recovers the MAP change points and
+segment policies by backtracking the Viterbi path. There is one implementation (no
+Python fallback).
+
+Why numba: the work is a closed-loop simulation per particle and policy (a short
+nearest-segment search, a pure-pursuit target, seven libm calls) with data-dependent
+branches (merge paths stop at their end, particles come and go), which does not
+vectorise into numpy array operations without recomputing or masking most of it, but is
+a tight scalar loop in compiled code. The kernel repeats the per-car Python code's float
+operations in the same order (CPython's ``math.remainder`` and ``math.hypot``, numpy's
+pairwise ``np.sum``, Python's ``min``/``max``), so the answers are the same bit for bit
+(``tests/test_champ.py`` replays the stored reference of the old per-car code:
+policies, posteriors and segments identical). ``scripts/bench_champ.py`` on the shared
+2-core development machine (load 2-3; medians of 5 runs): cars circling the paper ring,
+default parameters (27-30 particles), 9.4 / 10.1 / 11.1 us per car per frame at 10 / 50
+/ 200 cars, lane matching included (the old pure-Python per-car ``OnlineChamp``: 0.8-1.0
+ms per update on the same machine in the same session); 1.09x at 600 s versus 10 s of
+track; the one-car ``OnlineChamp`` view costs about 30 us per update (per-call overhead);
+the first call in a fresh process compiles for about 7 s, later processes load the
+cached kernels in about 0.3 s.
 """
 
 from __future__ import annotations
