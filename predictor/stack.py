@@ -1,0 +1,513 @@
+"""The prediction stack as one object: tracker -> CHAMP -> route context -> forecasts.
+
+:class:`PredictionStack` is what an automated car runs on its sensor frames, and the one
+loop that every user of the stack goes through (the environment's ``predicted`` mode,
+``roundabout demo``, the causal paths of ``estimate``/``segment``/``forecast``, the
+README's library example, the scripts). Given a road map, it takes one sensor frame at a
+time (:meth:`PredictionStack.step`: track ids, measurements ``[x, y, theta]``, time) and
+keeps, for every car:
+
+- the tracker state (:class:`~predictor.tracker.Tracker`, the map-aided IMM of CTRV UKFs,
+  batched over cars in compiled kernels);
+- CHAMP's online posterior over its current policy
+  (:class:`~predictor.champ.BatchChamp`: every car's candidate change points advanced in
+  one compiled call per frame);
+- its route context: the lane it is matched to (one compiled lane match per frame for
+  all cars, shared by CHAMP and the forecaster), the arm it entered from (the first
+  approach lane it was matched to) and the exits it has passed on the ring (each new
+  stretch on a ring junction lane), the inputs of the exit prior of
+  :func:`predictor.exit_intent.geometric_prior`;
+
+and, on request (:meth:`PredictionStack.forecast`), the forecast hypotheses of every car
+with that context. :meth:`PredictionStack.frames` runs the stack over a whole trajectory
+table, frame by frame and causally, which is how the command line and the scripts use it.
+
+Births. A new track has an estimate once the tracker has ``init_samples`` measurements of
+it; the tracker then also gives the filtered estimates of the buffered samples
+(``Tracker.backfill``). They are fed to CHAMP and to the route context before the current
+sample, in time order, at the frame of the birth: they use only measurements up to that
+frame, so this is causal, and it gives CHAMP the same sample sequence as an offline run
+over the table. A car whose track ends (no measurement for ``max_missed`` s) is forgotten
+by every stage; if it comes back it is a new track.
+
+Without a tracker (``filtered=False``) the frames carry states directly
+(:meth:`PredictionStack.observe`): clean ground truth, or estimates made elsewhere.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from predictor.champ import BatchChamp, ChampParams, Segment
+from predictor.forecast import CarContext, Forecaster, ForecastParams, Hypothesis, Model
+from predictor.lanematch import LaneMatcher
+from predictor.policies import ESTIMATE_RESIDUALS, POLICY_NAMES, PolicyLibrary, PolicyParams
+from predictor.roadmap import RoadMap
+from predictor.tracker import Estimates, FilterParams, Tracker
+from predictor.tracks import Tracks
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+_KINDS: tuple[str, ...] = (
+    "approach", "entry_connection", "ring", "ring_connection", "exit_connection", "exit",
+    "other",
+)  # fmt: skip
+_APPROACH = _KINDS.index("approach")
+_RING_CONNECTION = _KINDS.index("ring_connection")
+_MERGE = POLICY_NAMES.index("merge")
+
+
+class StackError(ValueError):
+    """A frame or a request the stack cannot take (bad shapes, no map, wrong mode)."""
+
+
+@dataclass(frozen=True)
+class Birth:
+    """A track that started in a frame: the samples it was initialised from.
+
+    Attributes:
+        times: (K,) s; the last is the frame's.
+        x: (K, 5) the tracker's estimates of those samples (filtered after the fit).
+        P: (K, 5, 5) their covariances.
+        policy: (K - 1,) CHAMP's current policy (index into ``POLICY_NAMES``) after each
+            sample but the last (the frame's own answer is in the frame).
+        posterior: (K - 1,) its probability.
+    """
+
+    times: FloatArray
+    x: FloatArray
+    P: FloatArray
+    policy: IntArray
+    posterior: FloatArray
+
+
+@dataclass(frozen=True)
+class Frame:
+    """What the stack knows of every tracked car after one sensor frame.
+
+    Attributes:
+        time: s.
+        ids: Track ids with an estimate now, (N,).
+        x: (N, 5) states ``[x m, y m, theta rad, v m/s, omega rad/s]``.
+        P: (N, 5, 5) covariances.
+        measured: (N,) whether the car had a measurement in this frame.
+        mode_probabilities: (N, modes) the tracker's mode probabilities.
+        policy: (N,) index into ``POLICY_NAMES`` of CHAMP's current policy.
+        posterior: (N,) CHAMP's posterior probability of that policy.
+        merge_probability: (N,) P(the car is merging now).
+        lane: (N,) index into ``RoadMap.lanes`` (insertion order) of the matched lane.
+        along: (N,) arc position on that lane, m.
+        entry_arm: (N,) arm the car came from, -1 while unknown.
+        exits_passed: (N,) exits the car has passed on the ring.
+        births: The tracks that started in this frame, by id.
+        ended: The tracks that ended in this frame (stale, or ended by the caller since
+            the last frame), by id, with CHAMP's MAP segmentation of their samples (empty
+            without CHAMP).
+    """
+
+    time: float
+    ids: tuple[str, ...]
+    x: FloatArray
+    P: FloatArray
+    measured: NDArray[np.bool_]
+    mode_probabilities: FloatArray
+    policy: IntArray
+    posterior: FloatArray
+    merge_probability: FloatArray
+    lane: IntArray
+    along: FloatArray
+    entry_arm: IntArray
+    exits_passed: IntArray
+    births: Mapping[str, Birth] = field(default_factory=dict)
+    ended: Mapping[str, list[Segment]] = field(default_factory=dict)
+
+    @property
+    def policies(self) -> list[str]:
+        """CHAMP's current policy of each car, by name."""
+        return [POLICY_NAMES[i] for i in self.policy]
+
+    def contexts(self) -> list[CarContext]:
+        """The forecaster's context of each car (entry arm, exits passed, merge posterior).
+
+        The merge posterior is None where the stack does not segment (NaN in the frame).
+        """
+        return [
+            CarContext(None if e < 0 else int(e), int(p), None if m != m else float(m))
+            for e, p, m in zip(self.entry_arm.tolist(), self.exits_passed.tolist(),
+                               self.merge_probability.tolist(), strict=True)
+        ]  # fmt: skip
+
+
+@dataclass
+class _Context:
+    """Route context of every car, by slot (arrays grow by doubling)."""
+
+    slot: dict[str, int] = field(default_factory=dict)
+    entry: IntArray = field(default_factory=lambda: np.full(16, -1, dtype=np.intp))
+    passed: IntArray = field(default_factory=lambda: np.zeros(16, dtype=np.intp))
+    last_kind: IntArray = field(default_factory=lambda: np.full(16, -1, dtype=np.intp))
+    free: list[int] = field(default_factory=list)
+
+    def slots(self, ids: Sequence[str]) -> IntArray:
+        """Slots of ``ids``, new ones allocated (entry unknown, nothing passed)."""
+        out = np.empty(len(ids), dtype=np.intp)
+        for i, car in enumerate(ids):
+            s = self.slot.get(car)
+            if s is None:
+                if not self.free:
+                    cap = len(self.entry)
+                    self.entry = np.concatenate([self.entry, np.full(cap, -1, dtype=np.intp)])
+                    self.passed = np.concatenate([self.passed, np.zeros(cap, dtype=np.intp)])
+                    self.last_kind = np.concatenate(
+                        [self.last_kind, np.full(cap, -1, dtype=np.intp)]
+                    )
+                    self.free = list(range(2 * cap - 1, cap - 1, -1))
+                s = self.slot[car] = self.free.pop()
+                self.entry[s], self.passed[s], self.last_kind[s] = -1, 0, -1
+            out[i] = s
+        return out
+
+    def drop(self, car: str) -> None:
+        s = self.slot.pop(car, None)
+        if s is not None:
+            self.free.append(s)
+
+
+class PredictionStack:
+    """Tracker, online CHAMP, route context and forecaster over sensor frames.
+
+    Args:
+        road: The roundabout. None: tracking only (plain filter, no CHAMP, no forecasts).
+        dt: Time between frames, s.
+        filter_params: Tracker settings (default: the map-aided IMM).
+        policy_params: Residual model and controller of CHAMP's policies (default:
+            :data:`~predictor.policies.ESTIMATE_RESIDUALS`, for tracker estimates).
+        champ_params: CHAMP's segment-length prior and pruning.
+        forecast_params: Forecaster settings.
+        forecast_model: ``"policy"`` (route hypotheses), ``"ctrv"`` or ``"cv"``.
+        filtered: False: no tracker; frames carry states (:meth:`observe`).
+        segment: False: no CHAMP (tracking and context only; forecasts without the
+            merge evidence).
+    """
+
+    def __init__(
+        self,
+        road: RoadMap | None,
+        dt: float,
+        *,
+        filter_params: FilterParams | None = None,
+        policy_params: PolicyParams | None = None,
+        champ_params: ChampParams | None = None,
+        forecast_params: ForecastParams | None = None,
+        forecast_model: Model = "policy",
+        filtered: bool = True,
+        segment: bool = True,
+    ) -> None:
+        if not (np.isfinite(dt) and dt > 0):
+            raise StackError(f"dt must be a positive number of seconds, got {dt!r}")
+        self.road = road
+        self.dt = float(dt)
+        self.tracker = Tracker(dt, filter_params, road) if filtered else None
+        self.champ: BatchChamp | None = None
+        self.forecaster: Forecaster | None = None
+        self._matcher: LaneMatcher | None = None
+        if road is not None:
+            self._matcher = LaneMatcher(road)
+            self.forecaster = Forecaster(road, forecast_params, forecast_model)
+            if segment:
+                library = PolicyLibrary(road, policy_params or ESTIMATE_RESIDUALS)
+                self.champ = BatchChamp(library, dt, champ_params)
+            lanes = list(road.lanes.values())
+            self._lane_kind = np.array([_KINDS.index(ln.kind) for ln in lanes], dtype=np.intp)
+            self._lane_arm = np.array(
+                [-1 if ln.arm is None else ln.arm for ln in lanes], dtype=np.intp
+            )
+        self._ctx = _Context()
+        self._ids: tuple[str, ...] = ()
+        self._frame: Frame | None = None
+        self._ended: dict[str, list[Segment]] = {}
+
+    # ------------------------------------------------------------------ frames
+    @property
+    def frame(self) -> Frame | None:
+        """The last frame's output (None before the first)."""
+        return self._frame
+
+    @property
+    def track_ids(self) -> tuple[str, ...]:
+        """Ids of the cars with an estimate now."""
+        return self._ids
+
+    def step(self, time: float, ids: Sequence[str], z: FloatArray) -> Frame:
+        """Take one sensor frame: measurements ``z: (M, 3)`` ``[x m, y m, theta rad]`` of ``ids``.
+
+        Every tracked car is predicted to ``time``, the measured ones updated, new ids
+        start tracks and stale tracks end (see :class:`~predictor.tracker.Tracker`); then
+        CHAMP and the context take every car's new estimate.
+
+        Raises:
+            StackError: the stack has no tracker (``filtered=False``).
+            ValueError: as :meth:`Tracker.step` (time not advancing by ``dt``, repeated
+                ids, non-finite measurements).
+        """
+        if self.tracker is None:
+            raise StackError("this stack has no tracker (filtered=False): use observe()")
+        est = self.tracker.step(time, ids, z)
+        births: dict[str, Birth] = {}
+        if self.tracker.backfill:
+            births = self._replay_births(self.tracker.backfill)
+            self.tracker.backfill = {}
+        return self._advance(est, births)
+
+    def observe(
+        self, time: float, ids: Sequence[str], x: FloatArray, P: FloatArray | None = None
+    ) -> Frame:
+        """Take one frame of states ``x: (M, 5)`` directly (a stack with ``filtered=False``).
+
+        Cars not listed are ended. ``P`` (M, 5, 5) defaults to a small diagonal (clean data).
+        """
+        if self.tracker is not None:
+            raise StackError("this stack filters measurements: use step()")
+        x = np.asarray(x, dtype=np.float64).reshape(-1, 5)
+        if len(x) != len(ids):
+            raise StackError(f"{len(ids)} ids but {len(x)} states")
+        if P is None:
+            P = np.repeat(_CLEAN_COV[None], len(x), axis=0)
+        est = Estimates(float(time), tuple(ids), x, np.asarray(P, dtype=np.float64),
+                        np.ones(len(x), dtype=bool), np.ones((len(x), 1)))  # fmt: skip
+        return self._advance(est, {})
+
+    def _replay_births(
+        self, backfill: dict[str, tuple[FloatArray, FloatArray, FloatArray]]
+    ) -> dict[str, Birth]:
+        """Feed the new tracks' buffered estimates (all but the current) to CHAMP and context."""
+        born = list(backfill)
+        hist = [backfill[car][1][:-1] for car in born]
+        k = max(len(h) for h in hist)
+        pol = np.zeros((len(born), k), dtype=np.intp)
+        post = np.ones((len(born), k))
+        if self.road is not None:
+            for j in range(k):
+                sel = [i for i, h in enumerate(hist) if j < len(h)]
+                x = np.array([hist[i][j] for i in sel])
+                got = self._champ_and_context([born[i] for i in sel], x)
+                pol[sel, j], post[sel, j] = got[0], got[1]
+        return {
+            car: Birth(*backfill[car], pol[i, : len(hist[i])], post[i, : len(hist[i])])
+            for i, car in enumerate(born)
+        }
+
+    def _advance(self, est: Estimates, births: dict[str, Birth]) -> Frame:
+        ids = est.ids
+        for car in set(self._ids).difference(ids):
+            self.end_track(car)
+        self._ids = ids
+        ended, self._ended = self._ended, {}
+        n = len(ids)
+        if self.road is None:
+            zeros, minus = np.zeros(n, dtype=np.intp), np.full(n, -1, dtype=np.intp)
+            policy, post, lane, along, entry, passed = zeros, np.ones(n), minus, np.zeros(n), \
+                minus, zeros  # fmt: skip
+        else:
+            policy, post, lane, along, entry, passed = self._champ_and_context(list(ids), est.x)
+        merge = np.where(policy == _MERGE, post, 1.0 - post)
+        if self.champ is None:
+            merge = np.full(n, np.nan)
+        self._frame = Frame(
+            est.time, ids, est.x, est.P, est.measured, est.mode_probabilities, policy, post,
+            merge, lane, along, entry, passed, births, ended,
+        )  # fmt: skip
+        return self._frame
+
+    def _champ_and_context(
+        self, ids: list[str], x: FloatArray
+    ) -> tuple[IntArray, FloatArray, IntArray, FloatArray, IntArray, IntArray]:
+        """CHAMP update and route context of cars ``ids`` with states ``x`` (N, 5)."""
+        assert self._matcher is not None and self.forecaster is not None
+        n = len(ids)
+        if n == 0:
+            e = np.zeros(0, dtype=np.intp)
+            return e, np.zeros(0), e, np.zeros(0), e, e
+        lane, _, along = self._matcher.match(x[:, :2], x[:, 2], self.forecaster.params.max_angle)
+        if self.champ is not None:
+            champ_match = None
+            if self.champ.library.params.max_angle == self.forecaster.params.max_angle:
+                champ_match = (lane, along)
+            policy, post = self.champ.update(ids, x[:, :2], x[:, 2], x[:, 3], champ_match)
+        else:
+            policy, post = np.zeros(n, dtype=np.intp), np.full(n, 0.5)
+        ctx = self._ctx
+        slots = ctx.slots(ids)
+        kind = self._lane_kind[lane]
+        new = ctx.last_kind[slots] < 0
+        ctx.last_kind[slots[new]] = kind[new]  # a first sample has no transition before it
+        ctx.passed[slots] += (kind == _RING_CONNECTION) & (ctx.last_kind[slots] != _RING_CONNECTION)
+        ctx.last_kind[slots] = kind
+        enter = (ctx.entry[slots] < 0) & (kind == _APPROACH)
+        ctx.entry[slots[enter]] = self._lane_arm[lane[enter]]
+        return policy, post, lane, along, ctx.entry[slots].copy(), ctx.passed[slots].copy()
+
+    def end_track(self, track_id: str) -> list[Segment]:
+        """Forget ``track_id`` in every stage now (it left the sensor range for good).
+
+        Returns CHAMP's MAP segmentation of its samples (empty without CHAMP or when the
+        stack did not know the car); the next frame lists it in ``ended`` too.
+        """
+        if self.tracker is not None:
+            self.tracker.end_track(track_id)
+        segments: list[Segment] = []
+        if self.champ is not None and track_id in self.champ.track_ids:
+            segments = self.champ.segments(track_id)
+            self.champ.drop([track_id])
+        if track_id in self._ctx.slot:
+            self._ctx.drop(track_id)
+            self._ended[track_id] = segments
+        if track_id in self._ids:
+            self._ids = tuple(car for car in self._ids if car != track_id)
+        return segments
+
+    # ------------------------------------------------------------------ outputs
+    def forecast(
+        self, frame: Frame | None = None, cars: IntArray | None = None
+    ) -> list[list[Hypothesis]]:
+        """Forecast hypotheses of the cars of ``frame`` (default: the last), most likely first.
+
+        Args:
+            frame: A frame of this stack (default: the last one).
+            cars: Indices of the frame's cars to forecast (default: all), (K,).
+
+        Returns:
+            Per car (in the order of ``cars``), its hypotheses, most likely first.
+
+        Raises:
+            StackError: no map, or no frame yet.
+        """
+        if self.forecaster is None:
+            raise StackError("forecasts need a road map")
+        frame = frame or self._frame
+        if frame is None:
+            raise StackError("no frame yet: call step() first")
+        idx = np.arange(len(frame.ids)) if cars is None else np.asarray(cars, dtype=np.intp)
+        if idx.size == 0:
+            return []
+        ctx = frame.contexts()
+        return self.forecaster.forecast(
+            frame.x[idx], frame.P[idx], [ctx[i] for i in idx],
+            match=(frame.lane[idx], frame.along[idx]),
+        )  # fmt: skip
+
+    def segments(self, track_id: str) -> list[Segment]:
+        """CHAMP's MAP segmentation of ``track_id``'s samples so far (sample indices)."""
+        if self.champ is None:
+            raise StackError("this stack does not segment (segment=False or no map)")
+        return self.champ.segments(track_id)
+
+    # ------------------------------------------------------------------ tables
+    def frames(
+        self,
+        tracks: Tracks,
+        *,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> Iterator[TableStep]:
+        """Run the stack over a trajectory table, one frame per time step, causally.
+
+        Frames run from the table's first to its last time step, including steps with no
+        rows (predict-only). Each track is ended right after its last row's frame, so a
+        car's estimates never outlive its data, and its CHAMP segmentation comes back in
+        that step's ``ended``. ``progress(done, total)`` is called after each frame.
+
+        Raises:
+            StackError: the table's time step differs from the stack's ``dt``.
+        """
+        n = len(tracks)
+        if n == 0:
+            return
+        dt = tracks.time_step()
+        if abs(dt - self.dt) > 1e-6 * max(1.0, self.dt):
+            raise StackError(
+                f"the table's time step is {dt:g} s but the stack's dt is {self.dt:g} s"
+            )
+        t0 = float(np.min(tracks.time))
+        tick = np.rint((tracks.time - t0) / dt).astype(np.int64)
+        order = np.argsort(tick, kind="stable")
+        total = int(tick.max()) + 1
+        starts = np.searchsorted(tick[order], np.arange(total + 1))
+        ids_all = [str(v) for v in tracks.track_id]
+        row_of = {(ids_all[i], int(tick[i])): i for i in range(n)}
+        ending: dict[int, list[str]] = {}
+        for tid, idx in tracks.groups():
+            ending.setdefault(int(tick[idx[-1]]), []).append(tid)
+        states = _table_states(tracks) if self.tracker is None else None
+        for k in range(total):
+            rows = order[starts[k] : starts[k + 1]]
+            ids = [ids_all[i] for i in rows]
+            time = t0 + k * dt
+            if states is None:
+                z = np.column_stack([tracks.x[rows], tracks.y[rows], tracks.heading[rows]])
+                frame = self.step(time, ids, z)
+            else:
+                frame = self.observe(time, ids, states[rows])
+            car_rows = np.array([row_of.get((car, k), -1) for car in frame.ids], dtype=np.intp)
+            birth_rows = {
+                car: np.array(
+                    [row_of.get((car, round((t - t0) / dt)), -1) for t in b.times[:-1]],
+                    dtype=np.intp,
+                )
+                for car, b in frame.births.items()
+            }
+            ended = dict(frame.ended)
+            for tid in ending.get(k, ()):
+                if tid in self._ctx.slot:
+                    ended[tid] = self.end_track(tid)
+                    del self._ended[tid]
+            yield TableStep(frame, rows, car_rows, birth_rows, ended)
+            if progress is not None:
+                progress(k + 1, total)
+
+
+@dataclass(frozen=True)
+class TableStep:
+    """One frame of :meth:`PredictionStack.frames` with its place in the table.
+
+    Attributes:
+        frame: The stack's output.
+        rows: (M,) table rows of this time step.
+        car_rows: (N,) for each car of the frame, the table row of its sample now, or -1
+            (predicted only).
+        birth_rows: For each car born now, the rows of its replayed samples (K - 1,).
+        ended: Cars ended at this step (stale, or after their last row), with CHAMP's
+            MAP segmentation of their samples.
+    """
+
+    frame: Frame
+    rows: IntArray
+    car_rows: IntArray
+    birth_rows: Mapping[str, IntArray]
+    ended: Mapping[str, list[Segment]]
+
+
+#: Covariance given to clean states (``observe`` without P), in the state's units squared.
+_CLEAN_COV = np.diag([0.01, 0.01, 1e-4, 0.01, 1e-4])
+
+
+def _table_states(tracks: Tracks) -> FloatArray:
+    """States ``(N, 5)`` of a table of clean tracks or estimates.
+
+    Speed from the ``speed`` column or, without one, from position differences (the
+    first row of a track takes its second's); yaw rate from ``yaw_rate`` or 0.
+    """
+    speed = tracks.speed
+    if speed is None:
+        speed = np.zeros(len(tracks))
+        dt = tracks.time_step()
+        for _, idx in tracks.groups():
+            if len(idx) > 1:
+                step = np.hypot(np.diff(tracks.x[idx]), np.diff(tracks.y[idx])) / dt
+                speed[idx] = np.concatenate([[step[0]], step])
+    yaw = tracks.yaw_rate if tracks.yaw_rate is not None else np.zeros(len(tracks))
+    return np.column_stack([tracks.x, tracks.y, tracks.heading, speed, yaw])

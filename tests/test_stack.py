@@ -1,0 +1,225 @@
+"""The prediction stack: one loop, the old answers, the route context, births and ends."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from predictor.forecast import forecast_table
+from predictor.policies import POLICY_NAMES
+from predictor.roadmap import RoadMap, load_sumo_net
+from predictor.segmentation import segment_tracks
+from predictor.stack import PredictionStack, StackError
+from predictor.tracks import Tracks
+from roundabout_env.scenarios import get_scenario
+
+REFERENCE = Path(__file__).parent / "data" / "stack_reference.npz"
+SCENARIOS = ("paper", "two-lane", "three-arm")
+
+
+@pytest.fixture(scope="module")
+def reference() -> dict[str, np.ndarray]:
+    with np.load(REFERENCE) as data:
+        return {k: data[k] for k in data.files}
+
+
+def _road(name: str) -> RoadMap:
+    return load_sumo_net(get_scenario(name).net_file)
+
+
+def _measurements(ref: dict[str, np.ndarray], name: str, rows: np.ndarray | None = None) -> Tracks:
+    z = ref[f"{name}/meas_z"]
+    sel = slice(None) if rows is None else rows
+    return Tracks(
+        track_id=ref[f"{name}/meas_id"][sel],
+        time=ref[f"{name}/meas_time"][sel],
+        x=z[sel, 0],
+        y=z[sel, 1],
+        heading=z[sel, 2],
+    )
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_frames_give_the_old_trackers_estimates(reference: dict, name: str) -> None:
+    """The stack's tracker output equals the per-car loop's, frame by frame (1e-9).
+
+    The reference loop let a track time out 1 s after its last measurement; frames()
+    ends each track right after its last row, so the reference has a few predict-only
+    rows more: every row of the stack must be in it, and match.
+    """
+    ref = reference
+    stack = PredictionStack(_road(name), float(ref[f"{name}/dt"]))
+    got: dict[tuple[int, str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    for f, step in enumerate(stack.frames(_measurements(ref, name))):
+        fr = step.frame
+        for i, car in enumerate(fr.ids):
+            got[(f, car)] = (fr.x[i], fr.P[i], fr.mode_probabilities[i])
+    index = {
+        (int(f), str(c)): j
+        for j, (f, c) in enumerate(zip(ref[f"{name}/frame"], ref[f"{name}/id"], strict=True))
+    }
+    assert set(got) <= set(index) and len(got) > 0.9 * len(index)
+    rows = [index[key] for key in got]
+    for k, name_ in enumerate(("x", "P", "mu")):
+        new = np.array([v[k] for v in got.values()])
+        np.testing.assert_allclose(new, ref[f"{name}/{name_}"][rows], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_causal_segment_command_gives_the_old_answers(reference: dict, name: str) -> None:
+    """``segment --causal --online`` through the stack equals the old per-track loop."""
+    ref = reference
+    rows = ref[f"{name}/cli_rows"]
+    tracks = _measurements(ref, name, rows)
+    seg = segment_tracks(tracks, _road(name), source="causal", online=True)
+    policy = np.array([POLICY_NAMES.index(p) for p in seg.policy])
+    np.testing.assert_array_equal(policy, ref[f"{name}/cli_policy"])
+    np.testing.assert_array_equal(seg.column("changepoint"), ref[f"{name}/cli_changepoint"])
+    online = np.array([POLICY_NAMES.index(p) for p in seg.column("online_policy")])
+    np.testing.assert_array_equal(online, ref[f"{name}/cli_online_policy"])
+    np.testing.assert_allclose(
+        seg.column("online_probability"), ref[f"{name}/cli_online_probability"], atol=1e-9
+    )
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_forecast_command_gives_the_old_answers(reference: dict, name: str) -> None:
+    """``forecast`` through the stack equals the old per-track loop, row for row."""
+    ref = reference
+    tracks = _measurements(ref, name, ref[f"{name}/cli_rows"])
+    rows = forecast_table(tracks, _road(name), every=1.0)
+    assert [r.track_id for r in rows] == ref[f"{name}/cli_fc_track"].tolist()
+    assert [r.hypothesis for r in rows] == ref[f"{name}/cli_fc_name"].tolist()
+    np.testing.assert_allclose([r.t0 for r in rows], ref[f"{name}/cli_fc_t0"], atol=1e-12)
+    np.testing.assert_allclose([r.probability for r in rows], ref[f"{name}/cli_fc_prob"], atol=1e-9)
+    got = np.array([(r.time, r.x, r.y, r.std_x, r.std_y, r.cov_xy) for r in rows])
+    np.testing.assert_allclose(got, ref[f"{name}/cli_fc_xy"], atol=1e-7)
+
+
+def _route_track(road: RoadMap, entry: int, exit_: int, speed: float = 8.0) -> Tracks:
+    """A clean track along the centrelines of the route from arm ``entry`` to ``exit_``."""
+    edges = road.od_routes()[(entry, exit_)]
+    chain = [f"{edges[0]}_0"]
+    for edge in edges[1:]:
+        nxt = f"{edge}_0"
+        conn = next(c for c in road.connections if c.from_lane == chain[-1] and c.to_lane == nxt)
+        chain += [*conn.via, nxt]
+    pts = np.vstack([road.lane(v).shape for v in chain])
+    keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
+    pts = pts[keep]
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    t = np.arange(0.0, s[-1] / speed, 0.1)
+    x, y = np.interp(t * speed, s, pts[:, 0]), np.interp(t * speed, s, pts[:, 1])
+    heading = np.arctan2(np.gradient(y), np.gradient(x))
+    n = len(t)
+    return Tracks(np.full(n, "car"), t, x, y, heading, speed=np.full(n, speed))
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_context_counts_the_exits_a_car_passes_and_keeps_its_entry_arm(name: str) -> None:
+    """On every route of every shipped map: entry arm = origin, exits passed counted by hand.
+
+    A car from arm a to arm b (arms counter-clockwise, traffic counter-clockwise, every arm
+    with an exit on these maps) passes (b - a) mod n - 1 exits.
+    """
+    road = _road(name)
+    n = len(road.arms)
+    for entry, exit_ in sorted(road.od_routes()):
+        stack = PredictionStack(road, 0.1, filtered=False)
+        passed, arms = [], set()
+        for step in stack.frames(_route_track(road, entry, exit_)):
+            f = step.frame
+            passed.append(int(f.exits_passed[0]))
+            arms.add(int(f.entry_arm[0]))
+        assert arms == {entry}, (entry, exit_)
+        assert passed[-1] == (exit_ - entry) % n - 1, (entry, exit_)
+        assert np.all(np.diff(passed) >= 0) and passed[0] == 0
+
+
+def test_births_replay_the_buffered_samples_and_ends_return_segments() -> None:
+    road = _road("paper")
+    track = _route_track(road, 0, 2)
+    noisy = track.replace(
+        x=track.x + np.random.default_rng(1).normal(0, 0.3, len(track)),
+        y=track.y + np.random.default_rng(2).normal(0, 0.3, len(track)),
+    )
+    stack = PredictionStack(road, 0.1)
+    assert stack.champ is not None
+    births, ended, frames = {}, {}, 0
+    for step in stack.frames(noisy):
+        births.update(step.frame.births)
+        ended.update(step.ended)
+        frames += 1
+        if step.frame.ids and not ended:
+            # every sample of the car so far went through CHAMP: the buffered ones too
+            assert stack.champ.samples("car") == frames
+    init = stack.tracker.params.init_samples if stack.tracker else 0
+    assert list(births) == ["car"] and len(births["car"].times) == init
+    assert len(births["car"].policy) == init - 1
+    assert list(ended) == ["car"] and stack.track_ids == ()
+    segments = ended["car"]
+    assert segments[0].start == 0 and segments[-1].end == len(noisy) - 1
+    # lane keep, merge (entry), lane keep, merge (exit), lane keep
+    policies = [s.policy for s in segments]
+    merged = [p for i, p in enumerate(policies) if i == 0 or p != policies[i - 1]]
+    assert merged == ["lane_keep", "merge", "lane_keep", "merge", "lane_keep"]
+
+
+def test_a_car_that_vanishes_is_ended_in_every_stage() -> None:
+    road = _road("paper")
+    track = _route_track(road, 1, 3)
+    stack = PredictionStack(road, 0.1)
+    z = np.column_stack([track.x, track.y, track.heading])
+    for k in range(40):
+        stack.step(k * 0.1, ["car"], z[k : k + 1])
+    assert stack.track_ids == ("car",)
+    gone = 0
+    for k in range(40, 60):  # no more measurements: dropped after max_missed (1 s)
+        f = stack.step(k * 0.1, [], np.zeros((0, 3)))
+        if "car" in f.ended:
+            gone = k
+            assert len(f.ended["car"]) >= 1
+    assert gone and stack.track_ids == ()
+    assert stack.champ is not None and "car" not in stack.champ.track_ids
+
+
+def test_forecasts_use_the_context() -> None:
+    """A ring car's exit prior follows its entry arm: no U-turn back to where it came from."""
+    road = _road("paper")
+    track = _route_track(road, 0, 3)
+    stack = PredictionStack(road, 0.1, filtered=False)
+    last = None
+    for step in stack.frames(track):
+        f = step.frame
+        lane = list(road.lanes.values())[int(f.lane[0])]
+        if lane.kind == "ring" and int(f.exits_passed[0]) == 2:
+            last = f  # on the ring before arm 3's exit, having passed arms 1 and 2
+    assert last is not None
+    hyps = stack.forecast(last)[0]
+    names = {h.name: h.probability for h in hyps}
+    # from arm 0, past 2 exits, the next exit (arm 3) is the only one left but a U-turn
+    assert names.get("exit 3", 0.0) == pytest.approx(1.0)
+
+
+def test_bad_use_is_a_clear_error() -> None:
+    road = _road("paper")
+    with pytest.raises(StackError, match="dt"):
+        PredictionStack(road, 0.0)
+    clean = PredictionStack(road, 0.1, filtered=False)
+    with pytest.raises(StackError, match="observe"):
+        clean.step(0.0, ["a"], np.zeros((1, 3)))
+    with pytest.raises(StackError, match="2 ids but 1 states"):
+        clean.observe(0.0, ["a", "b"], np.zeros((1, 5)))
+    with pytest.raises(StackError, match="no frame"):
+        clean.forecast()
+    with pytest.raises(StackError, match="step"):
+        PredictionStack(road, 0.1).observe(0.0, ["a"], np.zeros((1, 5)))
+    with pytest.raises(StackError, match="road map"):
+        PredictionStack(None, 0.1).forecast()
+    track = _route_track(road, 0, 2)
+    with pytest.raises(StackError, match="time step"):
+        list(PredictionStack(road, 0.2).frames(track))
+    assert math.isfinite(track.time_step())
