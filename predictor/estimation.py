@@ -1,8 +1,8 @@
 """Estimate every track of a trajectory table: the tracker run offline, and a smoother.
 
-:func:`estimate_tracks` feeds a :class:`~predictor.tracks.Tracks` table to the
-:class:`~predictor.tracker.Tracker` one time step at a time (all vehicles of a step in one
-batched call) and returns the estimates as a table of the same rows, with columns
+:func:`estimate_tracks` feeds a :class:`~predictor.tracks.Tracks` table to the tracker
+of a :class:`~predictor.stack.PredictionStack` one time step at a time (all vehicles of a
+step in one batched call) and returns the estimates as a table of the same rows, with columns
 ``x, y, heading, speed, yaw_rate`` replaced by the estimates and ``std_<name>`` columns for
 their standard deviations. Gaps in a track (missing samples) are predict-only steps.
 
@@ -16,6 +16,7 @@ over each track's filtered states: offline, it uses the whole track.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +24,7 @@ from numpy.typing import NDArray
 
 from predictor.ctrv import STATE_DIM, ctrv_transition
 from predictor.roadmap import RoadMap
-from predictor.tracker import Estimates, FilterParams, Tracker
+from predictor.tracker import FilterParams
 from predictor.tracks import Tracks, wrap_angle
 from predictor.ukf import BatchUKF, MerweSigmaPoints, symmetrise
 
@@ -51,8 +52,15 @@ def run_filter(
     params: FilterParams | None = None,
     road: RoadMap | None = None,
     smooth: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> TrackEstimates:
-    """Filter (and optionally smooth) every track of ``tracks``; one estimate per row."""
+    """Filter (and optionally smooth) every track of ``tracks``; one estimate per row.
+
+    The table goes through :meth:`PredictionStack.frames <predictor.stack.PredictionStack.frames>`
+    (tracking only); ``progress(done, total)`` is called after each frame.
+    """
+    from predictor.stack import PredictionStack
+
     params = params or FilterParams()
     n = len(tracks)
     if n == 0:
@@ -66,67 +74,44 @@ def run_filter(
             f"initialise a filter ({len(short)} such track(s))"
         )
     t0 = float(np.min(tracks.time))
-    tick = np.rint((tracks.time - t0) / dt).astype(np.int64)
-    order = np.argsort(tick, kind="stable")
-    bounds = np.flatnonzero(np.diff(tick[order])) + 1
-    tracker = Tracker(dt, params, road)
+    stack = PredictionStack(road, dt, filter_params=params, segment=False)
     out_x = np.full((n, STATE_DIM), np.nan)
     out_p = np.full((n, STATE_DIM, STATE_DIM), np.nan)
     causal = np.zeros(n, dtype=bool)
-    row_of: dict[tuple[str, int], int] = {
-        (str(tracks.track_id[i]), int(tick[i])): int(i) for i in range(n)
-    }
-    last_tick = {tid: int(tick[idx[-1]]) for tid, idx in groups}
     # per track, the filtered history of every tick (with predict-only ticks), for smoothing
-    history: dict[str, list[tuple[int, FloatArray, FloatArray, FloatArray]]] = {}
-    step_rows = np.split(order, bounds)
-    k_prev: int | None = None
-    for rows in step_rows:
-        k = int(tick[rows[0]])
-        # predict-only steps across times where no vehicle at all was measured
-        while k_prev is not None and k_prev + 1 < k:
-            k_prev += 1
-            _record(tracker.step(t0 + k_prev * dt, [], np.zeros((0, 3))), k_prev, history)
-        ids = [str(tracks.track_id[i]) for i in rows]
-        z = np.column_stack([tracks.x[rows], tracks.y[rows], tracks.heading[rows]])
-        est = tracker.step(t0 + k * dt, ids, z)
-        _record(est, k, history)
-        prior = np.array(params.mode_prior)
-        for tid, (times, xs, ps) in tracker.backfill.items():
-            for j, tt in enumerate(times[:-1]):
-                kk = round((tt - t0) / dt)
-                history.setdefault(tid, []).append((kk, xs[j], ps[j], prior))
-        tracker.backfill.clear()
-        for tid in ids:
-            if last_tick[tid] == k:
-                tracker.end_track(tid)
-        k_prev = k
-    for tid, hist in history.items():
+    history: dict[str, list[tuple[int, int, FloatArray, FloatArray, FloatArray]]] = {}
+    prior = np.array(params.mode_prior)
+    for step in stack.frames(tracks, progress=progress):
+        f = step.frame
+        k = round((f.time - t0) / dt)
+        for tid, b in f.births.items():
+            rows = step.birth_rows[tid]
+            for j in range(len(b.times) - 1):
+                history.setdefault(tid, []).append(
+                    (k - len(b.times) + 1 + j, int(rows[j]), b.x[j], b.P[j], prior)
+                )
+        for i, tid in enumerate(f.ids):
+            history.setdefault(tid, []).append(
+                (k, int(step.car_rows[i]), f.x[i], f.P[i], f.mode_probabilities[i])
+            )
+    for hist in history.values():
         hist.sort(key=lambda item: item[0])
         ticks = np.array([h[0] for h in hist])
-        xs = np.array([h[1] for h in hist])
-        ps = np.array([h[2] for h in hist])
-        mus = np.array([h[3] for h in hist])
+        rows = np.array([h[1] for h in hist])
+        xs = np.array([h[2] for h in hist])
+        ps = np.array([h[3] for h in hist])
+        mus = np.array([h[4] for h in hist])
         first_causal = ticks[0] + params.init_samples - 1
         if smooth:
             xs, ps = rts_smooth(xs, ps, mus, dt, params)
-        for kk, xk, pk in zip(ticks, xs, ps, strict=True):
-            row = row_of.get((tid, int(kk)))
-            if row is not None:
-                out_x[row], out_p[row] = xk, pk
-                causal[row] = (not smooth) and kk >= first_causal
+        have = rows >= 0
+        out_x[rows[have]], out_p[rows[have]] = xs[have], ps[have]
+        causal[rows[have]] = (not smooth) and (ticks[have] >= first_causal)
     missing = np.flatnonzero(~np.all(np.isfinite(out_x), axis=1))
     if missing.size:  # cannot happen for valid tables; a clear message if it does
         i = int(missing[0])
         raise RuntimeError(f"no estimate for track {tracks.track_id[i]!r} at t={tracks.time[i]} s")
     return TrackEstimates(out_x, out_p, causal)
-
-
-def _record(
-    est: Estimates, k: int, history: dict[str, list[tuple[int, FloatArray, FloatArray, FloatArray]]]
-) -> None:
-    for i, tid in enumerate(est.ids):
-        history.setdefault(tid, []).append((k, est.x[i], est.P[i], est.mode_probabilities[i]))
 
 
 def rts_smooth(
@@ -181,14 +166,15 @@ def estimate_tracks(
     params: FilterParams | None = None,
     road: RoadMap | None = None,
     smooth: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Tracks:
-    """The table of estimates (DESIGN.md ``estimate`` format) for the rows of ``tracks``.
+    """The table of estimates (the ``estimate`` command's format) for the rows of ``tracks``.
 
     Columns: ``track_id, time, x, y, heading, speed, yaw_rate`` (estimates; heading in
     (-pi, pi]), ``lane_id`` and ``policy`` passed through when present, then
     ``std_x, std_y, std_heading, std_speed, std_yaw_rate`` (m, m, rad, m/s, rad/s).
     """
-    est = run_filter(tracks, params, road, smooth)
+    est = run_filter(tracks, params, road, smooth, progress)
     std = np.sqrt(np.maximum(np.diagonal(est.P, axis1=1, axis2=2), 0.0))
     extra = {f"std_{name}": std[:, i] for i, name in enumerate(STATE_COLUMNS)}
     return Tracks(

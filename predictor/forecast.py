@@ -15,9 +15,24 @@ next exit is taken with the geometric probability of :func:`predictor.exit_inten
 (entry arm and exits passed), combined with CHAMP's merge posterior when it is given
 (:meth:`~predictor.exit_intent.ExitIntentModel.combine`).
 
-Everything is batched: all cars, hypotheses and sigma points are simulated together in
-one array program (no Python loop over cars in the simulation), on route centrelines
-resampled every ``ds`` metres so that a lookahead point is one index away.
+Everything is batched, in compiled kernels (numba, :func:`predictor._jit.njit`): one lane
+match for all cars (:class:`~predictor.lanematch.LaneMatcher`, or the caller's), the
+hypotheses from per-lane tables (lane kind, next exit arm, the lanes to it; routes from
+each lane's start, resampled every ``ds`` metres so that a lookahead point is one index
+away, built once per lane), and the sigma points, the simulation of every car x
+hypothesis x sigma point and the moments in one kernel call; only the :class:`Hypothesis`
+objects are built in Python. Why numba: the work is a short serial loop per sigma point
+(30 steps of pure pursuit, each needing the previous step's position) over a few dozen
+hypotheses, which numpy can only batch across points at a cost of ~10 array operations
+per step (~1.5 us each whatever the batch size), and per-car Python to set the routes up;
+compiled, a step of one sigma point costs ~30 ns. The headings are carried as (cos, sin)
+and turned by rotations, pure pursuit's sin(alpha) comes from a cross product instead of
+an angle difference: the same model as the angle form, equal to it to ~1e-12 m over a
+3 s forecast (``tests/test_forecast.py`` checks the per-car code's stored answers to
+1e-9). Cost per call (``scripts/bench_forecast.py``, policy model, 3 s at 0.1 s, on a
+2-core VM): 0.19 ms for 10 cars, 0.86 ms for 50, 3.4 ms for 200 (0.05 ms for 1; was
+2.6, 6.5 and 28 ms), the baselines 5 us per car; compiling the kernels takes about 6 s
+once per machine (numba's on-disk cache), loading them 0.1 s.
 
 Baselines in the same API (``model=``): ``"cv"`` (constant velocity along the estimated
 heading) and ``"ctrv"`` (the UKF state rolled forward with constant yaw rate, no map),
@@ -28,7 +43,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -36,7 +51,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from predictor._jit import njit
-from predictor.exit_intent import exits_passed
 from predictor.lanematch import LaneMatcher
 from predictor.roadmap import RoadMap
 from predictor.tracks import Tracks
@@ -988,63 +1002,58 @@ def forecast_table(
     every: float = 1.0,
     model: Model = "policy",
     filtered: bool = True,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[ForecastRow]:
     """Forecasts of every track every ``every`` seconds, from data up to each t0 (causal).
 
-    The measurements go through the causal map-aided tracker (unless ``filtered`` is
-    False: the input already holds estimates, with ``speed`` and ``yaw_rate`` columns),
-    and online CHAMP gives each car's merge posterior; the entry arm and the exits passed
-    come from the lanes the estimates matched so far.
+    The table goes through :meth:`PredictionStack.frames <predictor.stack.PredictionStack.frames>`:
+    the measurements through the causal map-aided tracker (unless ``filtered`` is False:
+    the input already holds estimates, with ``speed`` and ``yaw_rate`` columns), online
+    CHAMP gives each car's merge posterior, and the entry arm and exits passed come from
+    the lanes the estimates matched so far. A track's first forecast is at its first
+    causal estimate (its ``init_samples``-th row when filtered), then every ``every`` s of
+    its rows. Rows come track by track (in order of first appearance), then by t0.
+    ``progress(done, total)`` is called after each frame.
     """
-    from predictor.champ import merge_probability, segment_track
-    from predictor.estimation import run_filter
     from predictor.policies import ESTIMATE_RESIDUALS
+    from predictor.stack import PredictionStack
     from predictor.tracker import FilterParams
 
     params = params or ForecastParams()
     if not (math.isfinite(every) and every > 0):
         raise ValueError(f"every must be a positive number of seconds, got {every!r}")
+    if not filtered and (tracks.speed is None or tracks.yaw_rate is None):
+        raise ValueError("unfiltered forecasts need speed and yaw_rate columns")
     dt = tracks.time_step()
-    if filtered:
-        est = run_filter(tracks, road=road)
-        states, covs = est.x, est.P
-    else:
-        if tracks.speed is None or tracks.yaw_rate is None:
-            raise ValueError("unfiltered forecasts need speed and yaw_rate columns")
-        states = np.column_stack(
-            [tracks.x, tracks.y, tracks.heading, tracks.speed, tracks.yaw_rate]
-        )
-        small = np.diag([0.01, 0.01, 1e-4, 0.01, 1e-4])
-        covs = np.repeat(small[None], len(tracks), axis=0)
     step = max(1, round(every / dt))
-    fc = Forecaster(road, params, model)
-    residuals = ESTIMATE_RESIDUALS
-    rows: list[ForecastRow] = []
+    stack = PredictionStack(road, dt, policy_params=ESTIMATE_RESIDUALS, forecast_params=params,
+                            forecast_model=model, filtered=filtered)  # fmt: skip
+    # the tracker's first init_samples - 1 estimates are fitted after the fact: skip them
+    first = FilterParams().init_samples - 1 if filtered else 0
+    pos = np.empty(len(tracks), dtype=np.intp)  # each row's place in its track
+    order: dict[str, int] = {}
     for tid, idx in tracks.groups():
-        ids, _, _ = road.nearest_lane(states[idx, :2], states[idx, 2], params.max_angle)
-        kinds = [road.lane(i).kind for i in ids]
-        _, online, prob = segment_track(
-            states[idx, :2], states[idx, 2], states[idx, 3], dt, road, None, residuals
-        )
-        entry = next((road.lane(i).arm for i in ids if road.lane(i).kind == "approach"), None)
-        # the tracker's first init_samples - 1 estimates are fitted after the fact: skip them
-        first = FilterParams().init_samples - 1 if filtered else 0
-        origins = list(range(first, len(idx), step))
-        ctx = []
-        for k in origins:
-            passed = exits_passed(kinds[: k + 1])
-            merge = merge_probability(online[k], float(prob[k]))
-            ctx.append(CarContext(entry_arm=entry, exits_passed=passed, merge_probability=merge))
-        sel = idx[origins]
-        hyps = fc.forecast(states[sel], covs[sel], ctx)
-        for row, hy in zip(sel, hyps, strict=True):
-            t0 = float(tracks.time[row])
+        pos[idx] = np.arange(len(idx))
+        order[tid] = len(order)
+    per_track: list[list[ForecastRow]] = [[] for _ in order]
+    offsets = (np.arange(params.steps) + 1) * params.dt
+    for st in stack.frames(tracks, progress=progress):
+        rows = st.car_rows
+        p = np.where(rows >= 0, pos[rows], -1)
+        sel = np.flatnonzero((p >= first) & ((p - first) % step == 0))
+        if sel.size == 0:
+            continue
+        hyps = stack.forecast(st.frame, sel)
+        for i, hy in zip(sel.tolist(), hyps, strict=True):
+            tid = st.frame.ids[i]
+            t0 = float(tracks.time[rows[i]])
+            out = per_track[order[tid]]
             for h in hy:
+                sx = np.sqrt(h.cov[:, 0, 0]).tolist()
+                sy = np.sqrt(h.cov[:, 1, 1]).tolist()
+                cxy = h.cov[:, 0, 1].tolist()
+                mx, my = h.mean[:, 0].tolist(), h.mean[:, 1].tolist()
                 for j in range(params.steps):
-                    c = h.cov[j]
-                    rows.append(ForecastRow(
-                        str(tid), t0, h.name, h.probability, t0 + (j + 1) * params.dt,
-                        float(h.mean[j, 0]), float(h.mean[j, 1]), math.sqrt(c[0, 0]),
-                        math.sqrt(c[1, 1]), float(c[0, 1]),
-                    ))  # fmt: skip
-    return rows
+                    out.append(ForecastRow(tid, t0, h.name, h.probability, t0 + float(offsets[j]),
+                                           mx[j], my[j], sx[j], sy[j], cxy[j]))  # fmt: skip
+    return [row for rows_ in per_track for row in rows_]

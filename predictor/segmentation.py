@@ -17,14 +17,15 @@ What CHAMP sees, by ``source``:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from predictor.champ import ChampParams, Segment, SegmentationError, segment_track
+from predictor.champ import ChampParams, Segment, SegmentationError
 from predictor.estimation import run_filter
-from predictor.policies import ESTIMATE_RESIDUALS, PolicyParams
+from predictor.policies import ESTIMATE_RESIDUALS, POLICY_NAMES, PolicyParams
 from predictor.roadmap import RoadMap
 from predictor.tracker import FilterParams
 from predictor.tracks import Tracks
@@ -64,8 +65,12 @@ def segment_tracks(
     policy_params: PolicyParams | None = None,
     filter_params: FilterParams | None = None,
     online: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Tracks:
     """Policy and change points of every row of ``tracks`` (see the module docstring).
+
+    The table goes through :meth:`PredictionStack.frames <predictor.stack.PredictionStack.frames>`:
+    CHAMP runs on every car of a frame in one batched call.
 
     Args:
         tracks: Measurements (or clean tracks with ``source="none"``).
@@ -76,42 +81,61 @@ def segment_tracks(
         filter_params: Tracker settings when filtering.
         online: Also add ``online_policy`` and ``online_probability`` columns: the
             policy CHAMP reported at each row from the rows up to it, and its probability.
+        progress: Called as ``progress(done, total)`` after each frame.
 
     Raises:
         SegmentationError: a track too short, or an unknown source.
     """
+    from predictor.stack import PredictionStack
+
     if source not in RESIDUALS:
         raise SegmentationError(f"unknown source {source!r}; use smooth, causal or none")
-    dt = tracks.time_step()
-    if source == "none":
-        xy = np.column_stack([tracks.x, tracks.y])
-        heading = tracks.heading
-        speed = tracks.speed
-    else:
-        est = run_filter(tracks, filter_params, road if source == "causal" else None,
-                         smooth=source == "smooth")  # fmt: skip
-        xy, heading, speed = est.x[:, :2], est.x[:, 2], est.x[:, 3]
-    prm = policy_params or RESIDUALS[source]
-    n = len(tracks)
-    policy = np.empty(n, dtype=object)
-    change = np.zeros(n, dtype=np.int64)
-    online_policy = np.empty(n, dtype=object)
-    online_prob = np.zeros(n)
     for tid, idx in tracks.groups():
         if len(idx) < 2:
             raise SegmentationError(f"track {tid!r} has {len(idx)} row, too short to segment")
-        if speed is None:
-            step = np.hypot(*np.diff(xy[idx], axis=0).T) / dt
-            v = np.concatenate([[step[0]], step])
-        else:
-            v = speed[idx]
-        segs, on_pol, on_prob = segment_track(xy[idx], heading[idx], v, dt, road, champ, prm)
-        for seg in merge_runs(segs):
-            rows = idx[seg.start : seg.end + 1]
-            policy[rows] = seg.policy
-            change[idx[seg.start]] = 1
-        online_policy[idx] = on_pol
-        online_prob[idx] = on_prob
+    dt = tracks.time_step()
+    prm = policy_params or RESIDUALS[source]
+    table = tracks
+    if source == "smooth":
+        est = run_filter(tracks, filter_params, None, smooth=True)
+        table = tracks.replace(x=est.x[:, 0], y=est.x[:, 1], heading=est.x[:, 2],
+                               speed=est.x[:, 3], yaw_rate=est.x[:, 4])  # fmt: skip
+    stack = PredictionStack(road, dt, filter_params=filter_params, policy_params=prm,
+                            champ_params=champ, filtered=source == "causal")  # fmt: skip
+    n = len(tracks)
+    policy = np.full(n, "", dtype=object)
+    change = np.zeros(n, dtype=np.int64)
+    online_policy = np.full(n, "", dtype=object)
+    online_prob = np.zeros(n)
+    sample_rows: dict[str, list[int]] = {}  # per car: the table row of each CHAMP sample
+    names = np.array(POLICY_NAMES, dtype=object)
+    for step in stack.frames(table, progress=progress):
+        f = step.frame
+        for tid, b in f.births.items():
+            rows = step.birth_rows[tid]
+            sample_rows.setdefault(tid, []).extend(rows.tolist())
+            have = rows >= 0
+            online_policy[rows[have]] = names[b.policy[have]]
+            online_prob[rows[have]] = b.posterior[have]
+        for tid, row in zip(f.ids, step.car_rows.tolist(), strict=True):
+            sample_rows.setdefault(tid, []).append(row)
+        have = step.car_rows >= 0
+        online_policy[step.car_rows[have]] = names[f.policy[have]]
+        online_prob[step.car_rows[have]] = f.posterior[have]
+        for tid, segments in step.ended.items():
+            samples = sample_rows.pop(tid, [])
+            for seg in merge_runs(segments):
+                rows_seg = [r for r in samples[seg.start : seg.end + 1] if r >= 0]
+                if rows_seg:
+                    policy[rows_seg] = seg.policy
+                    change[rows_seg[0]] = 1
+    missing = np.flatnonzero(policy == "")
+    if missing.size:
+        i = int(missing[0])
+        raise SegmentationError(
+            f"track {tracks.track_id[i]!r} has no estimate at t={tracks.time[i]} s (a gap "
+            "before its filter could start); it cannot be segmented"
+        )
     extra: dict[str, NDArray[np.generic]] = dict(tracks.extra)
     if tracks.policy is not None:
         extra["true_policy"] = tracks.policy
