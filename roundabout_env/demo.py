@@ -1,8 +1,10 @@
 """The demo: SUMO traffic through the whole prediction stack, a summary and a picture.
 
 :func:`run_demo` records a scenario, adds the paper's measurement noise, and runs what an
-automated car would run, step by step and causally: the map-aided tracker (IMM of CTRV
-UKFs), online CHAMP per car, and the forecaster every second. It returns the summary
+automated car would run, step by step and causally, through the one
+:class:`~predictor.stack.PredictionStack`: the map-aided tracker (IMM of CTRV UKFs),
+online CHAMP for every car, the route context (entry arm, exits passed), and the
+forecaster every second. It returns the summary
 (estimation error, merge-segment F1 of the online policies, forecast error against the
 truth) and draws one moment of it: each car's measurements, estimate with its 95% ellipse,
 CHAMP's current policy (green lane keep, red merge) and forecast hypotheses.
@@ -18,12 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from predictor.champ import OnlineChamp, merge_probability
-from predictor.forecast import CarContext, Forecaster, Hypothesis
-from predictor.policies import ESTIMATE_RESIDUALS, PolicyLibrary
+from predictor.forecast import Hypothesis
 from predictor.roadmap import load_sumo_net
 from predictor.segment_metrics import SegmentScore
-from predictor.tracker import Tracker
+from predictor.stack import PredictionStack
 from predictor.tracks import noisify
 from roundabout_env.plotting import (
     POLICY_COLOURS,
@@ -73,54 +73,49 @@ def run_demo(
     noisy = noisify(truth, 0.5, 0.5, rng=np.random.default_rng(seed))
     dt = truth.time_step()
     tick = np.rint(truth.time / dt).astype(np.int64)
-    tracker = Tracker(dt, road=road)
-    library = PolicyLibrary(road, ESTIMATE_RESIDUALS)
-    forecaster = Forecaster(road)
-    champ: dict[str, OnlineChamp] = {}
+    stack = PredictionStack(road, dt)
+    steps = stack.forecaster.params.steps if stack.forecaster else 0
     online: dict[int, str] = {}
-    sample_rows: dict[str, list[int | None]] = {}  # per car: the row of each CHAMP sample
+    sample_rows: dict[str, list[int]] = {}  # per car: the table row of each CHAMP sample
+    found: dict[int, str] = {}  # row -> policy of CHAMP's MAP segment of the car's history
     errors: list[float] = []
     fde: list[float] = []
     row_of = {(str(truth.track_id[i]), int(tick[i])): i for i in range(len(truth))}
-    picture_tick = int(tick.min() + (tick.max() - tick.min()) // 2)
+    t0 = int(tick.min())
+    picture_tick = int(t0 + (tick.max() - t0) // 2)
     scene: tuple[FloatArrays, list[list[Hypothesis]], list[str]] | None = None
     every = round(1.0 / dt)
-    for k in range(int(tick.min()), int(tick.max()) + 1):
-        rows = np.flatnonzero(tick == k)
-        z = np.column_stack([noisy.x[rows], noisy.y[rows], noisy.heading[rows]])
-        est = tracker.step(k * dt, [str(t) for t in noisy.track_id[rows]], z)
-        contexts, policies = [], []
-        for i, car in enumerate(est.ids):
-            cham = champ.setdefault(car, OnlineChamp(library, dt))
-            policy, p = cham.update(est.x[i, :2], float(est.x[i, 2]), float(est.x[i, 3]))
-            policies.append(policy)
-            contexts.append(CarContext(merge_probability=merge_probability(policy, p)))
-            row = row_of.get((car, k))
-            sample_rows.setdefault(car, []).append(row if est.measured[i] else None)
-            if row is not None and est.measured[i]:
-                online[row] = policy
-                errors.append(
-                    float(np.hypot(est.x[i, 0] - truth.x[row], est.x[i, 1] - truth.y[row]))
-                )
-        if (k % every == 0 or k == picture_tick) and len(est.ids):
-            hyps = forecaster.forecast(est.x, est.P, contexts)
-            for i, car in enumerate(est.ids):
-                later = row_of.get((car, k + forecaster.params.steps))
+    for step in stack.frames(noisy):
+        f = step.frame
+        k = t0 + round((f.time - noisy.time.min()) / dt)
+        for car, rows in step.birth_rows.items():
+            sample_rows.setdefault(car, []).extend(rows.tolist())
+        policies = f.policies
+        for i, (car, row) in enumerate(zip(f.ids, step.car_rows.tolist(), strict=True)):
+            sample_rows.setdefault(car, []).append(row)
+            if row >= 0:  # measured now: the answers of this frame are the causal ones
+                online[row] = policies[i]
+                errors.append(float(np.hypot(f.x[i, 0] - truth.x[row], f.x[i, 1] - truth.y[row])))
+        if (k % every == 0 or k == picture_tick) and f.ids:
+            hyps = stack.forecast(f)
+            for i, car in enumerate(f.ids):
+                later = row_of.get((car, k + steps))
                 if later is not None and k % every == 0:
                     end = hyps[i][0].mean[-1]
                     fde.append(float(np.hypot(end[0] - truth.x[later], end[1] - truth.y[later])))
             if k == picture_tick:
-                scene = ((est.x, est.P, rows), hyps, policies)
+                scene = ((f.x, f.P, step.rows), hyps, policies)
+        for car, segments in step.ended.items():  # CHAMP's MAP segmentation of the history
+            samples = sample_rows.pop(car, [])
+            for seg in segments:
+                for r in samples[seg.start : seg.end + 1]:
+                    if r >= 0:
+                        found[r] = seg.policy
     labels = truth.policy
     assert labels is not None  # the recorder writes the ground-truth policy
     score = SegmentScore()
-    for car, cham in champ.items():  # CHAMP's MAP segmentation of each car's whole history
-        found: dict[int, str] = {}
-        for seg in cham.segments():
-            for r in sample_rows[car][seg.start : seg.end + 1]:
-                if r is not None:
-                    found[r] = seg.policy
-        seen = sorted(found)
+    for _, idx in truth.groups():
+        seen = [int(i) for i in idx if int(i) in found and int(i) in online]
         if len(seen) > 1:
             score.add([str(labels[i]) for i in seen], [found[i] for i in seen],
                       [online[i] for i in seen], dt)  # fmt: skip

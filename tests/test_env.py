@@ -1,4 +1,5 @@
 import dataclasses
+import itertools
 import math
 import warnings
 
@@ -346,3 +347,64 @@ def test_time_to_collision_of_a_crossing_car_is_when_the_boxes_first_touch() -> 
         _States([[0, 0], [20, -20]], [0, math.pi / 2], [10, 10]),
     )
     assert ttc == pytest.approx(1.66)
+
+
+def test_predicted_neighbour_rows_follow_the_sumo_truth() -> None:
+    """The stack's estimates in the observation are within a few decimetres of SUMO's truth.
+
+    Bound: mean position error under 0.5 m and 95% of rows under 1.2 m (the map-aided
+    tracker averages 0.25 m on the paper's noise; new tracks and hard braking give the
+    tail). The observation rows are checked against the scene they are built from.
+    """
+    env = gym.make("Roundabout-v0", obs_mode="predicted", warmup=60.0, sensor_range=80.0)
+    errors = []
+    try:
+        obs, info = env.reset(seed=11)
+        for _ in range(80):
+            obs, _, term, trunc, info = env.step(2 if info["ego_speed"] < 8.0 else 1)
+            if term or trunc:
+                obs, info = env.reset(seed=12)
+            scene, truth = info["predictions"], env.unwrapped._states
+            ego = truth.index("ego")
+            eh = truth.heading[ego]
+            for i, car in enumerate(scene.ids):
+                if car in truth.ids:
+                    j = truth.index(car)
+                    errors.append(float(np.hypot(*(scene.xy[i] - truth.xy[j]))))
+            rows = obs[5:].reshape(-1, 15)
+            rows = rows[rows[:, 0] == 1]
+            # each present row is one car of the scene, in the ego frame
+            rel = scene.xy - truth.xy[ego]
+            ahead = np.cos(eh) * rel[:, 0] + np.sin(eh) * rel[:, 1]
+            for row in rows:
+                assert np.min(np.abs(ahead - row[1])) < 1e-3
+    finally:
+        env.close()
+    errors_ = np.array(errors)
+    assert len(errors_) > 200
+    assert errors_.mean() < 0.5, errors_.mean()
+    assert np.quantile(errors_, 0.95) < 1.2, np.quantile(errors_, 0.95)
+
+
+def test_ego_exits_to_pass_counts_down_over_a_whole_episode() -> None:
+    """Observation index 4: 2 exits to pass from arm 0 to arm 3, then 1, then 0 before leaving."""
+    from agents.scripted import AGENTS
+
+    env = gym.make("Roundabout-v0", obs_mode="truth", ego_route=(0, 3), warmup=20.0)
+    agent = AGENTS["cautious"].for_env(env)
+    seen = []
+    try:
+        obs, info = env.reset(seed=5)
+        agent.reset()
+        seen.append(float(obs[4]))
+        for _ in range(120):
+            obs, _, term, trunc, info = env.step(agent.act(obs, info))
+            seen.append(float(obs[4]))
+            if term or trunc:
+                break
+        assert info["is_success"]
+    finally:
+        env.close()
+    assert seen[0] == 2.0 and seen[-1] == 0.0
+    assert set(seen) == {0.0, 1.0, 2.0}
+    assert all(b <= a for a, b in itertools.pairwise(seen))

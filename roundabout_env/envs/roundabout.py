@@ -22,7 +22,7 @@ layout is the same in every ``obs_mode``, so one agent can be run under each.
 | 1 | distance along the route to the ring (negative once past it) | m |
 | 2 | distance along the route to its exit (negative once past it) | m |
 | 3 | 1 on the ring or its junctions, else 0 | - |
-| 4 | exits to pass before its own | - |
+| 4 | exits it still passes before its own (counts down as it drives past them) | - |
 
 Then for each of the K nearest cars within ``sensor_range`` (nearest first, zeros after):
 
@@ -40,8 +40,10 @@ Then for each of the K nearest cars within ``sensor_range`` (nearest first, zero
   future positions at constant velocity.
 - ``measured``: the paper's measurement noise on x, y, heading; speed from the last two
   measurements; std ``xy_std``; merge probability 0.5 (unknown); constant-velocity future.
-- ``predicted``: the tracker's map-aided UKF estimates and std, CHAMP's merge posterior and
-  the forecaster's most likely hypothesis.
+- ``predicted``: the :class:`~predictor.stack.PredictionStack` run on the noisy
+  measurements every SUMO step: the tracker's map-aided UKF estimates and std, CHAMP's
+  merge posterior and the forecaster's most likely hypothesis, given each car's entry arm
+  and the exits it has passed.
 
 ## Rewards
 Named terms times weights (``info["rewards"]``): ``progress`` (m driven), ``success``
@@ -78,7 +80,9 @@ See :class:`roundabout_env.config.RoundaboutConfig`; ``gym.make("Roundabout-v0",
 ## Version History
 - v0: truth, measured and predicted observations, discrete and continuous actions,
   rgb_array and human rendering, ``info`` with the scene, the ego's route and a
-  ground-truth TTC.
+  ground-truth TTC. Later in v0: ego feature 4 counts the exits still to pass (it
+  stayed at its start value), and ``predicted`` forecasts use each car's entry arm and
+  exits passed.
 """
 
 from __future__ import annotations
@@ -91,11 +95,9 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from predictor.champ import OnlineChamp, merge_probability
-from predictor.forecast import CarContext, Forecaster, ForecastParams
-from predictor.policies import ESTIMATE_RESIDUALS, PolicyLibrary
+from predictor.forecast import ForecastParams
 from predictor.roadmap import RoadMap, load_sumo_net
-from predictor.tracker import Tracker
+from predictor.stack import PredictionStack
 from roundabout_env.config import RoundaboutConfig
 from roundabout_env.scenarios import get_scenario
 from roundabout_env.scene import EgoState, Scene
@@ -212,6 +214,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._progress = 0.0
         chain = self._route_lanes(edges)
         self._to_ring, self._to_exit = self._route_lengths(chain, start)
+        self._exit_marks = self._exits_on_route(chain) - start
         self._entry_point = self._entry_point_of(f"{edges[0]}_0")
         self._route_xy = self._route_polyline(chain)
         self._start = start
@@ -221,11 +224,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._rng_noise = np.random.default_rng(int(self.np_random.integers(0, 2**31 - 1)))
         self._last_meas: dict[str, tuple[float, float]] = {}
         if cfg.obs_mode == "predicted":
-            self._tracker = Tracker(cfg.step_length, road=self.road)
-            self._library = PolicyLibrary(self.road, ESTIMATE_RESIDUALS)
-            self._champ: dict[str, OnlineChamp] = {}
-            self._forecaster = Forecaster(self.road, ForecastParams(horizon=cfg.horizon))
-            self._merge_p: dict[str, float] = {}
+            self._stack = PredictionStack(
+                self.road, cfg.step_length, forecast_params=ForecastParams(horizon=cfg.horizon)
+            )
             self._sense(states)
         obs, info = self._observe(), self._info(False, False, {})
         if self.render_mode == "human":
@@ -330,6 +331,21 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         lanes = self.road.lanes
         return lanes[chain[0]].length - start, sum(lanes[v].length for v in chain[:-1]) - start
 
+    def _exits_on_route(self, chain: list[str]) -> NDArray[np.float64]:
+        """Where the route passes each exit it does not take (m from its approach lane's start).
+
+        That is the start of each stretch of ring junction lanes, where the exit branches off.
+        """
+        lanes = self.road.lanes
+        marks, pos, prev = [], 0.0, ""
+        for lane_id in chain:
+            kind = lanes[lane_id].kind
+            if kind == "ring_connection" and prev != "ring_connection":
+                marks.append(pos)
+            pos += lanes[lane_id].length
+            prev = kind
+        return np.array(marks, dtype=np.float64)
+
     def _route_polyline(self, chain: list[str]) -> NDArray[np.float64]:
         """Centreline of the ego's route (world m), from the start of its approach lane."""
         pts = np.vstack([self.road.lanes[v].shape for v in chain]).astype(np.float64)
@@ -374,7 +390,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         return float(enter[hit].min()) if hit.any() else math.inf
 
     def _sense(self, states: VehicleStates) -> None:
-        """Feed the tracker and CHAMP with the noisy measurements of the cars in range."""
+        """Feed the prediction stack with the noisy measurements of the cars in range."""
         cfg = self.config
         ego = states.xy[states.index(EGO)]
         near = [
@@ -390,14 +406,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             if near
             else np.zeros((0, 3))
         )
-        est = self._tracker.step(states.time, [states.ids[i] for i in near], z)
-        for i, car in enumerate(est.ids):
-            cham = self._champ.get(car)
-            if cham is None:  # not setdefault(): that would build a filter every step
-                cham = self._champ[car] = OnlineChamp(self._library, cfg.step_length)
-            policy, p = cham.update(est.x[i, :2], float(est.x[i, 2]), float(est.x[i, 3]))
-            self._merge_p[car] = merge_probability(policy, p)
-        self._est = est
+        self._stack.step(states.time, [states.ids[i] for i in near], z)
 
     def _observe(self) -> Any:
         cfg = self.config
@@ -408,7 +417,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         lane = self.road.lanes.get(s.lane[e])
         on_ring = float(lane is not None and lane.kind in RING_KINDS)
         ego = np.array([s.speed[e], self._to_ring - self._progress, self._to_exit - self._progress,
-                        on_ring, self._exits_left(on_ring)], dtype=np.float64)  # fmt: skip
+                        on_ring, self._exits_left()], dtype=np.float64)  # fmt: skip
         feats = self._neighbour_table(s, ex, ey, eh)
         k = cfg.neighbours
         table = np.zeros((k, NEIGHBOUR_FEATURES))
@@ -421,14 +430,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             return np.concatenate([ego, table.ravel()]).astype(np.float32)
         return {"ego": ego.astype(np.float32), "neighbours": table.astype(np.float32)}
 
-    def _exits_left(self, on_ring: float) -> float:
-        entry, exit_ = self._route_pair
-        n = len(self.road.arms)
-        return (
-            float((exit_ - entry) % n - 1)
-            if not on_ring
-            else float(max(0, (exit_ - entry) % n - 1))
-        )
+    def _exits_left(self) -> float:
+        """Exits the ego still passes before its own: those whose branch point is ahead."""
+        return float(np.count_nonzero(self._exit_marks > self._progress))
 
     def _neighbour_table(
         self, s: VehicleStates, ex: float, ey: float, eh: float
@@ -465,15 +469,16 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         dt = 0.1
         times = dt * np.arange(1, round(cfg.horizon / dt) + 1)
         if cfg.obs_mode == "predicted":
-            est = self._est
-            ids = tuple(est.ids)
+            est = self._stack.frame
+            assert est is not None and self._stack.forecaster is not None
+            ids = est.ids
             x, y, h, v = est.x[:, 0], est.x[:, 1], est.x[:, 2], est.x[:, 3]
             sx, sy = np.sqrt(est.P[:, 0, 0]), np.sqrt(est.P[:, 1, 1])
-            merge = np.array([self._merge_p.get(car, 0.5) for car in ids])
-            ctx = [CarContext(merge_probability=self._merge_p.get(car)) for car in ids]
-            hyps = self._forecaster.forecast(est.x, est.P, ctx) if ids else []
+            merge = est.merge_probability
+            hyps = self._stack.forecast(est)
             self._last_forecast = (est.x.copy(), est.P.copy(), hyps, merge)
-            times = self._forecaster.params.dt * np.arange(1, self._forecaster.params.steps + 1)
+            fp = self._stack.forecaster.params
+            times = fp.dt * np.arange(1, fp.steps + 1)
             hypotheses = tuple(
                 tuple((hy.name, float(hy.probability), hy.mean) for hy in car) for car in hyps
             )
