@@ -1,6 +1,6 @@
 """The ``roundabout`` command line: a thin layer over the library (nothing imports it).
 
-The command-line contract is DESIGN.md's. Every error is one line on stderr,
+The command-line contract is in ``docs/cli.md``. Every error is one line on stderr,
 ``roundabout <command>: error: <what and where>``, with exit status 2 (1 for an
 unexpected failure); no traceback, and no partly written output file: outputs are
 checked to be writable before any work and written atomically.
@@ -63,6 +63,48 @@ def _int_at_least(low: int) -> Callable[[str], int]:
 
 #: Seeds: integers >= 0.
 _seed = _int_at_least(0)
+
+
+class _Progress:
+    """A progress bar on stderr over the stack's frames (tqdm, only on a terminal).
+
+    Called as ``progress(done, total)`` by the library; :meth:`summary` gives the
+    throughput line printed at the end of the command.
+    """
+
+    def __init__(self, label: str) -> None:
+        import time
+
+        self._label = label
+        self._start = time.perf_counter()
+        self._bar = None
+        self.frames = 0
+        if sys.stderr.isatty():
+            try:
+                from tqdm import tqdm
+            except ImportError:  # the bar is optional
+                tqdm = None
+            if tqdm is not None:
+                self._bar = tqdm(desc=label, unit=" frames", file=sys.stderr, leave=False)
+
+    def __call__(self, done: int, total: int) -> None:
+        if self._bar is not None:
+            if self._bar.total != total:
+                self._bar.total = total
+            self._bar.update(done - self.frames)
+        self.frames = done
+
+    def summary(self, rows: int) -> str:
+        """``N frames (M rows) in T s: F frames/s, R rows/s`` (closes the bar)."""
+        import time
+
+        if self._bar is not None:
+            self._bar.close()
+        took = max(time.perf_counter() - self._start, 1e-9)
+        return (
+            f"{self._label}: {self.frames} frames ({rows} rows) in {took:.2f} s: "
+            f"{self.frames / took:,.0f} frames/s, {rows / took:,.0f} rows/s"
+        )
 
 
 # ---------------------------------------------------------------------------- commands
@@ -148,8 +190,9 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     road = load_map(args.map) if args.map else None
     base = PAPER_UKF if args.filter == "ukf" else FilterParams()
     params = dataclasses.replace(base, xy_std=args.xy_std, heading_std=args.heading_std)
+    progress = _Progress("estimate")
     try:
-        est = estimate_tracks(tracks, params, road, smooth=args.smooth)
+        est = estimate_tracks(tracks, params, road, smooth=args.smooth, progress=progress)
     except ValueError as exc:
         raise CliError(f"{args.input}: {exc}") from None
     write_tracks(est, args.out)
@@ -159,6 +202,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         f"estimated {len(est.track_ids())} tracks, {len(est)} rows ({args.filter}, {mode}{aid}) "
         f"-> {args.out}"
     )
+    print(progress.summary(len(tracks)))
     return 0
 
 
@@ -174,8 +218,9 @@ def cmd_segment(args: argparse.Namespace) -> int:
     tracks = read_tracks(args.input)
     road = load_map(args.map)
     source: Source = "none" if args.no_filter else ("causal" if args.causal else "smooth")
+    progress = _Progress("segment")
     try:
-        seg = segment_tracks(tracks, road, source=source, online=args.online)
+        seg = segment_tracks(tracks, road, source=source, online=args.online, progress=progress)
     except ValueError as exc:
         raise CliError(f"{args.input}: {exc}") from None
     write_tracks(seg, args.out)
@@ -185,6 +230,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
         f"segmented {len(seg.track_ids())} tracks ({source}): {changes} segments, {merges} "
         f"merges -> {args.out}"
     )
+    print(progress.summary(len(tracks)))
     return 0
 
 
@@ -199,10 +245,11 @@ def cmd_forecast(args: argparse.Namespace) -> int:
     road = load_map(args.map)
     if args.horizon > 5.0:
         raise CliError(f"--horizon must be at most 5 s, got {args.horizon:g}")
+    progress = _Progress("forecast")
     try:
         rows = forecast_table(
             tracks, road, params=ForecastParams(horizon=args.horizon), every=args.every,
-            model=args.model, filtered=not args.no_filter,
+            model=args.model, filtered=not args.no_filter, progress=progress,
         )  # fmt: skip
     except ValueError as exc:
         raise CliError(f"{args.input}: {exc}") from None
@@ -217,6 +264,7 @@ def cmd_forecast(args: argparse.Namespace) -> int:
             handle.write(line + "\n")
     origins = len({(r.track_id, r.t0) for r in rows})
     print(f"forecast {origins} (track, t0) pairs, {len(rows)} rows ({args.model}) -> {args.out}")
+    print(progress.summary(len(tracks)))
     return 0
 
 
