@@ -26,7 +26,7 @@ def test_readme_library_example_runs(tmp_path: Path) -> None:
     res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          check=False)  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert res.stdout.startswith("ok")
+    assert res.stdout.splitlines()[-1].startswith("ok")
 
 
 def test_readme_environment_example_runs() -> None:
