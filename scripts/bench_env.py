@@ -1,16 +1,18 @@
-"""Benchmark: decision steps per second of Roundabout-v0 in each observation mode.
+"""Benchmark: decision steps per second of the environment in each observation mode.
 
-On the paper scenario at medium density, side by side in one run: raw SUMO steps per
-second through the adapter, then the environment's decision steps per second (0.5 s,
-5 SUMO steps each) in ``truth``, ``measured`` and ``predicted`` modes, with random
-actions (resets not timed), and, if ``highway-env`` is installed, its ``roundabout-v0`` as
-the peer a user would otherwise pick (``roundabout-v1``, its current version). The issue's
-target: ``predicted`` costs at most 3x ``truth`` per decision step.
+Side by side in one run: raw SUMO steps per second through the adapter, then, for
+``Roundabout-v0`` (paper scenario, medium traffic) and ``RoundaboutDense-v0`` (dense), the
+decision steps per second (0.5 s, 5 SUMO steps each) in ``truth``, ``measured`` and
+``predicted`` modes, with random actions (resets not timed), and, if ``highway-env`` is
+installed, its ``roundabout-v1`` as the peer a user would otherwise pick. HighwayEnv's step
+is ``1 / policy_frequency`` s of simulated time (1 s by default) and ours 0.5 s, so the two
+are compared in simulated seconds per wall second. The targets: ``predicted`` costs at most
+3x ``truth`` per decision step on both ids, and simulates at least 2x as many seconds per
+wall second as HighwayEnv.
 
-It also splits a ``predicted`` decision step into its parts (SUMO, tracker, CHAMP,
-forecast, the rest), each timed around the component's own call, so it shows where the
-time goes: the tracker and CHAMP run at the 10 Hz sensor rate, five times per decision.
-Usage::
+It also splits a ``predicted`` decision step of ``Roundabout-v0`` into its parts (SUMO,
+tracker, CHAMP, forecast, the rest), each timed around the component's own call: the
+tracker and CHAMP run at the 10 Hz sensor rate, five times per decision. Usage::
 
     python scripts/bench_env.py [--steps 300]
 """
@@ -29,7 +31,7 @@ import gymnasium as gym
 import numpy as np
 
 import roundabout_env  # noqa: F401  (registers the ids)
-from predictor.champ import OnlineChamp
+from predictor.champ import BatchChamp
 from predictor.forecast import Forecaster
 from predictor.tracker import Tracker
 from roundabout_env.scenarios import get_scenario
@@ -38,7 +40,7 @@ from roundabout_env.sumo_adapter import SumoConfig, SumoSimulation
 PARTS: list[tuple[str, type, str]] = [
     ("SUMO", SumoSimulation, "step"),
     ("tracker", Tracker, "step"),
-    ("CHAMP", OnlineChamp, "update"),
+    ("CHAMP", BatchChamp, "update"),
     ("forecast", Forecaster, "forecast"),
 ]
 
@@ -97,23 +99,38 @@ def main() -> None:
     raw = 3000 / (time.perf_counter() - t0)
     sim.close()
     print(f"raw SUMO (adapter, subscriptions): {raw:9.0f} steps/s")
-    rates = {}
-    for mode in ("truth", "measured", "predicted"):
-        env = gym.make("Roundabout-v0", obs_mode=mode)
-        rates[mode] = decision_rate(env, args.steps)
-        env.close()
-        print(f"Roundabout-v0, {mode:9s}: {rates[mode]:9.1f} decision steps/s")
+    sim_per_step = 0.5
+    predicted_sim = {}
+    for env_id in ("Roundabout-v0", "RoundaboutDense-v0"):
+        rates = {}
+        for mode in ("truth", "measured", "predicted"):
+            env = gym.make(env_id, obs_mode=mode)
+            sim_per_step = env.unwrapped.config.decision_period
+            rates[mode] = decision_rate(env, args.steps)
+            env.close()
+            print(f"{env_id}, {mode:9s}: {rates[mode]:9.1f} decision steps/s "
+                  f"({rates[mode] * sim_per_step:7.1f} simulated s per wall s)")  # fmt: skip
+        ratio = rates["truth"] / rates["predicted"]
+        verdict = "MET" if ratio <= 3.0 else "NOT MET"
+        print(f"{env_id}: predicted costs {ratio:.2f}x truth per decision step "
+              f"(target <= 3x: {verdict})")  # fmt: skip
+        predicted_sim[env_id] = rates["predicted"] * sim_per_step
     if importlib.util.find_spec("highway_env") is not None:
         import highway_env  # noqa: F401
 
         env = gym.make("roundabout-v1")
-        print(f"HighwayEnv roundabout-v1 : {decision_rate(env, args.steps):9.1f} decision steps/s")
+        per_step = 1.0 / float(env.unwrapped.config["policy_frequency"])
+        hw = decision_rate(env, args.steps)
         env.close()
+        print(f"HighwayEnv roundabout-v1 : {hw:9.1f} decision steps/s "
+              f"({hw * per_step:7.1f} simulated s per wall s, {per_step:g} s a step)")  # fmt: skip
+        for env_id, sim in predicted_sim.items():
+            ratio = sim / (hw * per_step)
+            verdict = "MET" if ratio >= 2.0 else "NOT MET"
+            print(f"{env_id} predicted simulates {ratio:.2f}x HighwayEnv's seconds per wall "
+                  f"second (target >= 2x: {verdict})")  # fmt: skip
     else:
         print("HighwayEnv roundabout-v1 : not installed (pip install highway-env to compare)")
-    ratio = rates["truth"] / rates["predicted"]
-    verdict = "MET" if ratio <= 3.0 else "NOT MET"
-    print(f"predicted costs {ratio:.1f}x truth per decision step (target <= 3x: {verdict})")
     env = gym.make("Roundabout-v0", obs_mode="predicted")
     with timed_parts() as spent:
         t0 = time.perf_counter()
