@@ -864,6 +864,36 @@ def _forecast_ctrv(
 
 
 @njit
+def _same_run(
+    flat: FloatArray, bases: IntArray, lasts: IntArray, used: IntArray, lo: int, r: int
+) -> int:
+    """An earlier hypothesis (rows ``lo:r``) whose simulation hypothesis ``r`` would repeat.
+
+    A simulation reads its path only up to point ``used`` (the farthest lookahead, before
+    clipping to the path's last point); when another path has the same points (x, y and
+    allowed speed) up to there, and neither path ends before it, every sigma point of
+    both runs the same arithmetic, so the forecast is the same to the bit. Returns that
+    row, or -1.
+    """
+    for t in range(lo, r):
+        reach = used[t]
+        if reach >= lasts[t] or reach >= lasts[r]:
+            continue
+        same = True
+        for p in range(1, reach + 1):
+            for col in range(3):
+                a, b = flat[bases[t] + p, col], flat[bases[r] + p, col]
+                if a != b and not (a != a and b != b):
+                    same = False
+                    break
+            if not same:
+                break
+        if same:
+            return t
+    return -1
+
+
+@njit
 def _forecast_policy(
     states: FloatArray,
     covs: FloatArray,
@@ -927,6 +957,9 @@ def _forecast_policy(
     x, y, c, s = np.empty(s_count), np.empty(s_count), np.empty(s_count), np.empty(s_count)
     v, prog, factor = np.empty(s_count), np.empty(s_count), np.empty(s_count)
     known = np.empty(s_count, dtype=np.bool_)
+    # per hypothesis: flat index before its path, its last path point, farthest point used
+    bases, lasts = np.empty(n_hyp, dtype=np.intp), np.empty(n_hyp, dtype=np.intp)
+    reach_used = np.empty(n_hyp, dtype=np.intp)
     for i in range(lanes.shape[0]):
         for r in range(offsets[i], offsets[i + 1]):
             src = order[r]
@@ -937,8 +970,14 @@ def _forecast_policy(
             # the path: the car's position, then route points first .. m - 1
             base = rstart[q] + first - 1  # path point p >= 1 is flat[base + p]
             last = m - first
+            bases[r], lasts[r], reach_used[r] = base, last, -1
+            twin = _same_run(flat, bases, lasts, reach_used, offsets[i], r)
+            if twin >= 0:  # the route differs from an earlier one only beyond what it used
+                mean[r], cov[r], reach_used[r] = mean[twin], cov[twin], reach_used[twin]
+                continue
             allow0 = flat[base + 1, 2]
             limited = math.isfinite(allow0)
+            used = 0  # the farthest path point looked at
             for j in range(s_count):
                 x[j], y[j], v[j] = sig[i, j, 0], sig[i, j, 1], sig[i, j, 3]
                 c[j], s[j] = math.cos(sig[i, j, 2]), math.sin(sig[i, j, 2])  # of the heading
@@ -957,7 +996,11 @@ def _forecast_policy(
                         acc = _clip((factor[j] * here - vj) * inv_tau, -max_dec, max_acc)
                         vj = _max(vj + acc * dt, 0.0)
                     look = _max(vj * look_t, look_min)
-                    p = min(int((pj + look) * inv_ds), last)
+                    p = int((pj + look) * inv_ds)
+                    if p < 0:  # NaN: a speed limit missing beyond the first point
+                        raise ValueError("forecast: the speed became NaN along a route")
+                    used = max(used, p)
+                    p = min(p, last)
                     if p == 0:
                         dx, dy = states[i, 0] - x[j], states[i, 1] - y[j]
                     else:
@@ -974,6 +1017,7 @@ def _forecast_policy(
                     v[j] = vj
                     px[j, k], py[j, k] = x[j], y[j]
                 hc[k], hs[k] = c[0], s[0]
+            reach_used[r] = used
             _moments(px, py, hc, hs, wm, wc, var_along, var_across, mean[r], cov[r])
     return offsets, code, arm, prob, mean, cov
 
