@@ -17,22 +17,26 @@ next exit is taken with the geometric probability of :func:`predictor.exit_inten
 
 Everything is batched, in compiled kernels (numba, :func:`predictor._jit.njit`): one lane
 match for all cars (:class:`~predictor.lanematch.LaneMatcher`, or the caller's), the
-hypotheses from per-lane tables (lane kind, next exit arm, the lanes to it; routes from
-each lane's start, resampled every ``ds`` metres so that a lookahead point is one index
-away, built once per lane), and the sigma points, the simulation of every car x
-hypothesis x sigma point and the moments in one kernel call; only the :class:`Hypothesis`
-objects are built in Python. Why numba: the work is a short serial loop per sigma point
-(30 steps of pure pursuit, each needing the previous step's position) over a few dozen
-hypotheses, which numpy can only batch across points at a cost of ~10 array operations
-per step (~1.5 us each whatever the batch size), and per-car Python to set the routes up;
-compiled, a step of one sigma point costs ~30 ns. The headings are carried as (cos, sin)
-and turned by rotations, pure pursuit's sin(alpha) comes from a cross product instead of
-an angle difference: the same model as the angle form, equal to it to ~1e-12 m over a
-3 s forecast (``tests/test_forecast.py`` checks the per-car code's stored answers to
-1e-9). Cost per call (``scripts/bench_forecast.py``, policy model, 3 s at 0.1 s, on a
-2-core VM): 0.19 ms for 10 cars, 0.86 ms for 50, 3.4 ms for 200 (0.05 ms for 1; was
-2.6, 6.5 and 28 ms), the baselines 5 us per car; compiling the kernels takes about 6 s
-once per machine (numba's on-disk cache), loading them 0.1 s.
+hypotheses from per-lane tables (lane kind, next exit arm, the lanes up to it; routes
+from each lane's start, resampled every ``ds`` metres so that a lookahead point is one
+index away, built the first time a car is on the lane), then the sigma points, the
+simulation of every car x hypothesis x sigma point and the moments in one kernel call;
+only the :class:`Hypothesis` objects are built in Python. A hypothesis whose route equals
+an earlier one of the same car as far as that run looked ahead reuses its forecast (the
+same arithmetic; about half the hypotheses of cars away from a junction).
+
+Why numba: the work is a short serial loop per sigma point (30 steps of pure pursuit,
+each needing the previous step's position) over a few dozen hypotheses. numpy can batch
+it only across the points, paying ~10 array operations of a few microseconds per step
+whatever the batch size, plus per-car Python to set up the routes; compiled, one step of
+one sigma point costs ~30 ns. Headings are carried as (cos, sin) and turned by rotations,
+and pure pursuit's sin(alpha) comes from a cross product instead of an angle difference:
+the same model as the angle form, equal to it to ~1e-12 m over a 3 s forecast
+(``tests/test_forecast.py`` checks the per-car code's stored forecasts to 1e-9).
+Cost per call (``scripts/bench_forecast.py``, policy model, 3 s at 0.1 s, 2-core VM):
+0.16 ms for 10 cars, 0.72 ms for 50, 2.8 ms for 200 (before: 1.8, 4.9 and 21 ms); the
+baselines ~4-5 us per car. The kernels compile once per machine in ~10 s (numba's
+on-disk cache) and load in ~0.4 s.
 
 Baselines in the same API (``model=``): ``"cv"`` (constant velocity along the estimated
 heading) and ``"ctrv"`` (the UKF state rolled forward with constant yaw rate, no map),
@@ -931,7 +935,9 @@ def _forecast_policy(
     allowed speed times the driver's factor (its speed over the allowed speed at t0;
     only above 2 m/s and with known limits), and pure pursuit steers it to the route
     point one lookahead ahead. ``sim`` holds ds, 1 / ds, dt, lookahead time, lookahead
-    minimum, speed time constant, largest acceleration and deceleration.
+    minimum, speed time constant, largest acceleration and deceleration. A hypothesis
+    that would repeat an earlier one of the same car bit for bit (:func:`_same_run`)
+    takes its forecast.
 
     Returns:
         offsets (N + 1,), per hypothesis (R,) its code, exit arm and probability, and its
