@@ -14,9 +14,17 @@ keeps, for every car:
   one compiled call per frame);
 - its route context: the lane it is matched to (one compiled lane match per frame for
   all cars, shared by CHAMP and the forecaster), the arm it entered from (the first
-  approach lane it was matched to) and the exits it has passed on the ring (each new
-  stretch on a ring junction lane), the inputs of the exit prior of
-  :func:`predictor.exit_intent.geometric_prior`;
+  approach or entry lane it was matched to) and the exits it has passed on the ring, the
+  inputs of the exit prior of :func:`predictor.exit_intent.geometric_prior`. Exits passed
+  counts the ring junctions the car stayed on the ring at: a junction counts once the car
+  is matched to its ring junction lane, or to a ring lane after it, and not while it is
+  matched to that junction's exit, and a junction is left behind only when the car is
+  matched to another one (its own entry junction never counts). The estimates' lane
+  matches flicker where lanes overlap, at the fork of an exit and where an entry merges
+  into the ring; counting every change of the matched lane's kind (the rule that suits
+  ground-truth labels) put 2118 of 5202 ring samples one to three exits ahead on the
+  paper scenario (600 s, paper noise); ``tests/test_stack.py`` checks this rule on
+  noisy tracks of every route of the shipped maps;
 
 and, on request (:meth:`PredictionStack.forecast`), the forecast hypotheses of every car
 with that context. :meth:`PredictionStack.frames` runs the stack over a whole trajectory
@@ -36,6 +44,7 @@ Without a tracker (``filtered=False``) the frames carry states directly
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -46,7 +55,7 @@ from predictor.champ import BatchChamp, ChampParams, Segment
 from predictor.forecast import CarContext, Forecaster, ForecastParams, Hypothesis, Model
 from predictor.lanematch import LaneMatcher
 from predictor.policies import ESTIMATE_RESIDUALS, POLICY_NAMES, PolicyLibrary, PolicyParams
-from predictor.roadmap import RoadMap
+from predictor.roadmap import Lane, RoadMap
 from predictor.tracker import Estimates, FilterParams, Tracker
 from predictor.tracks import Tracks
 
@@ -58,7 +67,11 @@ _KINDS: tuple[str, ...] = (
     "other",
 )  # fmt: skip
 _APPROACH = _KINDS.index("approach")
+_ENTRY_CONNECTION = _KINDS.index("entry_connection")
+_RING = _KINDS.index("ring")
 _RING_CONNECTION = _KINDS.index("ring_connection")
+_EXIT_CONNECTION = _KINDS.index("exit_connection")
+_EXIT = _KINDS.index("exit")
 _MERGE = POLICY_NAMES.index("merge")
 
 
@@ -143,32 +156,41 @@ class Frame:
         ]  # fmt: skip
 
 
-@dataclass
 class _Context:
-    """Route context of every car, by slot (arrays grow by doubling)."""
+    """Route context of every car, by slot (arrays grow by doubling).
 
-    slot: dict[str, int] = field(default_factory=dict)
-    entry: IntArray = field(default_factory=lambda: np.full(16, -1, dtype=np.intp))
-    passed: IntArray = field(default_factory=lambda: np.zeros(16, dtype=np.intp))
-    last_kind: IntArray = field(default_factory=lambda: np.full(16, -1, dtype=np.intp))
-    free: list[int] = field(default_factory=list)
+    Per slot: the entry arm (-1 unknown); the ring junction the car is at or passed last
+    (its own entry junction before it reaches another; -1 none), whether that is its entry
+    junction, the exits counted before it, and whether that junction's exit counts as
+    passed (the car stayed on the ring there).
+    """
+
+    _FIELDS = (("entry", -1), ("junction", -1), ("at_entry", 0), ("before", 0), ("stayed", 0))
+
+    def __init__(self, capacity: int = 16) -> None:
+        self.slot: dict[str, int] = {}
+        self.entry = np.full(capacity, -1, dtype=np.intp)
+        self.junction = np.full(capacity, -1, dtype=np.intp)
+        self.at_entry = np.zeros(capacity, dtype=bool)
+        self.before = np.zeros(capacity, dtype=np.intp)
+        self.stayed = np.zeros(capacity, dtype=np.intp)
+        self.free = list(range(capacity - 1, -1, -1))
 
     def slots(self, ids: Sequence[str]) -> IntArray:
-        """Slots of ``ids``, new ones allocated (entry unknown, nothing passed)."""
+        """Slots of ``ids``, new ones allocated (nothing known, nothing passed)."""
         out = np.empty(len(ids), dtype=np.intp)
         for i, car in enumerate(ids):
             s = self.slot.get(car)
             if s is None:
                 if not self.free:
                     cap = len(self.entry)
-                    self.entry = np.concatenate([self.entry, np.full(cap, -1, dtype=np.intp)])
-                    self.passed = np.concatenate([self.passed, np.zeros(cap, dtype=np.intp)])
-                    self.last_kind = np.concatenate(
-                        [self.last_kind, np.full(cap, -1, dtype=np.intp)]
-                    )
+                    for name, fill in self._FIELDS:
+                        old = getattr(self, name)
+                        setattr(self, name, np.concatenate([old, np.full(cap, fill, old.dtype)]))
                     self.free = list(range(2 * cap - 1, cap - 1, -1))
                 s = self.slot[car] = self.free.pop()
-                self.entry[s], self.passed[s], self.last_kind[s] = -1, 0, -1
+                for name, fill in self._FIELDS:
+                    getattr(self, name)[s] = fill
             out[i] = s
         return out
 
@@ -227,6 +249,7 @@ class PredictionStack:
             self._lane_arm = np.array(
                 [-1 if ln.arm is None else ln.arm for ln in lanes], dtype=np.intp
             )
+            self._lane_junction = np.array([_junction(road, ln) for ln in lanes], dtype=np.intp)
         self._ctx = _Context()
         self._ids: tuple[str, ...] = ()
         self._frame: Frame | None = None
@@ -344,13 +367,29 @@ class PredictionStack:
         ctx = self._ctx
         slots = ctx.slots(ids)
         kind = self._lane_kind[lane]
-        new = ctx.last_kind[slots] < 0
-        ctx.last_kind[slots[new]] = kind[new]  # a first sample has no transition before it
-        ctx.passed[slots] += (kind == _RING_CONNECTION) & (ctx.last_kind[slots] != _RING_CONNECTION)
-        ctx.last_kind[slots] = kind
+        arm = self._lane_arm[lane]
+        junction = self._lane_junction[lane]
         enter = (ctx.entry[slots] < 0) & (kind == _APPROACH)
-        ctx.entry[slots[enter]] = self._lane_arm[lane[enter]]
-        return policy, post, lane, along, ctx.entry[slots].copy(), ctx.passed[slots].copy()
+        ctx.entry[slots[enter]] = arm[enter]
+        # before its first ring junction, a car on an approach or entry lane is at its entry
+        unseen = (ctx.junction[slots] < 0) | ctx.at_entry[slots]
+        entering = unseen & ((kind == _APPROACH) | (kind == _ENTRY_CONNECTION))
+        ctx.junction[slots[entering]] = junction[entering]
+        ctx.at_entry[slots[entering]] = True
+        # at another ring junction: the last one's exit was passed (if it was not the entry)
+        on_junction = kind == _RING_CONNECTION
+        other = on_junction & (junction != ctx.junction[slots])
+        o = slots[other]
+        ctx.before[o] += (ctx.junction[o] >= 0) & ~ctx.at_entry[o]
+        ctx.junction[o] = junction[other]
+        ctx.at_entry[o] = False
+        counted = ~ctx.at_entry[slots] & (ctx.junction[slots] >= 0)
+        # on that junction's ring lane, or on the ring after it: it stays; on its exit: it left
+        ctx.stayed[slots[counted & (on_junction | (kind == _RING))]] = 1
+        leaving = (kind == _EXIT_CONNECTION) | (kind == _EXIT)
+        ctx.stayed[slots[counted & leaving & (arm == ctx.junction[slots])]] = 0
+        passed = ctx.before[slots] + ctx.stayed[slots]
+        return policy, post, lane, along, ctx.entry[slots].copy(), passed
 
     def end_track(self, track_id: str) -> list[Segment]:
         """Forget ``track_id`` in every stage now (it left the sensor range for good).
@@ -489,6 +528,20 @@ class TableStep:
     car_rows: IntArray
     birth_rows: Mapping[str, IntArray]
     ended: Mapping[str, list[Segment]]
+
+
+def _junction(road: RoadMap, lane: Lane) -> int:
+    """The ring junction a lane belongs to, by its arm (-1 for lanes of no junction).
+
+    Approach and entry lanes belong to their arm's junction; a ring junction lane to the
+    arm nearest to its middle (the arm whose exit branches off there).
+    """
+    if lane.kind in ("approach", "entry_connection"):
+        return -1 if lane.arm is None else lane.arm
+    if lane.kind != "ring_connection":
+        return -1
+    mid = lane.shape[len(lane.shape) // 2]
+    return road.arm_of_angle(math.atan2(mid[1] - road.centre[1], mid[0] - road.centre[0]))
 
 
 #: Covariance given to clean states (``observe`` without P), in the state's units squared.

@@ -87,20 +87,53 @@ def test_causal_segment_command_gives_the_old_answers(reference: dict, name: str
 
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_forecast_command_gives_the_old_answers(reference: dict, name: str) -> None:
-    """``forecast`` through the stack equals the old per-track loop, row for row."""
+    """``forecast`` through the stack: the old per-track loop's answers, but for the exit prior.
+
+    Same forecast origins; every hypothesis both give has the same trajectory and spread;
+    cars off the ring (on an exit: ``lane_keep``; on an approach: one hypothesis per other
+    exit) the same hypotheses and probabilities. Ring cars' hypotheses and probabilities
+    may differ: the old loop counted exits passed at every change of
+    the matched lane's kind, which the estimates' flickering matches inflated (see
+    ``test_context_holds_on_noisy_estimates``).
+    """
     ref = reference
     tracks = _measurements(ref, name, ref[f"{name}/cli_rows"])
     rows = forecast_table(tracks, _road(name), every=1.0)
-    assert [r.track_id for r in rows] == ref[f"{name}/cli_fc_track"].tolist()
-    assert [r.hypothesis for r in rows] == ref[f"{name}/cli_fc_name"].tolist()
-    np.testing.assert_allclose([r.t0 for r in rows], ref[f"{name}/cli_fc_t0"], atol=1e-12)
-    np.testing.assert_allclose([r.probability for r in rows], ref[f"{name}/cli_fc_prob"], atol=1e-9)
-    got = np.array([(r.time, r.x, r.y, r.std_x, r.std_y, r.cov_xy) for r in rows])
-    np.testing.assert_allclose(got, ref[f"{name}/cli_fc_xy"], atol=1e-7)
+
+    def table(track, t0, hyp, prob, xy):  # (track, t0) -> {hypothesis: (p, rows (30, 6))}
+        out: dict = {}
+        for i in range(len(track)):
+            out.setdefault((str(track[i]), round(float(t0[i]), 6)), {}).setdefault(
+                str(hyp[i]), [float(prob[i]), []]
+            )[1].append(xy[i])
+        return out
+
+    new = table([r.track_id for r in rows], [r.t0 for r in rows], [r.hypothesis for r in rows],
+                [r.probability for r in rows],
+                [(r.time, r.x, r.y, r.std_x, r.std_y, r.cov_xy) for r in rows])  # fmt: skip
+    old = table(ref[f"{name}/cli_fc_track"], ref[f"{name}/cli_fc_t0"], ref[f"{name}/cli_fc_name"],
+                ref[f"{name}/cli_fc_prob"], ref[f"{name}/cli_fc_xy"])  # fmt: skip
+    assert set(new) == set(old)
+    common = off_ring = 0
+    for key, hyps in old.items():
+        for hyp, (_, traj) in hyps.items():
+            if hyp in new[key]:
+                common += 1
+                np.testing.assert_allclose(new[key][hyp][1], traj, atol=1e-7, err_msg=str(key))
+        if "lane_keep" in hyps or (len(hyps) >= 2 and "stay" not in hyps):  # exit or approach
+            off_ring += 1
+            assert {h: p for h, (p, _) in new[key].items()} == pytest.approx(
+                {h: p for h, (p, _) in hyps.items()}, abs=1e-9
+            ), key
+    assert common >= 0.9 * sum(len(h) for h in old.values())
+    assert off_ring >= 0.5 * len(old)
 
 
 def _route_track(road: RoadMap, entry: int, exit_: int, speed: float = 8.0) -> Tracks:
-    """A clean track along the centrelines of the route from arm ``entry`` to ``exit_``."""
+    """A clean track along the centrelines of the route from arm ``entry`` to ``exit_``.
+
+    Its ``lane_id`` column is the lane of the route each sample is on.
+    """
     edges = road.od_routes()[(entry, exit_)]
     chain = [f"{edges[0]}_0"]
     for edge in edges[1:]:
@@ -114,8 +147,10 @@ def _route_track(road: RoadMap, entry: int, exit_: int, speed: float = 8.0) -> T
     t = np.arange(0.0, s[-1] / speed, 0.1)
     x, y = np.interp(t * speed, s, pts[:, 0]), np.interp(t * speed, s, pts[:, 1])
     heading = np.arctan2(np.gradient(y), np.gradient(x))
+    ends = np.cumsum([road.lane(v).length for v in chain])
+    lane = np.array(chain)[np.minimum(np.searchsorted(ends, t * speed), len(chain) - 1)]
     n = len(t)
-    return Tracks(np.full(n, "car"), t, x, y, heading, speed=np.full(n, speed))
+    return Tracks(np.full(n, "car"), t, x, y, heading, speed=np.full(n, speed), lane_id=lane)
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
@@ -137,6 +172,37 @@ def test_context_counts_the_exits_a_car_passes_and_keeps_its_entry_arm(name: str
         assert arms == {entry}, (entry, exit_)
         assert passed[-1] == (exit_ - entry) % n - 1, (entry, exit_)
         assert np.all(np.diff(passed) >= 0) and passed[0] == 0
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_context_holds_on_noisy_estimates(name: str) -> None:
+    """Through the tracker, on the paper's noise: the exits passed of ring samples are right.
+
+    The estimates' lane matches flicker where lanes overlap (the fork of an exit, the
+    merge of an entry); counting each change of lane kind (the rule that fits clean
+    labels) got 40% of ring samples wrong on the paper scenario. Truth here: the
+    ground-truth rule on the lanes the car really drove.
+    """
+    from predictor.exit_intent import exits_passed
+
+    road = _road(name)
+    rng = np.random.default_rng(7)
+    right = total = 0
+    for entry, exit_ in sorted(road.od_routes()):
+        track = _route_track(road, entry, exit_)
+        noise = rng.standard_normal((len(track), 3)) * 0.5
+        noisy = track.replace(x=track.x + noise[:, 0], y=track.y + noise[:, 1],
+                              heading=track.heading + noise[:, 2])  # fmt: skip
+        kinds = [road.lane(str(v)).kind for v in track.lane_id]
+        stack = PredictionStack(road, 0.1)
+        for step in stack.frames(noisy):
+            for i, row in enumerate(step.car_rows.tolist()):
+                if row >= 0 and kinds[row] == "ring":
+                    total += 1
+                    right += int(step.frame.exits_passed[i]) == exits_passed(kinds[: row + 1])
+                    assert int(step.frame.entry_arm[i]) == entry
+    assert total > 250
+    assert right / total >= 0.98, right / total
 
 
 def test_births_replay_the_buffered_samples_and_ends_return_segments() -> None:
