@@ -222,6 +222,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._steps = 0
         self._exit_arm = pair[1]
         self._rng_noise = np.random.default_rng(int(self.np_random.integers(0, 2**31 - 1)))
+        self._noise_std = np.array([cfg.xy_std, cfg.xy_std, cfg.heading_std])
         self._last_meas: dict[str, tuple[float, float]] = {}
         if cfg.obs_mode == "predicted":
             self._stack = PredictionStack(
@@ -392,20 +393,13 @@ class RoundaboutEnv(gym.Env[Any, Any]):
     def _sense(self, states: VehicleStates) -> None:
         """Feed the prediction stack with the noisy measurements of the cars in range."""
         cfg = self.config
-        ego = states.xy[states.index(EGO)]
-        near = [
-            i
-            for i, v in enumerate(states.ids)
-            if v != EGO and np.hypot(*(states.xy[i] - ego)) <= cfg.sensor_range
-        ]
-        noise = self._rng_noise.standard_normal((len(near), 3)) * np.array(
-            [cfg.xy_std, cfg.xy_std, cfg.heading_std]
-        )
-        z = (
-            np.column_stack([states.xy[near], states.heading[near]]) + noise
-            if near
-            else np.zeros((0, 3))
-        )
+        e = states.index(EGO)
+        d = states.xy - states.xy[e]
+        in_range = np.hypot(d[:, 0], d[:, 1]) <= cfg.sensor_range
+        in_range[e] = False
+        near = np.flatnonzero(in_range)
+        noise = self._rng_noise.standard_normal((len(near), 3)) * self._noise_std
+        z = np.column_stack([states.xy[near], states.heading[near]]) + noise
         self._stack.step(states.time, [states.ids[i] for i in near], z)
 
     def _observe(self) -> Any:
