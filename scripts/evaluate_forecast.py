@@ -1,7 +1,9 @@
 """Evaluate trajectory forecasts against SUMO ground truth (issue: forecasting).
 
-Records a scenario, adds the paper's measurement noise, runs the causal tracker and the
-online CHAMP over each complete passage, and every ``--every`` seconds forecasts each car
+Records a scenario, adds the paper's measurement noise, runs the prediction stack
+(``PredictionStack.frames``: the causal map-aided tracker, online CHAMP and each car's
+route context, entry arm and exits passed, from the lanes its estimates matched so far)
+over the complete passages, and every ``--every`` seconds forecasts each car
 ``--horizon`` seconds ahead with three models: constant velocity (``cv``), the UKF state
 rolled forward without the map (``ctrv``) and the policy-aware forecaster (``policy``).
 Prints, overall and by where the car is at t0 (approach, ring, exit, or on a junction
@@ -29,17 +31,13 @@ import time
 
 import numpy as np
 
-from predictor.champ import merge_probability, segment_track
-from predictor.estimation import run_filter
-from predictor.exit_intent import exits_passed
-from predictor.forecast import CarContext, Forecaster, ForecastParams
-from predictor.policies import ESTIMATE_RESIDUALS
+from predictor.forecast import Forecaster, ForecastParams
 from predictor.roadmap import load_sumo_net
+from predictor.stack import PredictionStack
 from predictor.tracks import noisify
 from roundabout_env.recorder import complete_passages, record
 from roundabout_env.scenarios import get_scenario
 
-FILTERED = ESTIMATE_RESIDUALS
 ZONES = {"approach": "approach", "ring": "ring", "ring_connection": "ring", "exit": "exit",
          "entry_connection": "junction", "exit_connection": "junction"}  # fmt: skip
 
@@ -66,43 +64,47 @@ def main() -> None:
     ids = complete_passages(truth, road, args.seconds)
     truth = truth.select(np.isin(truth.track_id, ids))
     noisy = noisify(truth, 0.5, 0.5, rng=np.random.default_rng(args.seed))
-    est = run_filter(noisy, road=road)
     dt = truth.time_step()
     groups = dict(truth.groups())
     params = ForecastParams(horizon=args.horizon)
     h = params.steps
     every = max(1, round(args.every / dt))
     marks = [round(s / dt) - 1 for s in (1.0, 2.0, 3.0) if s <= args.horizon + 1e-9]
-    # online CHAMP on the causal estimates: the merge posterior at every row
-    merge_p = np.zeros(len(truth))
-    for tid in ids:
-        idx = groups[tid]
-        _, online, prob = segment_track(
-            est.x[idx, :2], est.x[idx, 2], est.x[idx, 3], dt, road, None, FILTERED
-        )
-        merge_p[idx] = [merge_probability(o, float(p)) for o, p in zip(online, prob, strict=True)]
-    cases = []  # (track, k) forecast origins
-    for tid in ids:
-        idx = groups[tid]
-        cases += [(tid, k) for k in range(8, len(idx) - h, every)]
+    # the stack, causally over the noisy table: map-aided tracker, online CHAMP and the
+    # route context (entry arm, exits passed from the lanes matched so far)
+    pos = np.empty(len(noisy), dtype=np.intp)
+    size = np.empty(len(noisy), dtype=np.intp)
+    for _, idx in noisy.groups():
+        pos[idx], size[idx] = np.arange(len(idx)), len(idx)
+    stack = PredictionStack(road, dt, forecast_params=params)
+    cases: list[tuple[str, int]] = []  # (track, k) forecast origins
+    xs, ps, ctx, lanes, alongs = [], [], [], [], []
+    for step in stack.frames(noisy):
+        f, rows = step.frame, step.car_rows
+        k = np.where(rows >= 0, pos[rows], -1)
+        sel = np.flatnonzero((k >= 8) & (k < size[rows] - h) & ((k - 8) % every == 0))
+        if sel.size:
+            contexts = f.contexts()
+            cases += [(f.ids[i], int(k[i])) for i in sel]
+            xs.append(f.x[sel])
+            ps.append(f.P[sel])
+            ctx += [contexts[i] for i in sel]
+            lanes.append(f.lane[sel])
+            alongs.append(f.along[sel])
+    order = sorted(range(len(cases)), key=lambda i: (ids.index(cases[i][0]), cases[i][1]))
+    cases = [cases[i] for i in order]
+    ctx = [ctx[i] for i in order]
+    x_all, p_all = np.concatenate(xs)[order], np.concatenate(ps)[order]
+    lane_all, along_all = np.concatenate(lanes)[order], np.concatenate(alongs)[order]
     print(f"{args.scenario}, {args.seconds:g} s: {len(ids)} passages, {len(cases)} forecasts of "
           f"{args.horizon:g} s from the causal map-aided UKF (paper noise)")  # fmt: skip
     for model in ("cv", "ctrv", "policy"):
         fc = Forecaster(road, params, model)  # type: ignore[arg-type]
-        rows = [groups[t][k] for t, k in cases]
-        ctx = []
-        for t, k in cases:
-            idx = groups[t]
-            entry = road.lane(str(truth.lane_id[idx[0]])).arm
-            kinds = [road.lane(str(truth.lane_id[j])).kind for j in idx[: k + 1]]
-            passed = exits_passed(kinds)
-            ctx.append(CarContext(entry_arm=entry, exits_passed=passed,
-                                  merge_probability=float(merge_p[idx[k]])))  # fmt: skip
         t0 = time.perf_counter()
         hyps = []
-        for a in range(0, len(rows), 200):  # batched calls of 200 cars
-            sl = rows[a : a + 200]
-            hyps += fc.forecast(est.x[sl], est.P[sl], ctx[a : a + 200])
+        for a in range(0, len(cases), 200):  # batched calls of 200 cars
+            sl = slice(a, a + 200)
+            hyps += fc.forecast(x_all[sl], p_all[sl], ctx[sl], match=(lane_all[sl], along_all[sl]))
         elapsed = time.perf_counter() - t0
         stats: dict[str, dict[str, list[float]]] = {}
         choice, inside = [], []

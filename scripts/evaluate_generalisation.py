@@ -17,12 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from predictor.champ import segment_track
 from predictor.estimation import run_filter
 from predictor.metrics import position_errors
-from predictor.policies import ESTIMATE_RESIDUALS
 from predictor.roadmap import load_sumo_net
 from predictor.segment_metrics import SegmentScore
+from predictor.segmentation import segment_tracks
 from predictor.tracks import noisify
 from roundabout_env.recorder import PASSAGE_SEQUENCE, complete_passages, policy_sequence, record
 from roundabout_env.scenarios import Scenario
@@ -58,27 +57,23 @@ def main() -> None:
         groups = dict(truth.groups())
         labelled = sum(policy_sequence(truth.policy[groups[t]]) == PASSAGE_SEQUENCE for t in ids)
         truth = truth.select(np.isin(truth.track_id, ids))
-        groups = dict(truth.groups())
         noisy = noisify(truth, 0.5, 0.5, rng=np.random.default_rng(args.seed))
         xy_true = np.column_stack([truth.x, truth.y])
-        errors = {}
+        errors = {}  # the causal tracker through PredictionStack.frames (run_filter)
         for label, aid in (("UKF (IMM)", None), ("UKF + map", road)):
             est = run_filter(noisy, road=aid)
             _, _, euc = position_errors(est.x[:, :2], xy_true, truth.heading)
             errors[label] = float(euc[est.causal].mean())
         clean, filtered = SegmentScore(), SegmentScore()
-        for tid in ids[: args.tracks]:
-            idx = groups[tid]
-            inputs = (
-                (clean, xy_true[idx], truth.heading[idx], truth.speed[idx], None),
-                (filtered, est.x[idx, :2], est.x[idx, 2], est.x[idx, 3], ESTIMATE_RESIDUALS),
-            )
-            for score, xy, heading, speed, residuals in inputs:
-                segs, online, _ = segment_track(xy, heading, speed, 0.1, road, None, residuals)
-                found = ["lane_keep"] * len(idx)
-                for s in segs:
-                    found[s.start : s.end + 1] = [s.policy] * (s.end - s.start + 1)
-                score.add(list(truth.policy[idx]), found, online, 0.1)
+        first = np.isin(truth.track_id, ids[: args.tracks])
+        for score, table, source in (
+            (clean, truth.select(first), "none"),
+            (filtered, noisy.select(first), "causal"),
+        ):
+            seg = segment_tracks(table, road, source=source, online=True)  # type: ignore[arg-type]
+            for _, idx in seg.groups():
+                score.add(list(seg.column("true_policy")[idx]), list(seg.policy[idx]),
+                          list(seg.column("online_policy")[idx]), 0.1)  # fmt: skip
         print(
             f"{spec.name} ({spec.description}): {len(ids)} passages, {labelled} with the eq. 43 "
             f"labels; causal error {errors['UKF (IMM)']:.3f} m, map-aided "

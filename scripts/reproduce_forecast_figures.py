@@ -18,12 +18,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib import cm
 
-from predictor.champ import merge_probability, segment_track
-from predictor.estimation import run_filter
-from predictor.exit_intent import exits_passed
-from predictor.forecast import CarContext, Forecaster
-from predictor.policies import ESTIMATE_RESIDUALS
 from predictor.roadmap import load_sumo_net
+from predictor.stack import PredictionStack
 from predictor.tracks import noisify
 from roundabout_env.plotting import covariance_ellipse, frame_roundabout, new_figure, save_figure
 from roundabout_env.recorder import complete_passages, record
@@ -43,32 +39,36 @@ def main() -> None:
     tid = complete_passages(truth, road, 120)[0]
     truth = truth.select(truth.track_id == tid)
     noisy = noisify(truth, 0.5, 0.5, rng=np.random.default_rng(args.seed))
-    est = run_filter(noisy, road=road)
     kinds = [road.lane(str(lane)).kind for lane in truth.lane_id]
-    _, online, prob = segment_track(est.x[:, :2], est.x[:, 2], est.x[:, 3], 0.1, road, None,
-                                    ESTIMATE_RESIDUALS)  # fmt: skip
-    entry = road.lane(str(truth.lane_id[0])).arm
     exit_row = kinds.index("exit") + 10
     ring_rows = [i for i, k in enumerate(kinds) if k == "ring"]
     ring_row = ring_rows[len(ring_rows) // 3]
-    fc = Forecaster(road)
-    views = (
-        (exit_row, "figure11_after_exit.png", "Figure 11: after the exit"),
-        (ring_row, "figure12_in_ring.png", "Figure 12: inside the ring"),
-    )
-    for row, name, title in views:
-        merge = merge_probability(online[row], float(prob[row]))
-        ctx = CarContext(entry_arm=entry, exits_passed=exits_passed(kinds[: row + 1]),
-                         merge_probability=merge)  # fmt: skip
-        hyps = fc.forecast(est.x[row : row + 1], est.P[row : row + 1], [ctx])[0]
+    views = {
+        exit_row: ("figure11_after_exit.png", "Figure 11: after the exit"),
+        ring_row: ("figure12_in_ring.png", "Figure 12: inside the ring"),
+    }
+    # the prediction stack, causally: map-aided tracker, online CHAMP, route context
+    stack = PredictionStack(road, 0.1)
+    est = np.full((len(noisy), 5), np.nan)
+    forecasts: dict[int, list] = {}
+    for step in stack.frames(noisy):
+        f = step.frame
+        for i, row in enumerate(step.car_rows.tolist()):
+            if row >= 0:
+                est[row] = f.x[i]
+                if row in views:
+                    forecasts[row] = stack.forecast(f, np.array([i]))[0]
+    for row, (name, title) in views.items():
+        hyps = forecasts[row]
         fig = new_figure(6.5)
         ax = fig.add_subplot()
         frame_roundabout(ax, road, 2.4 * road.ring_radius + 10.0, centrelines=False)
         past = slice(max(0, row - 40), row + 1)
         ax.plot(noisy.x[past], noisy.y[past], ".", ms=2, color="#7fa7d9", label="measured past")
-        ax.plot(est.x[past, 0], est.x[past, 1], color="#1f77b4", lw=1.5, label="UKF estimate")
+        ax.plot(est[past, 0], est[past, 1], color="#1f77b4", lw=1.5, label="UKF estimate")
         fut = slice(row + 1, row + 31)
-        ax.plot(truth.x[fut], truth.y[fut], color="#2ca02c", lw=2.0, label="true future (3 s)")
+        ax.plot(truth.x[fut], truth.y[fut], "--", color="#2ca02c", lw=2.0, zorder=5,
+                label="true future (3 s)")  # fmt: skip
         for h in hyps:
             colour = cm.plasma(0.85 * (1.0 - h.probability))
             ax.plot(h.mean[:, 0], h.mean[:, 1], color=colour, lw=1.0 + 3.0 * h.probability,
@@ -76,6 +76,8 @@ def main() -> None:
             for j in range(4, len(h.mean), 5):
                 ax.add_patch(covariance_ellipse(h.mean[j], h.cov[j], colour, lw=0.6))
         ax.set_title(title)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
         ax.legend(loc="lower left", fontsize=7)
         fig.tight_layout()
         save_figure(fig, out / name)
