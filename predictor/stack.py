@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from predictor._jit import njit
 from predictor.champ import BatchChamp, ChampParams, Segment
 from predictor.forecast import CarContext, Forecaster, ForecastParams, Hypothesis, Model
 from predictor.lanematch import LaneMatcher
@@ -366,30 +367,12 @@ class PredictionStack:
             policy, post = np.zeros(n, dtype=np.intp), np.full(n, 0.5)
         ctx = self._ctx
         slots = ctx.slots(ids)
-        kind = self._lane_kind[lane]
-        arm = self._lane_arm[lane]
-        junction = self._lane_junction[lane]
-        enter = (ctx.entry[slots] < 0) & (kind == _APPROACH)
-        ctx.entry[slots[enter]] = arm[enter]
-        # before its first ring junction, a car on an approach or entry lane is at its entry
-        unseen = (ctx.junction[slots] < 0) | ctx.at_entry[slots]
-        entering = unseen & ((kind == _APPROACH) | (kind == _ENTRY_CONNECTION))
-        ctx.junction[slots[entering]] = junction[entering]
-        ctx.at_entry[slots[entering]] = True
-        # at another ring junction: the last one's exit was passed (if it was not the entry)
-        on_junction = kind == _RING_CONNECTION
-        other = on_junction & (junction != ctx.junction[slots])
-        o = slots[other]
-        ctx.before[o] += (ctx.junction[o] >= 0) & ~ctx.at_entry[o]
-        ctx.junction[o] = junction[other]
-        ctx.at_entry[o] = False
-        counted = ~ctx.at_entry[slots] & (ctx.junction[slots] >= 0)
-        # on that junction's ring lane, or on the ring after it: it stays; on its exit: it left
-        ctx.stayed[slots[counted & (on_junction | (kind == _RING))]] = 1
-        leaving = (kind == _EXIT_CONNECTION) | (kind == _EXIT)
-        ctx.stayed[slots[counted & leaving & (arm == ctx.junction[slots])]] = 0
-        passed = ctx.before[slots] + ctx.stayed[slots]
-        return policy, post, lane, along, ctx.entry[slots].copy(), passed
+        entry = np.empty(n, dtype=np.intp)
+        passed = np.empty(n, dtype=np.intp)
+        _context_kernel(slots, lane, self._lane_kind, self._lane_arm, self._lane_junction,
+                        ctx.entry, ctx.junction, ctx.at_entry, ctx.before, ctx.stayed,
+                        entry, passed)  # fmt: skip
+        return policy, post, lane, along, entry, passed
 
     def end_track(self, track_id: str) -> list[Segment]:
         """Forget ``track_id`` in every stage now (it left the sensor range for good).
@@ -476,10 +459,11 @@ class PredictionStack:
         order = np.argsort(tick, kind="stable")
         total = int(tick.max()) + 1
         starts = np.searchsorted(tick[order], np.arange(total + 1))
-        ids_all = [str(v) for v in tracks.track_id]
-        row_of = {(ids_all[i], int(tick[i])): i for i in range(n)}
+        ids_all = tracks.track_id.tolist()
+        ticks_of: dict[str, tuple[NDArray[np.int64], IntArray]] = {}  # per track, in order
         ending: dict[int, list[str]] = {}
         for tid, idx in tracks.groups():
+            ticks_of[tid] = (tick[idx], idx)
             ending.setdefault(int(tick[idx[-1]]), []).append(tid)
         states = _table_states(tracks) if self.tracker is None else None
         for k in range(total):
@@ -491,14 +475,14 @@ class PredictionStack:
                 frame = self.step(time, ids, z)
             else:
                 frame = self.observe(time, ids, states[rows])
-            car_rows = np.array([row_of.get((car, k), -1) for car in frame.ids], dtype=np.intp)
-            birth_rows = {
-                car: np.array(
-                    [row_of.get((car, round((t - t0) / dt)), -1) for t in b.times[:-1]],
-                    dtype=np.intp,
-                )
-                for car, b in frame.births.items()
-            }
+            row_of = dict(zip(ids, rows.tolist(), strict=True))
+            car_rows = np.array([row_of.get(car, -1) for car in frame.ids], dtype=np.intp)
+            birth_rows = {}
+            for car, b in frame.births.items():
+                ticks, idx = ticks_of[car]
+                want = np.rint((b.times[:-1] - t0) / dt).astype(np.int64)
+                at = np.minimum(np.searchsorted(ticks, want), len(ticks) - 1)
+                birth_rows[car] = np.where(ticks[at] == want, idx[at], -1).astype(np.intp)
             ended = dict(frame.ended)
             for tid in ending.get(k, ()):
                 if tid in self._ctx.slot:
@@ -542,6 +526,52 @@ def _junction(road: RoadMap, lane: Lane) -> int:
         return -1
     mid = lane.shape[len(lane.shape) // 2]
     return road.arm_of_angle(math.atan2(mid[1] - road.centre[1], mid[0] - road.centre[0]))
+
+
+@njit
+def _context_kernel(
+    slots: IntArray,
+    lane: IntArray,
+    lane_kind: IntArray,
+    lane_arm: IntArray,
+    lane_junction: IntArray,
+    entry: IntArray,
+    junction: IntArray,
+    at_entry: NDArray[np.bool_],
+    before: IntArray,
+    stayed: IntArray,
+    out_entry: IntArray,
+    out_passed: IntArray,
+) -> None:
+    """Advance every car's route context by one sample on its matched lane (see module doc).
+
+    ``slots`` (N,) index the context arrays (updated in place); ``lane`` (N,) is each
+    car's matched lane; ``out_entry`` and ``out_passed`` (N,) get its entry arm and exits
+    passed.
+    """
+    for i in range(len(slots)):
+        s, ln = slots[i], lane[i]
+        kind, arm, jn = lane_kind[ln], lane_arm[ln], lane_junction[ln]
+        if entry[s] < 0 and kind == _APPROACH:
+            entry[s] = arm
+        # before its first ring junction, a car on an approach or entry lane is at its entry
+        if (junction[s] < 0 or at_entry[s]) and (kind == _APPROACH or kind == _ENTRY_CONNECTION):
+            junction[s] = jn
+            at_entry[s] = True
+        # at another ring junction: the last one's exit was passed (unless it was the entry)
+        if kind == _RING_CONNECTION and jn != junction[s]:
+            if junction[s] >= 0 and not at_entry[s]:
+                before[s] += 1
+            junction[s] = jn
+            at_entry[s] = False
+        if not at_entry[s] and junction[s] >= 0:
+            # on that junction's ring lane, or the ring after it: it stays; its exit: it left
+            if kind == _RING_CONNECTION or kind == _RING:
+                stayed[s] = 1
+            elif (kind == _EXIT_CONNECTION or kind == _EXIT) and arm == junction[s]:
+                stayed[s] = 0
+        out_entry[i] = entry[s]
+        out_passed[i] = before[s] + stayed[s]
 
 
 #: Covariance given to clean states (``observe`` without P), in the state's units squared.

@@ -522,15 +522,99 @@ def _parse(name: str, reader: Any) -> Tracks:
     time_col = header.index("time")
     policy_col = header.index("policy") if "policy" in seen else -1
     numeric = [j for j, c in enumerate(header) if _is_numeric_column(c)]
+    rows: list[list[str]] = []
+    lines: list[int] = []
+    for fields in reader:
+        if not _blank(fields):
+            rows.append(fields)
+            lines.append(reader.line_num)
+    columns = _fast_columns(rows, ncol, numeric, id_col, time_col, policy_col)
+    if columns is None:  # something is wrong: find and name it, row by row
+        columns = _checked_columns(name, header, rows, lines, numeric, id_col, time_col,
+                                   policy_col)  # fmt: skip
+    floats, texts = columns
+    arrays: dict[str, NDArray[Any]] = {
+        c: floats[j] if j in floats else texts[j] for j, c in enumerate(header)
+    }
+    tracks = Tracks(
+        track_id=arrays.pop("track_id"),
+        time=arrays.pop("time"),
+        x=arrays.pop("x"),
+        y=arrays.pop("y"),
+        heading=arrays.pop("heading"),
+        speed=arrays.pop("speed", None),
+        yaw_rate=arrays.pop("yaw_rate", None),
+        lane_id=arrays.pop("lane_id", None),
+        policy=arrays.pop("policy", None),
+        extra=arrays,
+    )
+    try:
+        _time_step(tracks.time, tracks.groups())
+    except _TimeStructureError as err:
+        raise TrackFileError(name, err.reason, row=lines[err.index], column="time") from None
+    return tracks
+
+
+def _fast_columns(
+    rows: list[list[str]],
+    ncol: int,
+    numeric: list[int],
+    id_col: int,
+    time_col: int,
+    policy_col: int,
+) -> tuple[dict[int, NDArray[np.float64]], dict[int, NDArray[np.str_]]] | None:
+    """The columns of a valid table by whole-column conversions; None if anything is off.
+
+    Checks what :func:`_checked_columns` checks (field counts, finite numbers, non-empty
+    track ids, known policies, time increasing within each track), but a column at a
+    time, so a valid file of 70,000 rows reads in a fraction of the row-by-row time; on
+    any failure the row-by-row pass finds and names it.
+    """
+    if any(len(f) != ncol for f in rows):
+        return None
+    cols: list[tuple[str, ...]] = list(zip(*rows, strict=True)) if rows else [()] * ncol
+    floats: dict[int, NDArray[np.float64]] = {}
+    try:
+        for j in numeric:
+            floats[j] = np.array(cols[j], dtype=np.float64).reshape(len(rows))
+    except ValueError:
+        return None
+    if not all(np.all(np.isfinite(v)) for v in floats.values()):
+        return None
+    texts = {j: np.array(cols[j], dtype=np.str_).reshape(len(rows))
+             for j in range(ncol) if j not in floats}  # fmt: skip
+    ids = texts[id_col]
+    if np.any(ids == ""):
+        return None
+    if policy_col >= 0:
+        pol = np.char.strip(texts[policy_col])
+        if not np.all(np.isin(pol, POLICIES)):
+            return None
+        texts[policy_col] = pol
+    if len(rows) > 1:
+        order = np.lexsort((np.arange(len(rows)), ids))  # by track, then file order
+        same = ids[order][1:] == ids[order][:-1]
+        if np.any(same & (np.diff(floats[time_col][order]) <= 0)):
+            return None
+    return floats, texts
+
+
+def _checked_columns(
+    name: str,
+    header: list[str],
+    rows: list[list[str]],
+    lines: list[int],
+    numeric: list[int],
+    id_col: int,
+    time_col: int,
+    policy_col: int,
+) -> tuple[dict[int, NDArray[np.float64]], dict[int, NDArray[np.str_]]]:
+    """The columns, row by row, raising a :class:`TrackFileError` at the first bad value."""
+    ncol = len(header)
     floats: dict[int, list[float]] = {j: [] for j in numeric}
     texts: dict[int, list[str]] = {j: [] for j in range(ncol) if j not in floats}
-    lines: list[int] = []
     last: dict[str, tuple[float, int]] = {}
-
-    for fields in reader:
-        line: int = reader.line_num
-        if _blank(fields):
-            continue
+    for fields, line in zip(rows, lines, strict=True):
         if len(fields) != ncol:
             raise TrackFileError(
                 name, f"expected {ncol} fields as in the header, found {len(fields)}", row=line
@@ -576,31 +660,10 @@ def _parse(name: str, reader: Any) -> Tracks:
         last[tid] = (t, line)
         for j, values in texts.items():
             values.append(fields[j])
-        lines.append(line)
-
-    arrays: dict[str, NDArray[Any]] = {
-        c: np.array(floats[j], dtype=np.float64)
-        if j in floats
-        else np.array(texts[j], dtype=np.str_)
-        for j, c in enumerate(header)
-    }
-    tracks = Tracks(
-        track_id=arrays.pop("track_id"),
-        time=arrays.pop("time"),
-        x=arrays.pop("x"),
-        y=arrays.pop("y"),
-        heading=arrays.pop("heading"),
-        speed=arrays.pop("speed", None),
-        yaw_rate=arrays.pop("yaw_rate", None),
-        lane_id=arrays.pop("lane_id", None),
-        policy=arrays.pop("policy", None),
-        extra=arrays,
+    return (
+        {j: np.array(v, dtype=np.float64) for j, v in floats.items()},
+        {j: np.array(v, dtype=np.str_) for j, v in texts.items()},
     )
-    try:
-        _time_step(tracks.time, tracks.groups())
-    except _TimeStructureError as err:
-        raise TrackFileError(name, err.reason, row=lines[err.index], column="time") from None
-    return tracks
 
 
 # --------------------------------------------------------------------------- writing
