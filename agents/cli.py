@@ -256,13 +256,10 @@ def cmd_forecast(args: argparse.Namespace) -> int:
     cols = "track_id,t0,hypothesis,probability,time,x,y"
     with atomic_output(args.out) as handle:
         handle.write(cols + (",std_x,std_y,cov_xy" if args.spread else "") + "\n")
-        for r in rows:
-            line = f"{r.track_id},{r.t0:.3f},{r.hypothesis},{r.probability:.6f},{r.time:.3f},"
-            line += f"{r.x:.4f},{r.y:.4f}"
-            if args.spread:
-                line += f",{r.std_x:.4f},{r.std_y:.4f},{r.cov_xy:.6f}"
-            handle.write(line + "\n")
-    origins = len({(r.track_id, r.t0) for r in rows})
+        lines = rows.csv_lines(spread=args.spread)
+        if lines:
+            handle.write("\n".join(lines) + "\n")
+    origins = rows.origins()
     print(f"forecast {origins} (track, t0) pairs, {len(rows)} rows ({args.model}) -> {args.out}")
     print(progress.summary(len(tracks)))
     return 0

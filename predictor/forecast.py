@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -1044,6 +1044,76 @@ class ForecastRow:
     cov_xy: float
 
 
+_TABLE_COLUMNS = ("track_id", "t0", "hypothesis", "probability", "time", "x", "y", "std_x",
+                  "std_y", "cov_xy")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ForecastTable:
+    """The rows of the ``forecast`` CSV as columns, R rows (positions m, times s).
+
+    Iterating (or indexing) gives :class:`ForecastRow` objects; :meth:`csv_lines` formats
+    the whole table at once, which is what the command line writes.
+
+    Attributes:
+        track_id: (R,) str.
+        t0: (R,) time of the forecast's origin, s.
+        hypothesis: (R,) str, the hypothesis' name.
+        probability: (R,) its probability (those of one ``track_id, t0`` sum to 1).
+        time: (R,) the forecast time, s.
+        x: (R,) m.
+        y: (R,) m.
+        std_x: (R,) m.
+        std_y: (R,) m.
+        cov_xy: (R,) m^2.
+    """
+
+    track_id: NDArray[np.str_]
+    t0: FloatArray
+    hypothesis: NDArray[np.str_]
+    probability: FloatArray
+    time: FloatArray
+    x: FloatArray
+    y: FloatArray
+    std_x: FloatArray
+    std_y: FloatArray
+    cov_xy: FloatArray
+
+    def __len__(self) -> int:
+        return len(self.t0)
+
+    def __getitem__(self, i: int) -> ForecastRow:
+        return ForecastRow(str(self.track_id[i]), float(self.t0[i]), str(self.hypothesis[i]),
+                           *(float(getattr(self, c)[i]) for c in _TABLE_COLUMNS[3:]))  # fmt: skip
+
+    def __iter__(self) -> Iterator[ForecastRow]:
+        cols = [getattr(self, c).tolist() for c in _TABLE_COLUMNS]
+        for values in zip(*cols, strict=True):
+            yield ForecastRow(*values)
+
+    def origins(self) -> int:
+        """Number of distinct ``(track_id, t0)`` forecast origins."""
+        if not len(self):
+            return 0
+        new = (self.track_id[1:] != self.track_id[:-1]) | (self.t0[1:] != self.t0[:-1])
+        return 1 + int(np.count_nonzero(new))
+
+    def csv_lines(self, spread: bool = False) -> list[str]:
+        """The CSV lines, without the header and line ends.
+
+        Columns ``track_id,t0,hypothesis,probability,time,x,y`` (t0 and time with 3
+        decimals, probability 6, x and y 4), then with ``spread`` also
+        ``std_x,std_y,cov_xy`` (4, 4 and 6 decimals).
+        """
+        fmt = "%s,%.3f,%s,%.6f,%.3f,%.4f,%.4f"
+        names = list(_TABLE_COLUMNS[:7])
+        if spread:
+            fmt += ",%.4f,%.4f,%.6f"
+            names += list(_TABLE_COLUMNS[7:])
+        cols = [getattr(self, c).tolist() for c in names]
+        return [fmt % row for row in zip(*cols, strict=True)]
+
+
 def forecast_table(
     tracks: Tracks,
     road: RoadMap,
@@ -1053,7 +1123,7 @@ def forecast_table(
     model: Model = "policy",
     filtered: bool = True,
     progress: Callable[[int, int], None] | None = None,
-) -> list[ForecastRow]:
+) -> ForecastTable:
     """Forecasts of every track every ``every`` seconds, from data up to each t0 (causal).
 
     The table goes through :meth:`PredictionStack.frames <predictor.stack.PredictionStack.frames>`:
@@ -1085,8 +1155,7 @@ def forecast_table(
     for tid, idx in tracks.groups():
         pos[idx] = np.arange(len(idx))
         order[tid] = len(order)
-    per_track: list[list[ForecastRow]] = [[] for _ in order]
-    offsets = (np.arange(params.steps) + 1) * params.dt
+    per_track: list[list[tuple[str, float, Hypothesis]]] = [[] for _ in order]
     for st in stack.frames(tracks, progress=progress):
         rows = st.car_rows
         p = np.where(rows >= 0, pos[rows], -1)
@@ -1097,13 +1166,22 @@ def forecast_table(
         for i, hy in zip(sel.tolist(), hyps, strict=True):
             tid = st.frame.ids[i]
             t0 = float(tracks.time[rows[i]])
-            out = per_track[order[tid]]
-            for h in hy:
-                sx = np.sqrt(h.cov[:, 0, 0]).tolist()
-                sy = np.sqrt(h.cov[:, 1, 1]).tolist()
-                cxy = h.cov[:, 0, 1].tolist()
-                mx, my = h.mean[:, 0].tolist(), h.mean[:, 1].tolist()
-                for j in range(params.steps):
-                    out.append(ForecastRow(tid, t0, h.name, h.probability, t0 + float(offsets[j]),
-                                           mx[j], my[j], sx[j], sy[j], cxy[j]))  # fmt: skip
-    return [row for rows_ in per_track for row in rows_]
+            per_track[order[tid]] += [(tid, t0, h) for h in hy]
+    flat = [item for items in per_track for item in items]
+    h = params.steps
+    offsets = (np.arange(h) + 1) * params.dt
+    t0s = np.repeat(np.array([t0 for _, t0, _ in flat], dtype=np.float64), h)
+    means = np.array([hy.mean for _, _, hy in flat]).reshape(-1, 2)
+    covs = np.array([hy.cov for _, _, hy in flat]).reshape(-1, 2, 2)
+    return ForecastTable(
+        track_id=np.repeat(np.array([tid for tid, _, _ in flat], dtype=np.str_), h),
+        t0=t0s,
+        hypothesis=np.repeat(np.array([hy.name for _, _, hy in flat], dtype=np.str_), h),
+        probability=np.repeat(np.array([hy.probability for _, _, hy in flat]), h),
+        time=t0s + np.tile(offsets, len(flat)),
+        x=means[:, 0].copy(),
+        y=means[:, 1].copy(),
+        std_x=np.sqrt(covs[:, 0, 0]),
+        std_y=np.sqrt(covs[:, 1, 1]),
+        cov_xy=covs[:, 0, 1].copy(),
+    )

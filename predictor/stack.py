@@ -145,15 +145,17 @@ class Frame:
         """CHAMP's current policy of each car, by name."""
         return [POLICY_NAMES[i] for i in self.policy]
 
-    def contexts(self) -> list[CarContext]:
-        """The forecaster's context of each car (entry arm, exits passed, merge posterior).
+    def contexts(self, cars: IntArray | None = None) -> list[CarContext]:
+        """The forecaster's context of each car (or of ``cars``, indices into the frame).
 
-        The merge posterior is None where the stack does not segment (NaN in the frame).
+        Entry arm, exits passed and merge posterior; the merge posterior is None where the
+        stack does not segment (NaN in the frame).
         """
+        idx = slice(None) if cars is None else cars
         return [
-            CarContext(None if e < 0 else int(e), int(p), None if m != m else float(m))
-            for e, p, m in zip(self.entry_arm.tolist(), self.exits_passed.tolist(),
-                               self.merge_probability.tolist(), strict=True)
+            CarContext(None if e < 0 else e, p, None if m != m else m)
+            for e, p, m in zip(self.entry_arm[idx].tolist(), self.exits_passed[idx].tolist(),
+                               self.merge_probability[idx].tolist(), strict=True)
         ]  # fmt: skip
 
 
@@ -417,9 +419,8 @@ class PredictionStack:
         idx = np.arange(len(frame.ids)) if cars is None else np.asarray(cars, dtype=np.intp)
         if idx.size == 0:
             return []
-        ctx = frame.contexts()
         return self.forecaster.forecast(
-            frame.x[idx], frame.P[idx], [ctx[i] for i in idx],
+            frame.x[idx], frame.P[idx], frame.contexts(idx),
             match=(frame.lane[idx], frame.along[idx]),
         )  # fmt: skip
 

@@ -84,11 +84,10 @@ def main() -> None:
         k = np.where(rows >= 0, pos[rows], -1)
         sel = np.flatnonzero((k >= 8) & (k < size[rows] - h) & ((k - 8) % every == 0))
         if sel.size:
-            contexts = f.contexts()
             cases += [(f.ids[i], int(k[i])) for i in sel]
             xs.append(f.x[sel])
             ps.append(f.P[sel])
-            ctx += [contexts[i] for i in sel]
+            ctx += f.contexts(sel)
             lanes.append(f.lane[sel])
             alongs.append(f.along[sel])
     order = sorted(range(len(cases)), key=lambda i: (ids.index(cases[i][0]), cases[i][1]))
