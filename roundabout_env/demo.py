@@ -151,7 +151,12 @@ def _draw(scene, noisy, tick, k, road, path, summary) -> None:  # type: ignore[n
     ax.plot([], [], "o", color=POLICY_COLOURS["lane_keep"], label="estimate, CHAMP: lane keep")
     ax.plot([], [], "o", color=POLICY_COLOURS["merge"], label="estimate, CHAMP: merge")
     ax.plot([], [], color="#7b3294", lw=2, label="3 s forecasts (width: probability)")
-    ax.legend(loc="lower left", fontsize=8)
+    handles, labels = ax.get_legend_handles_labels()
+    handles.append(covariance_ellipse(np.zeros(2), np.eye(2), "0.3", lw=1.2))  # legend only
+    labels.append("95% position ellipse of the estimate")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(handles, labels, loc="lower left", fontsize=8)
     ax.set_title(f"{summary.scenario}: the prediction stack at t = {summary.picture_time:.1f} s")
     fig.tight_layout()
     save_figure(fig, path)

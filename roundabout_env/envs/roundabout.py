@@ -619,4 +619,23 @@ class RoundaboutEnv(gym.Env[Any, Any]):
                     ax.plot(h.mean[:, 0], h.mean[:, 1], color=colour, alpha=alpha, lw=width)
         if EGO in s.ids:
             ax.plot(*s.xy[s.index(EGO)], "s", color="#1f77b4", ms=6)
-        ax.text(0.02, 0.98, f"t = {s.time:.1f} s", transform=ax.transAxes, va="top", fontsize=9)
+        ax.text(0.02, 0.98, f"{self.config.scenario}, {self.config.obs_mode}: t = {s.time:.1f} s",
+                transform=ax.transAxes, va="top", fontsize=9)  # fmt: skip
+        # a 20 m scale bar and a legend of the marks
+        x0, x1 = ax.get_xlim()
+        y0, y1 = ax.get_ylim()
+        bx, by = x1 - 0.05 * (x1 - x0) - 20.0, y0 + 0.04 * (y1 - y0)
+        ax.plot([bx, bx + 20.0], [by, by], color="k", lw=2)
+        ax.text(bx + 10.0, by + 0.015 * (y1 - y0), "20 m", ha="center", va="bottom", fontsize=7)
+        from matplotlib.lines import Line2D
+
+        marks = [
+            Line2D([], [], ls="", marker="s", color="#1f77b4", ms=6, label="ego"),
+            Line2D([], [], ls="", marker="s", color="#555555", ms=4, label="other cars"),
+        ]
+        if self.config.obs_mode == "predicted":
+            for pol in ("lane_keep", "merge"):
+                name = pol.replace("_", " ")
+                marks.append(Line2D([], [], color=POLICY_COLOURS[pol], lw=1.5,
+                                    label=f"CHAMP {name}: forecast, 95% ellipse"))  # fmt: skip
+        ax.legend(handles=marks, loc="upper right", fontsize=6, framealpha=0.8)
