@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from matplotlib.lines import Line2D
 
 from predictor.forecast import Hypothesis
 from predictor.roadmap import load_sumo_net
@@ -154,6 +155,8 @@ def _draw(scene, noisy, tick, k, road, path, summary) -> None:  # type: ignore[n
     handles, labels = ax.get_legend_handles_labels()
     handles.append(covariance_ellipse(np.zeros(2), np.eye(2), "0.3", lw=1.2))  # legend only
     labels.append("95% position ellipse of the estimate")
+    handles.append(Line2D([], [], ls="", marker="+", color="0.5", ms=6))
+    labels.append("ring centre")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.legend(handles, labels, loc="lower left", fontsize=8)

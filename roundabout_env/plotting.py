@@ -115,6 +115,7 @@ def tracks_figure(tracks: Tracks, road: RoadMap, *, title: str = "") -> Figure:
     handles = [
         Line2D([], [], color=c, lw=2, label=p.replace("_", " ")) for p, c in POLICY_COLOURS.items()
     ]
+    handles.append(Line2D([], [], ls="", marker="+", color="0.5", ms=6, label="ring centre"))
     ax.legend(handles=handles, loc="upper right")
     if title:
         ax.set_title(title)

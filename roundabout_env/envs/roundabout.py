@@ -211,6 +211,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             raise RuntimeError("SUMO could not insert the ego car (its start stayed blocked)")
         self._states = states
         self._speed = float(states.speed[states.index(EGO)])
+        # frames show the ring and the ego from its start on
+        start_gap = float(np.hypot(*(states.xy[states.index(EGO)] - self.road.centre)))
+        self._view = max(2.6 * self.road.ring_radius + 10.0, start_gap + 15.0)
         self._progress = 0.0
         chain = self._route_lanes(edges)
         self._to_ring, self._to_exit = self._route_lengths(chain, start)
@@ -603,7 +606,8 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         s = self._states
         ax = fig.add_subplot()
         ax.set_axis_off()
-        frame_roundabout(ax, self.road, 2.6 * self.road.ring_radius + 10, centrelines=False)
+        view = getattr(self, "_view", 2.6 * self.road.ring_radius + 10.0)
+        frame_roundabout(ax, self.road, view, centrelines=False)
         if s is None:
             return
         others = [i for i, v in enumerate(s.ids) if v != EGO]
@@ -632,6 +636,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         marks = [
             Line2D([], [], ls="", marker="s", color="#1f77b4", ms=6, label="ego"),
             Line2D([], [], ls="", marker="s", color="#555555", ms=4, label="other cars"),
+            Line2D([], [], ls="", marker="+", color="0.5", ms=6, label="ring centre"),
         ]
         if self.config.obs_mode == "predicted":
             for pol in ("lane_keep", "merge"):
