@@ -386,6 +386,53 @@ def test_predicted_neighbour_rows_follow_the_sumo_truth() -> None:
     assert np.quantile(errors_, 0.95) < 1.2, np.quantile(errors_, 0.95)
 
 
+def test_predicted_mode_measures_with_the_configured_noise_and_forecasts_with_context() -> None:
+    """What the stack is fed and what the scene carries, against independent references.
+
+    Fed: every car in range but the ego, with noise of the configured std (residuals
+    against SUMO's truth, within 15%). Carried: the forecaster's hypotheses for the
+    stack's frame with each car's context (entry arm, exits passed, merge posterior).
+    """
+    from predictor.tracks import wrap_angle
+
+    env = gym.make("Roundabout-v0", obs_mode="predicted", warmup=60.0, sensor_range=80.0)
+    inner = env.unwrapped
+    residuals, fed = [], []
+    try:
+        inner.reset(seed=21)
+        stack = inner._stack
+        original = stack.step
+
+        def spy(time, ids, z):  # type: ignore[no-untyped-def]
+            truth = inner._sim.states()
+            for car, zi in zip(ids, z, strict=True):
+                j = truth.index(car)
+                residuals.append([*(zi[:2] - truth.xy[j]), wrap_angle(zi[2] - truth.heading[j])])
+            fed.extend(ids)
+            return original(time, ids, z)
+
+        stack.step = spy
+        for _ in range(40):
+            _, _, term, trunc, info = inner.step(2)
+            frame = stack.frame
+            scene = info["predictions"]
+            assert "ego" not in scene.ids and "ego" not in stack.track_ids
+            if frame.ids:
+                ctx = frame.contexts()
+                want = stack.forecaster.forecast(frame.x, frame.P, ctx)
+                got = [[(n, p) for n, p, _ in h] for h in scene.hypotheses]
+                assert got == [[(h.name, h.probability) for h in car] for car in want]
+            if term or trunc:
+                break
+    finally:
+        env.close()
+    r = np.array(residuals)
+    assert len(r) > 300 and "ego" not in fed
+    cfg = inner.config
+    np.testing.assert_allclose(r[:, :2].std(axis=0), cfg.xy_std, rtol=0.15)
+    assert abs(r[:, 2].std() / cfg.heading_std - 1) < 0.15
+
+
 def test_ego_exits_to_pass_counts_down_over_a_whole_episode() -> None:
     """Observation index 4: 2 exits to pass from arm 0 to arm 3, then 1, then 0 before leaving."""
     from agents.scripted import AGENTS

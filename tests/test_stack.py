@@ -187,7 +187,7 @@ def test_context_holds_on_noisy_estimates(name: str) -> None:
 
     road = _road(name)
     rng = np.random.default_rng(7)
-    right = total = 0
+    right, total = {"ring": 0, "exit": 0}, {"ring": 0, "exit": 0}
     for entry, exit_ in sorted(road.od_routes()):
         track = _route_track(road, entry, exit_)
         noise = rng.standard_normal((len(track), 3)) * 0.5
@@ -197,12 +197,51 @@ def test_context_holds_on_noisy_estimates(name: str) -> None:
         stack = PredictionStack(road, 0.1)
         for step in stack.frames(noisy):
             for i, row in enumerate(step.car_rows.tolist()):
-                if row >= 0 and kinds[row] == "ring":
-                    total += 1
-                    right += int(step.frame.exits_passed[i]) == exits_passed(kinds[: row + 1])
+                if row >= 0 and kinds[row] in ("ring", "exit_connection", "exit"):
+                    where = "ring" if kinds[row] == "ring" else "exit"
+                    total[where] += 1
+                    got = int(step.frame.exits_passed[i])
+                    right[where] += got == exits_passed(kinds[: row + 1])
                     assert int(step.frame.entry_arm[i]) == entry
-    assert total > 250
-    assert right / total >= 0.98, right / total
+    # on the ring, and after leaving: the exit taken is not counted as passed
+    assert total["ring"] > 250 and total["exit"] > 500
+    assert right["ring"] / total["ring"] >= 0.98, right
+    assert right["exit"] / total["exit"] >= 0.95, right
+
+
+def test_merge_probability_follows_champ_and_the_lanes() -> None:
+    """P(merge) is CHAMP's posterior of merge, high on junction connections, low elsewhere."""
+    from predictor.champ import merge_probability
+
+    road = _road("paper")
+    agree = total = 0
+    for entry, exit_ in ((0, 2), (1, 0), (3, 1)):
+        track = _route_track(road, entry, exit_)
+        stack = PredictionStack(road, 0.1, filtered=False)
+        for step in stack.frames(track):
+            f = step.frame
+            p = float(f.merge_probability[0])
+            assert p == merge_probability(f.policies[0], float(f.posterior[0]))
+            assert f.contexts()[0].merge_probability == p
+            truth = road.lane(str(track.lane_id[step.car_rows[0]])).policy == "merge"
+            agree += (p > 0.5) == truth
+            total += 1
+    assert agree / total >= 0.9, agree / total
+
+
+def test_a_new_car_in_a_reused_slot_starts_with_a_clean_context() -> None:
+    road = _road("paper")
+    stack = PredictionStack(road, 0.1, filtered=False)
+    first = _route_track(road, 0, 2)
+    for k in range(len(first)):
+        stack.observe(k * 0.1, ["a"], np.array([[first.x[k], first.y[k], first.heading[k], 8.0,
+                                                 0.0]]))  # fmt: skip
+    assert int(stack.frame.exits_passed[0]) == 1
+    stack.end_track("a")
+    second = _route_track(road, 1, 3)
+    t = len(first) * 0.1
+    f = stack.observe(t, ["b"], np.array([[second.x[0], second.y[0], second.heading[0], 8.0, 0.0]]))
+    assert (int(f.entry_arm[0]), int(f.exits_passed[0])) == (1, 0)
 
 
 def test_births_replay_the_buffered_samples_and_ends_return_segments() -> None:
