@@ -81,6 +81,7 @@ compiles the kernels (15-35 s); numba caches them on disk, so later processes do
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -342,8 +343,10 @@ class Tracker:
         cfg[_CONSISTENCY] = p.lane_consistency
         cfg[_HOLD] = p.lane_hold
         cfg[_BIAS_LIMIT] = p.lane_bias_limit
-        self._cfg = cfg
         self._lanes = _LaneTable(road)
+        cfg[_GRID_X], cfg[_GRID_Y] = self._lanes.origin
+        cfg[_GRID_H] = self._lanes.cell
+        self._cfg = cfg
         # filter banks: 0 = the output filter (map-aided when there is a map),
         # 1 = the plain shadow filter that the map-aided one is checked against
         self._banks = 2 if road is not None else 1
@@ -356,8 +359,19 @@ class Tracker:
         self._map_hold = np.full(cap, -np.inf)  # map aid off until this time, s
         self._lat_bias = np.zeros(cap)  # smoothed measured offset from the chosen lane, m
         self._off_lane = np.zeros(cap, dtype=bool)  # the car drives beside its lane now
+        # the kernel's output of the measured lateral offsets (m) and whether one was found
+        self._lateral = (np.zeros(cap), np.zeros(cap, dtype=bool))
         self._info = np.zeros(_INFO_SIZE, dtype=np.int64)  # repairs, map resets, error row
         self._slot: dict[str, int] = {}
+        # the live slots and ids, rebuilt when _slot changes (births, deaths: _version)
+        self._version = 0
+        self._live_version = -1
+        self._live_cache: tuple[NDArray[np.intp], NDArray[np.intp], tuple[str, ...]] = (
+            _NONE, _NONE, ())  # fmt: skip
+        # the last step's ids, when all were live tracks, and their slots
+        self._last_ids: tuple[str, ...] | None = None
+        self._last_version = -1
+        self._last_meas = _NONE
         self._id_of: list[str | None] = [None] * cap
         self._pending: dict[str, _Pending] = {}
         self._time: float | None = None
@@ -414,9 +428,9 @@ class Tracker:
             raise ValueError(f"{len(ids)} ids but {len(z)} measurements")
         if len(set(ids)) != len(ids):
             raise ValueError("a track id appears twice in one step")
-        if not np.all(np.isfinite(z)):
-            row = int(np.flatnonzero(~np.all(np.isfinite(z), axis=1))[0])
-            raise ValueError(f"measurement of track {ids[row]!r} at t={time} s is not finite")
+        bad = _first_bad_row(z)
+        if bad >= 0:
+            raise ValueError(f"measurement of track {ids[bad]!r} at t={time} s is not finite")
         if self._time is not None:
             gap = time - self._time
             if abs(gap - self.dt) > 1e-6 * max(1.0, self.dt):
@@ -427,22 +441,39 @@ class Tracker:
         # the tracks live before this step are predicted; births replay on their own
         # slots (free now, so not among them) and leave the others alone, so doing them
         # before the batch gives the same answers as after it
-        pred = np.flatnonzero(self._active)
-        measured_slots, rows = [], []
-        slot_of = self._slot
-        for row, tid in enumerate(ids):
-            slot = slot_of.get(tid)
-            if slot is None:
-                self._buffer(tid, time, z[row])
-            else:
-                measured_slots.append(slot)
-                rows.append(row)
-        meas = np.array(measured_slots, dtype=np.intp)
-        self._last_seen[meas] = time
-        self._drop_stale(time)
-        est = np.array(list(self._slot.values()), dtype=np.intp)
-        x, p, mu, measured = self._run(pred, meas, z[rows], time, True, est)
-        return Estimates(time, tuple(self._slot), x, p, measured, mu)
+        pred, _, _ = self._live()
+        key = tuple(ids)
+        if key == self._last_ids and self._version == self._last_version:
+            meas = self._last_meas  # the same live tracks measured as last step, all known
+            zm = z
+        else:
+            measured_slots, rows = [], []
+            slot_of = self._slot
+            for row, tid in enumerate(ids):
+                slot = slot_of.get(tid)
+                if slot is None:
+                    self._buffer(tid, time, z[row])
+                else:
+                    measured_slots.append(slot)
+                    rows.append(row)
+            meas = np.array(measured_slots, dtype=np.intp)
+            zm = z if len(rows) == len(z) else z[rows]
+            if len(rows) == len(z):
+                self._last_ids, self._last_version, self._last_meas = key, self._version, meas
+        if len(meas) < len(self._slot) or self._pending:  # a track may be stale
+            self._last_seen[meas] = time
+            self._drop_stale(time)
+        _, est, est_ids = self._live()
+        x, p, mu, measured = self._run(pred, meas, zm, time, True, est)
+        return Estimates(time, est_ids, x, p, measured, mu)
+
+    def _live(self) -> tuple[NDArray[np.intp], NDArray[np.intp], tuple[str, ...]]:
+        """The live tracks' slots (sorted), slots and ids (in the order of ``_slot``)."""
+        if self._live_version != self._version:
+            est = np.fromiter(self._slot.values(), dtype=np.intp, count=len(self._slot))
+            self._live_cache = (np.sort(est), est, tuple(self._slot))
+            self._live_version = self._version
+        return self._live_cache
 
     def _run(
         self,
@@ -452,35 +483,32 @@ class Tracker:
         time: float,
         check: bool,
         est: NDArray[np.intp],
-        allow: BoolArray | None = None,
         lateral: tuple[FloatArray, BoolArray] | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
         """Run :func:`_frame` on the given slots; the estimates of ``est``.
 
-        Predicts ``pred``, updates ``meas`` with ``z: (len(meas), 3)`` (map aid where
-        ``allow``, default: where the map aid is not on hold), checks them against the
-        plain filter if ``check``. ``lateral`` (two (len(meas),) arrays) receives the
-        measured lateral offsets (m) from the chosen lanes and whether one was found.
+        Predicts ``pred``, updates ``meas`` with ``z: (len(meas), 3)`` (map aid where it
+        is not on hold), checks them against the plain filter if ``check``. ``lateral``
+        (two (len(meas),) arrays) receives the measured lateral offsets (m) from the
+        chosen lanes and whether one was found.
 
         Returns:
             States (E, 5), covariances (E, 5, 5), mode probabilities (E, M) and whether
             each was measured (E,), for the E slots ``est``.
         """
-        if allow is None:
-            allow = self._map_hold[meas] <= time
         n = len(est)
         out_x = np.empty((n, STATE_DIM))
         out_p = np.empty((n, STATE_DIM, STATE_DIM))
         out_mu = np.empty((n, self._m))
         measured = np.empty(n, dtype=bool)
-        lat = np.zeros(len(meas)) if lateral is None else lateral[0]
-        seen = np.zeros(len(meas), dtype=bool) if lateral is None else lateral[1]
+        lat, seen = self._lateral if lateral is None else lateral
         lanes = self._lanes
         code = _frame(
-            self._x, self._p, self._mu, pred, meas, z, allow, time, check, est,
+            self._x, self._p, self._mu, pred, meas, z, time, check, est,
             out_x, out_p, out_mu, measured, lat, seen, self._lat_bias, self._off_lane,
-            self._map_hold, self._cfg, self._wm, self._wc, self._pi, self._modes, self._r,
-            lanes.seg, lanes.owner, lanes.related, self._info,
+            self._map_hold, self._last_seen, self._cfg, self._wm, self._wc, self._pi,
+            self._modes, self._r, lanes.seg, lanes.owner, lanes.related, lanes.grid,
+            self._info,
         )  # fmt: skip
         if code != _OK:
             # the row as the batched predict (banks x slots x modes) or update (slots x
@@ -513,19 +541,19 @@ class Tracker:
         self._off_lane[slot] = False
         # replay the buffered measurements through the same kernel, on this slot only
         one = np.array([slot], dtype=np.intp)
-        allow = np.ones(1, dtype=bool)
         lateral = (np.zeros(1), np.zeros(1, dtype=bool))
         hist_x = np.empty((len(t), STATE_DIM))
         hist_p = np.empty((len(t), STATE_DIM, STATE_DIM))
         for k in range(len(t)):
             xk, pk, _, _ = self._run(one if k else _NONE, one, zs[k : k + 1], time, False, one,
-                                     allow, lateral)  # fmt: skip
+                                     lateral)  # fmt: skip
             hist_x[k], hist_p[k] = xk[0], pk[0]
         self.backfill[tid] = (t, hist_x, hist_p)
         self._active[slot] = True
         self._last_seen[slot] = time
         self._slot[tid] = slot
         self._id_of[slot] = tid
+        self._version += 1
         if self._banks == 2:
             _check_slots(self._x, self._p, self._mu, one, *lateral, time, self._lat_bias,
                          self._off_lane, self._map_hold, self._cfg, self._info)  # fmt: skip
@@ -544,6 +572,7 @@ class Tracker:
         self._map_hold = np.concatenate([self._map_hold, np.full(cap, -np.inf)])
         self._lat_bias = np.concatenate([self._lat_bias, np.zeros(cap)])
         self._off_lane = np.concatenate([self._off_lane, np.zeros(cap, dtype=bool)])
+        self._lateral = (np.zeros(2 * cap), np.zeros(2 * cap, dtype=bool))
         self._id_of.extend([None] * cap)
         return cap
 
@@ -554,6 +583,7 @@ class Tracker:
         if slot is not None:
             self._active[slot] = False
             self._id_of[slot] = None
+            self._version += 1
 
     def _drop_stale(self, time: float) -> None:
         limit = self.params.max_missed + 1e-9
@@ -569,6 +599,16 @@ _NONE = np.zeros(0, dtype=np.intp)
 _NO_Z = np.zeros((0, 3))
 
 
+@njit
+def _first_bad_row(z: FloatArray) -> int:
+    """The first row of ``z: (K, 3)`` with a value that is not finite; -1 if none."""
+    for i in range(z.shape[0]):
+        for k in range(z.shape[1]):
+            if not np.isfinite(z[i, k]):
+                return i
+    return -1
+
+
 class _LaneTable:
     """All lane segments of a map in flat arrays, for the kernels' most-plausible-lane lookup.
 
@@ -582,13 +622,25 @@ class _LaneTable:
             length m, heading rad]`` (no map: none).
         owner: (S,) lane index of each segment.
         related: (L, L) whether two lanes are the same or one directly after the other.
+        origin: Lower left corner ``(x, y)`` of the grid, m.
+        cell: Side of a grid cell, m.
+        grid: The segments by grid cell, for the lookup to look at the near ones only:
+            ``[nx, ny, start of each cell's list (nx * ny + 1), segment indices]``, the
+            cells row by row (x fastest); a cell lists the segments whose bounding box
+            touches it; the starts are indices into ``grid``.
     """
 
+    #: Side of a grid cell, m: about the distance within which the lookup has to look.
+    CELL = 3.0
+
     def __init__(self, road: RoadMap | None) -> None:
+        self.origin = (0.0, 0.0)
+        self.cell = self.CELL
         if road is None:
             self.seg = np.zeros((0, 6))
             self.owner = np.zeros(0, dtype=np.int64)
             self.related = np.ones((1, 1), dtype=bool)
+            self.grid = np.array([0, 0, 3], dtype=np.int64)
             return
         starts, ends, owner = [], [], []
         lane_ids = list(road.lanes)
@@ -614,6 +666,29 @@ class _LaneTable:
                 if a in index and b in index:
                     related[index[a], index[b]] = related[index[b], index[a]] = True
         self.related = related
+        self._build_grid(start, start + tangent * length[:, None])
+
+    def _build_grid(self, start: FloatArray, end: FloatArray) -> None:
+        h = self.cell
+        lo = np.minimum(start, end) - 1e-9
+        hi = np.maximum(start, end) + 1e-9
+        origin = lo.min(axis=0) - h
+        self.origin = (float(origin[0]), float(origin[1]))
+        nx, ny = (np.floor((hi.max(axis=0) - origin) / h).astype(np.int64) + 2).tolist()
+        first = np.floor((lo - origin) / h).astype(np.int64)
+        last = np.floor((hi - origin) / h).astype(np.int64)
+        cells: list[list[int]] = [[] for _ in range(nx * ny)]
+        for s in range(len(start)):
+            for iy in range(first[s, 1], last[s, 1] + 1):
+                for ix in range(first[s, 0], last[s, 0] + 1):
+                    cells[iy * nx + ix].append(s)
+        sizes = np.array([len(c) for c in cells], dtype=np.int64)
+        head = 2 + nx * ny + 1
+        starts = head + np.concatenate([[0], np.cumsum(sizes)])
+        items = [s for c in cells for s in c]
+        self.grid = np.concatenate([[nx, ny], starts, np.array(items, dtype=np.int64)]).astype(
+            np.int64
+        )
 
 
 # ---------------------------------------------------------------------- compiled kernels
@@ -633,7 +708,7 @@ _ERRORS = {
 }
 # indices into the float settings vector ``cfg`` handed to the kernels
 (_DT, _SCALE, _MIN_EIG, _LANE_VAR, _LANE_H_VAR, _GATE2, _MAX_ANGLE, _COS_MAX, _MARGIN,
- _CONSISTENCY, _HOLD, _BIAS_LIMIT, _CFG_SIZE) = range(13)  # fmt: skip
+ _CONSISTENCY, _HOLD, _BIAS_LIMIT, _GRID_X, _GRID_Y, _GRID_H, _CFG_SIZE) = range(16)  # fmt: skip
 # the info vector the kernels count into: covariance repairs, map resets, failing row
 _REPAIRS, _RESETS, _ERR_PHASE, _ERR_BANK, _ERR_POS, _ERR_MODE, _INFO_SIZE = range(7)
 
@@ -649,208 +724,258 @@ def _wrap(a: float) -> float:
     return w
 
 
+# rows of the scratch array ``w: (_W_SIZE, 11, 5)`` that a kernel call allocates once and
+# the per-car kernels share (indexed, not sliced: no array views in the per-car loops)
+(_W_A, _W_L, _W_SIG, _W_HS, _W_DEV, _W_DX, _W_S, _W_LS, _W_KT, _W_PZX, _W_Q, _W_V,
+ _W_SIZE) = range(13)  # fmt: skip
+# rows of w[_W_V]: the predicted measurement, the innovation, a solve's right-hand side,
+# sines and cosines, reciprocals of a factor's diagonal
+_V_ZP, _V_Y, _V_SOL, _V_SIN, _V_COS, _V_INV = range(6)
+
+
 @njit
-def _cholesky(a: FloatArray, lower: FloatArray) -> bool:
-    """Lower Cholesky factor of ``a: (d, d)`` into ``lower``; False if not positive definite."""
-    d = a.shape[0]
+def _cholesky(w: FloatArray, src: int, dst: int, d: int) -> bool:
+    """Lower Cholesky factor of ``w[src, :d, :d]`` into ``w[dst]``; False if not pos. def."""
     for j in range(d):
-        s = a[j, j]
+        s = w[src, j, j]
         for k in range(j):
-            s -= lower[j, k] * lower[j, k]
+            s -= w[dst, j, k] * w[dst, j, k]
         if not s > 0.0:
             return False
         root = np.sqrt(s)
-        lower[j, j] = root
+        inv = 1.0 / root
+        w[dst, j, j] = root
         for i in range(j + 1, d):
-            t = a[i, j]
+            t = w[src, i, j]
             for k in range(j):
-                t -= lower[i, k] * lower[j, k]
-            lower[i, j] = t / root
+                t -= w[dst, i, k] * w[dst, j, k]
+            w[dst, i, j] = t * inv
         for i in range(j):
-            lower[i, j] = 0.0
+            w[dst, i, j] = 0.0
     return True
 
 
 @njit
 def _sigma_points(
-    x: FloatArray, p: FloatArray, cfg: FloatArray, a: FloatArray, lower: FloatArray,
-    sig: FloatArray, info: NDArray[np.int64],
+    xa: FloatArray, pa: FloatArray, j: int, cfg: FloatArray, w: FloatArray,
+    info: NDArray[np.int64],
 ) -> int:  # fmt: skip
-    """Merwe sigma points (11, 5) of ``x: (5,)``, ``p: (5, 5)`` into ``sig``.
+    """Merwe sigma points (11, 5) of ``xa[j]: (5,)``, ``pa[j]: (5, 5)`` into ``w[_W_SIG]``.
 
-    ``x``, ``x +- rows of U`` with ``U^T U = (n + lambda) P`` symmetrised; a factor that
-    fails is repaired by clipping the eigenvalues (counted in ``info``). Returns a code.
+    ``x``, ``x +- rows of U`` with ``U^T U = (n + lambda) P`` symmetrised (``U = L^T``, the
+    lower factor in ``w[_W_L]``); a factor that fails is repaired by clipping the
+    eigenvalues (counted in ``info``). Returns a code.
     """
     scale = cfg[_SCALE]
     for i in range(_N):
-        for j in range(_N):
-            a[i, j] = 0.5 * (scale * p[i, j] + scale * p[j, i])
-            if not np.isfinite(a[i, j]):
+        for k in range(_N):
+            v = 0.5 * (scale * pa[j, i, k] + scale * pa[j, k, i])
+            if not np.isfinite(v):
                 return _COV_NOT_FINITE
-    if not _cholesky(a, lower):
-        w, v = np.linalg.eigh(a.copy())
-        floor = cfg[_MIN_EIG] * max(1.0, np.max(np.abs(w)))
-        clipped = np.maximum(w, floor)
+            w[_W_A, i, k] = v
+    if not _cholesky(w, _W_A, _W_L, _N):  # rare: the eigenvalue-clipping repair
+        vals, vecs = np.linalg.eigh(w[_W_A, :_N, :_N].copy())
+        floor = cfg[_MIN_EIG] * max(1.0, np.max(np.abs(vals)))
+        clipped = np.maximum(vals, floor)
         fixed = np.zeros((_N, _N))
         for i in range(_N):
-            for j in range(_N):
-                for k in range(_N):
-                    fixed[i, j] += v[i, k] * clipped[k] * v[j, k]
+            for k in range(_N):
+                for m in range(_N):
+                    fixed[i, k] += vecs[i, m] * clipped[m] * vecs[k, m]
         for i in range(_N):
-            for j in range(_N):
-                a[i, j] = 0.5 * (fixed[i, j] + fixed[j, i])
-        if not _cholesky(a, lower):
+            for k in range(_N):
+                w[_W_A, i, k] = 0.5 * (fixed[i, k] + fixed[k, i])
+        if not _cholesky(w, _W_A, _W_L, _N):
             return _NOT_POS_DEF
         info[_REPAIRS] += 1
     for k in range(_N):
-        sig[0, k] = x[k]
-    for i in range(_N):  # row i of U = L^T is column i of L
-        for k in range(_N):
-            sig[1 + i, k] = x[k] + lower[k, i]
-            sig[1 + _N + i, k] = x[k] - lower[k, i]
+        x = xa[j, k]
+        w[_W_SIG, 0, k] = x
+        for i in range(_N):  # row i of U = L^T is column i of L
+            w[_W_SIG, 1 + i, k] = x + w[_W_L, k, i]
+            w[_W_SIG, 1 + _N + i, k] = x - w[_W_L, k, i]
     return _OK
 
 
 @njit
-def _ctrv(sig: FloatArray, dt: float) -> None:
-    """:func:`predictor.ctrv.ctrv_transition` of every row of ``sig: (S, 5)``, in place."""
-    for s in range(sig.shape[0]):
-        theta, v, omega = sig[s, 2], sig[s, 3], sig[s, 4]
-        half = 0.5 * omega * dt
-        y = np.pi * (half / np.pi)  # np.sinc(half / pi), as numpy computes it
-        if y == 0.0:
-            y = _EPS
-        dist = v * dt * (np.sin(y) / y)
-        mid = theta + half
-        sig[s, 0] += dist * np.cos(mid)
-        sig[s, 1] += dist * np.sin(mid)
-        sig[s, 2] = _wrap(theta + omega * dt)
+def _cross(w: FloatArray, a: int, b: int, wts: FloatArray, out: int, d: int) -> None:
+    """``w[out, i, k]`` = sum over the 11 rows s of ``wts[s] w[a, s, i] w[b, s, k]``.
 
-
-@njit
-def _circular_mean(sig: FloatArray, wm: FloatArray, k: int) -> float:
-    """Weighted circular mean (rad) of column ``k`` of ``sig: (S, d)``."""
-    ss = 0.0
-    cc = 0.0
-    for s in range(sig.shape[0]):
-        a = sig[s, k]
-        ss += wm[s] * np.sin(a)
-        cc += wm[s] * np.cos(a)
-    return float(np.arctan2(ss, cc))
-
-
-@njit
-def _unscented(
-    sig: FloatArray, wm: FloatArray, wc: FloatArray, noise: FloatArray, angle2: int,
-    mean: FloatArray, cov: FloatArray, dev: FloatArray,
-) -> None:  # fmt: skip
-    """Weighted mean ``(d,)`` and covariance ``(d, d)`` (+ ``noise``) of ``sig: (S, d)``.
-
-    Component 2, and component ``angle2`` when it is >= 0, are angles: circular mean and
-    wrapped deviations.
+    For ``i < d``, ``k < 5``: the five sums of a row side by side (independent additions
+    overlap; each one still adds its terms in the order of s).
     """
-    ns, d = sig.shape
-    for k in range(d):
-        mean[k] = 0.0
-    for s in range(ns):
-        for k in range(d):
-            mean[k] += wm[s] * sig[s, k]
-    mean[2] = _circular_mean(sig, wm, 2)
-    if angle2 >= 0:
-        mean[angle2] = _circular_mean(sig, wm, angle2)
-    for s in range(ns):
-        for k in range(d):
-            dev[s, k] = sig[s, k] - mean[k]
-        dev[s, 2] = _wrap(dev[s, 2])
-        if angle2 >= 0:
-            dev[s, angle2] = _wrap(dev[s, angle2])
     for i in range(d):
-        for j in range(d):
-            cov[i, j] = 0.0
-    for s in range(ns):  # the sums over s in the same order as numpy's einsum
-        ws = wc[s]
-        for i in range(d):
-            wi = ws * dev[s, i]
-            for j in range(i, d):
-                cov[i, j] += wi * dev[s, j]
-    for i in range(d):
-        for j in range(i, d):
-            c = cov[i, j]
-            cov[i, j] = c + noise[i, j]
-            cov[j, i] = c + noise[j, i]
-    for i in range(d):
-        for j in range(i + 1, d):
-            c = 0.5 * (cov[i, j] + cov[j, i])
-            cov[i, j] = c
-            cov[j, i] = c
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        c3 = 0.0
+        c4 = 0.0
+        for s in range(11):
+            f = wts[s] * w[a, s, i]
+            c0 += f * w[b, s, 0]
+            c1 += f * w[b, s, 1]
+            c2 += f * w[b, s, 2]
+            c3 += f * w[b, s, 3]
+            c4 += f * w[b, s, 4]
+        w[out, i, 0] = c0
+        w[out, i, 1] = c1
+        w[out, i, 2] = c2
+        w[out, i, 3] = c3
+        w[out, i, 4] = c4
 
 
 @njit
-def _process_covariance(theta: float, dt: float, accel_std: float, yaw_std: float,
-                        q: FloatArray, g: FloatArray) -> None:  # fmt: skip
-    """:func:`predictor.ctrv.process_covariance` for one heading, into ``q: (5, 5)``."""
+def _mean(w: FloatArray, a: int, wm: FloatArray) -> None:
+    """``w[_W_V, _V_ZP, k]`` = sum over the 11 rows s of ``wm[s] w[a, s, k]``, ``k < 5``.
+
+    The five sums side by side, each in the order of s.
+    """
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    c3 = 0.0
+    c4 = 0.0
+    for s in range(11):
+        f = wm[s]
+        c0 += f * w[a, s, 0]
+        c1 += f * w[a, s, 1]
+        c2 += f * w[a, s, 2]
+        c3 += f * w[a, s, 3]
+        c4 += f * w[a, s, 4]
+    w[_W_V, _V_ZP, 0] = c0
+    w[_W_V, _V_ZP, 1] = c1
+    w[_W_V, _V_ZP, 2] = c2
+    w[_W_V, _V_ZP, 3] = c3
+    w[_W_V, _V_ZP, 4] = c4
+
+
+@njit
+def _covariance(w: FloatArray, d: int, wc: FloatArray, noise: FloatArray) -> None:
+    """``w[_W_S, :d, :d]`` = sum of ``wc[s] dev[s] dev[s]^T`` + ``noise``, symmetrised.
+
+    The sum is over the 11 rows of ``w[_W_DEV]``, in numpy einsum's order of s.
+    """
+    _cross(w, _W_DEV, _W_DEV, wc, _W_S, d)
+    for i in range(d):
+        for k in range(i, d):
+            c = w[_W_S, i, k]
+            a = c + noise[i, k]
+            if k == i:
+                w[_W_S, i, i] = a
+            else:
+                c2 = 0.5 * (a + (c + noise[k, i]))
+                w[_W_S, i, k] = c2
+                w[_W_S, k, i] = c2
+
+
+# the Taylor coefficients of sin(y) / y and cos(y) in y^2, to y^14
+_SINC = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(8))
+_COS = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(8))
+
+
+@njit
+def _sinc_cos(y: float) -> tuple[float, float, float]:
+    """``sin(y) / y`` (1 at 0), ``sin(y)`` and ``cos(y)``; by their series where small."""
+    if abs(y) < 0.5:  # terms beyond y^14 are below 1e-19
+        u = y * y
+        sc = _SINC[0] + u * (_SINC[1] + u * (_SINC[2] + u * (_SINC[3] + u * (_SINC[4] + u * (
+            _SINC[5] + u * (_SINC[6] + u * _SINC[7]))))))  # fmt: skip
+        co = _COS[0] + u * (_COS[1] + u * (_COS[2] + u * (_COS[3] + u * (_COS[4] + u * (
+            _COS[5] + u * (_COS[6] + u * _COS[7]))))))  # fmt: skip
+        return sc, y * sc, co
+    si = np.sin(y)
+    return si / y, si, np.cos(y)
+
+
+@njit
+def _predict_mode(
+    xm: FloatArray, pm: FloatArray, j: int, accel_std: float, yaw_std: float,
+    cfg: FloatArray, wm: FloatArray, wc: FloatArray, w: FloatArray, xo: FloatArray,
+    po: FloatArray, info: NDArray[np.int64],
+) -> int:  # fmt: skip
+    """UKF predict of mode ``j``: ``xm[j]``, ``pm[j]`` -> ``xo[j]``, ``po[j]``. Returns a code.
+
+    :func:`predictor.ctrv.process_covariance` and :func:`~predictor.ctrv.ctrv_transition`
+    of the sigma points, their weighted mean (circular for the heading) and covariance.
+    Trigonometry: the sigma points' ``theta + omega dt / 2`` are ``m0 +- e_i`` (column i
+    of the factor), so their sines and cosines come from those of ``m0`` and the five
+    ``e_i`` by the addition theorems; ``sinc`` and ``cos`` of ``omega dt / 2`` by series;
+    the predicted heading's sine and cosine (for the circular mean) by addition again.
+    """
+    dt = cfg[_DT]
+    # process noise (eq. 9): Q = G diag(accel^2, yaw^2) G^T
+    theta = xm[j, 2]
     half_dt2 = 0.5 * dt * dt
-    g[:] = 0.0
-    g[0, 0] = half_dt2 * np.cos(theta)
-    g[1, 0] = half_dt2 * np.sin(theta)
-    g[2, 1] = half_dt2
-    g[3, 0] = dt
-    g[4, 1] = dt
+    g00 = half_dt2 * np.cos(theta)
+    g10 = half_dt2 * np.sin(theta)
     va = accel_std**2
     vw = yaw_std**2
     for i in range(_N):
-        for j in range(_N):
-            q[i, j] = g[i, 0] * va * g[j, 0] + g[i, 1] * vw * g[j, 1]
-
-
-@njit
-def _mixture(
-    x: FloatArray, p: FloatArray, w: FloatArray, out_x: FloatArray, out_p: FloatArray,
-    d: FloatArray,
-) -> None:  # fmt: skip
-    """Moment-matched mixture of ``x: (M, 5)``, ``p: (M, 5, 5)`` with weights ``w: (M,)``.
-
-    The heading is averaged as an angle: offsets from the first component, wrapped.
-    """
-    m = x.shape[0]
-    for i in range(m):
         for k in range(_N):
-            d[i, k] = x[i, k] - x[0, k]
-        d[i, 2] = _wrap(d[i, 2])
-    for k in range(_N):
-        acc = 0.0
-        for i in range(m):
-            acc += w[i] * d[i, k]
-        out_x[k] = acc  # the mean offset for now
+            w[_W_Q, i, k] = 0.0
+    w[_W_Q, 0, 0] = g00 * va * g00
+    w[_W_Q, 0, 1] = g00 * va * g10
+    w[_W_Q, 1, 0] = g10 * va * g00
+    w[_W_Q, 1, 1] = g10 * va * g10
+    w[_W_Q, 0, 3] = g00 * va * dt
+    w[_W_Q, 3, 0] = dt * va * g00
+    w[_W_Q, 1, 3] = g10 * va * dt
+    w[_W_Q, 3, 1] = dt * va * g10
+    w[_W_Q, 3, 3] = dt * va * dt
+    w[_W_Q, 2, 2] = half_dt2 * vw * half_dt2
+    w[_W_Q, 2, 4] = half_dt2 * vw * dt
+    w[_W_Q, 4, 2] = dt * vw * half_dt2
+    w[_W_Q, 4, 4] = dt * vw * dt
+    code = _sigma_points(xm, pm, j, cfg, w, info)
+    if code != _OK:
+        return code
+    m0 = w[_W_SIG, 0, 2] + 0.5 * w[_W_SIG, 0, 4] * dt
+    sm0 = np.sin(m0)
+    cm0 = np.cos(m0)
     for i in range(_N):
-        for j in range(_N):
-            a = 0.0
-            b = 0.0
-            for c in range(m):
-                a += w[c] * p[c, i, j]
-                b += w[c] * (d[c, i] - out_x[i]) * (d[c, j] - out_x[j])
-            out_p[i, j] = a + b
-    for i in range(_N):
-        for j in range(i + 1, _N):
-            c2 = 0.5 * (out_p[i, j] + out_p[j, i])
-            out_p[i, j] = c2
-            out_p[j, i] = c2
+        e = w[_W_L, 2, i] + 0.5 * w[_W_L, 4, i] * dt
+        w[_W_V, _V_SIN, i] = np.sin(e)
+        w[_W_V, _V_COS, i] = np.cos(e)
+    ss = 0.0
+    cc = 0.0
+    for s in range(11):
+        smid = sm0
+        cmid = cm0
+        if s > 0:
+            i = (s - 1) % _N
+            sign = 1.0 if s <= _N else -1.0
+            se = sign * w[_W_V, _V_SIN, i]
+            ce = w[_W_V, _V_COS, i]
+            smid = sm0 * ce + cm0 * se
+            cmid = cm0 * ce - sm0 * se
+        th = w[_W_SIG, s, 2]
+        v = w[_W_SIG, s, 3]
+        omega = w[_W_SIG, s, 4]
+        half = 0.5 * omega * dt
+        y = np.pi * (half / np.pi)  # np.sinc(half / pi), as numpy computes it
+        sc, sh, ch = _sinc_cos(y)
+        dist = v * dt * sc
+        w[_W_SIG, s, 0] += dist * cmid
+        w[_W_SIG, s, 1] += dist * smid
+        w[_W_SIG, s, 2] = _wrap(th + omega * dt)
+        ss += wm[s] * (smid * ch + cmid * sh)  # sin(mid + half)
+        cc += wm[s] * (cmid * ch - smid * sh)
+    _mean(w, _W_SIG, wm)
     for k in range(_N):
-        out_x[k] = x[0, k] + out_x[k]
-    out_x[2] = _wrap(out_x[2])
-
-
-@njit
-def _combine(
-    x: FloatArray, p: FloatArray, mu: FloatArray, out_x: FloatArray, out_p: FloatArray,
-    d: FloatArray,
-) -> None:  # fmt: skip
-    """The IMM output: the mixture of the modes ``x: (M, 5)`` with probabilities ``mu``."""
-    if x.shape[0] == 1:
-        out_x[:] = x[0]
-        out_p[:, :] = p[0]
-    else:
-        _mixture(x, p, mu, out_x, out_p, d)
+        xo[j, k] = w[_W_V, _V_ZP, k]
+    xo[j, 2] = np.arctan2(ss, cc)
+    for s in range(11):
+        for k in range(_N):
+            w[_W_DEV, s, k] = w[_W_SIG, s, k] - xo[j, k]
+        w[_W_DEV, s, 2] = _wrap(w[_W_DEV, s, 2])
+    _covariance(w, _N, wc, w[_W_Q])
+    for i in range(_N):
+        for k in range(_N):
+            po[j, i, k] = w[_W_S, i, k]
+    for k in range(_N):
+        if not np.isfinite(xo[j, k]):
+            return _PRIOR_NOT_FINITE
+    return _OK
 
 
 @njit
@@ -893,46 +1018,114 @@ def _lu_solve(
     return logdet
 
 
-@njit
-def _lookup(
-    px: float, py: float, heading: float, cfg: FloatArray, seg: FloatArray,
-    owner: NDArray[np.int64], related: BoolArray, lane_d2: FloatArray, out: FloatArray,
-) -> bool:  # fmt: skip
-    """The most plausible lane segment for a position (m) and heading (rad).
+#: How many squares of cells around a position the lookup looks at before all segments.
+_GRID_RINGS = 3
 
-    The nearest segment of ``seg: (S, 6) [start x, start y, tangent x, tangent y, length,
-    heading]`` whose direction is within ``max_angle`` of ``heading``. Writes the foot
-    point, the unit tangent and the lane heading into ``out: (5,)``; returns whether an
-    unambiguous lane was found (no unrelated lane within ``margin`` of the nearest).
-    Where no segment is within ``max_angle``, ``out`` is that of segment 0 (as numpy's
-    argmin of all-inf distances gives).
+
+@njit
+def _scan(
+    cand: NDArray[np.int64], n: int, px: float, py: float, ch: float, sh: float,
+    heading: float, cfg: FloatArray, seg: FloatArray, owner: NDArray[np.int64],
+    lane_d2: FloatArray, best: int, best_d2: float,
+) -> tuple[int, float]:  # fmt: skip
+    """Take the segments ``cand[:n]`` (all segments where ``n < 0``) into a lookup.
+
+    Returns the nearest of them and ``best`` whose direction is within ``max_angle`` of
+    ``heading`` (the lower index where as near) and its squared distance (m^2); the
+    squared distance of each lane's nearest such segment goes into ``lane_d2``.
     """
-    max_angle = cfg[_MAX_ANGLE]
-    cos_max = cfg[_COS_MAX]
-    ch = np.cos(heading)
-    sh = np.sin(heading)
-    lane_d2[:] = np.inf
-    best = -1
-    best_d2 = np.inf
-    for s in range(seg.shape[0]):
+    count = seg.shape[0] if n < 0 else n
+    for q in range(count):
+        s = q if n < 0 else cand[q]
         tx = seg[s, 2]
         ty = seg[s, 3]
         c = ch * tx + sh * ty  # cos of the heading difference, to about 1e-15
-        if c < cos_max - 1e-9:
+        if c < cfg[_COS_MAX] - 1e-9:
             continue
-        if c <= cos_max + 1e-9 and not abs(_wrap(heading - seg[s, 5])) <= max_angle:
+        if c <= cfg[_COS_MAX] + 1e-9 and not abs(_wrap(heading - seg[s, 5])) <= cfg[_MAX_ANGLE]:
             continue  # near the limit: the exact test decides
         t = (px - seg[s, 0]) * tx + (py - seg[s, 1]) * ty
         t = min(max(t, 0.0), seg[s, 4])
         fx = seg[s, 0] + t * tx
         fy = seg[s, 1] + t * ty
         d2 = (px - fx) ** 2 + (py - fy) ** 2
-        if d2 < best_d2:
-            best_d2 = d2
-            best = s
         lane = owner[s]
         if d2 < lane_d2[lane]:
             lane_d2[lane] = d2
+        if d2 < best_d2 or (d2 == best_d2 and s < best):
+            best = s
+            best_d2 = d2
+    return best, best_d2
+
+
+@njit
+def _lookup(
+    px: float, py: float, heading: float, cfg: FloatArray, seg: FloatArray,
+    owner: NDArray[np.int64], related: BoolArray, grid: NDArray[np.int64],
+    cand: NDArray[np.int64], lane_d2: FloatArray, out: FloatArray,
+) -> bool:  # fmt: skip
+    """The most plausible lane segment for a position (m) and heading (rad).
+
+    The nearest segment of ``seg: (S, 6) [start x, start y, tangent x, tangent y, length,
+    heading]`` whose direction is within ``max_angle`` of ``heading`` (the first such
+    where several are as near). Writes the foot point, the unit tangent and the lane
+    heading into ``out: (5,)``; returns whether an unambiguous lane was found (no
+    unrelated lane within ``margin`` of the nearest). Where no segment is within
+    ``max_angle``, ``out`` is that of segment 0 (as numpy's argmin of all-inf distances
+    gives).
+
+    Only the segments that can matter are looked at: those in the cells of ``grid`` (see
+    :class:`_LaneTable`) in squares of growing size around the position, until the
+    square's edge is farther than the nearest segment plus ``margin``. Where that takes
+    more than ``_GRID_RINGS`` squares (no lane of the heading near) or the position is
+    outside the grid, all segments are looked at.
+    """
+    ch = np.cos(heading)
+    sh = np.sin(heading)
+    for lane in range(lane_d2.shape[0]):
+        lane_d2[lane] = np.inf
+    best = -1
+    best_d2 = np.inf
+    h = cfg[_GRID_H]
+    x0 = cfg[_GRID_X]
+    y0 = cfg[_GRID_Y]
+    nx = grid[0]
+    ny = grid[1]
+    gx = (px - x0) / h
+    gy = (py - y0) / h
+    scan = True  # all segments, unless the grid settles it
+    if 0.0 <= gx < nx and 0.0 <= gy < ny:
+        cx = int(gx)
+        cy = int(gy)
+        for r in range(_GRID_RINGS):
+            n = 0
+            for iy in range(max(cy - r, 0), min(cy + r, ny - 1) + 1):
+                edge = iy == cy - r or iy == cy + r
+                ix = cx - r
+                while ix <= cx + r:
+                    if 0 <= ix < nx:
+                        cell = 2 + iy * nx + ix
+                        for k in range(grid[cell], grid[cell + 1]):
+                            cand[n] = grid[k]
+                            n += 1
+                    ix += 1 if edge or r == 0 else 2 * r
+            best, best_d2 = _scan(cand, n, px, py, ch, sh, heading, cfg, seg, owner, lane_d2,
+                                  best, best_d2)  # fmt: skip
+            if cx - r <= 0 and cy - r <= 0 and cx + r >= nx - 1 and cy + r >= ny - 1:
+                scan = False  # every cell seen
+                break
+            bound = min(px - (x0 + (cx - r) * h), x0 + (cx + r + 1) * h - px,
+                        py - (y0 + (cy - r) * h), y0 + (cy + r + 1) * h - py)  # fmt: skip
+            if best >= 0 and bound > np.sqrt(best_d2) + cfg[_MARGIN] + 1e-6:
+                scan = False  # nothing outside the square can be the nearest or a rival
+                break
+    if scan:  # far from every lane of the position's heading: look at them all
+        for lane in range(lane_d2.shape[0]):
+            lane_d2[lane] = np.inf
+        best = -1
+        best_d2 = np.inf
+        best, best_d2 = _scan(cand, -1, px, py, ch, sh, heading, cfg, seg, owner, lane_d2,
+                              best, best_d2)  # fmt: skip
     found = best >= 0
     if not found:
         best = 0
@@ -955,96 +1148,133 @@ def _lookup(
 
 @njit
 def _ukf_update(
-    x: FloatArray, p: FloatArray, z: FloatArray, r: FloatArray, lane: FloatArray, dz: int,
-    cfg: FloatArray, wm: FloatArray, wc: FloatArray, work: FloatArray,
+    xa: FloatArray, pa: FloatArray, j: int, z: FloatArray, r: FloatArray, lane: FloatArray,
+    dz: int, cfg: FloatArray, wm: FloatArray, wc: FloatArray, w: FloatArray,
     piv: NDArray[np.int64], info: NDArray[np.int64],
 ) -> tuple[int, float]:  # fmt: skip
-    """UKF update of ``x: (5,)``, ``p: (5, 5)`` in place with ``z: (dz,)``, ``r: (dz, dz)``.
+    """UKF update of mode ``j``, ``xa[j]: (5,)``, ``pa[j]: (5, 5)``, in place with ``z: (dz,)``.
 
-    ``dz`` is 3 (``[x, y, theta]``) or 5 (also the lateral offset from the lane through
-    ``lane[:2]`` with unit tangent ``lane[2:4]``, and the heading relative to ``lane[4]``;
-    components 2 and 4 are angles). Returns a code and the log likelihood of the first
-    three innovation components (up to the constant), as the IMM reweighting uses it.
+    ``r: (dz, dz)`` is the noise. ``dz`` is 3 (``[x, y, theta]``) or 5 (also the lateral
+    offset from the lane through ``lane[:2]`` with unit tangent ``lane[2:4]``, and the
+    heading relative to ``lane[4]``; components 2 and 4 are angles). Returns a code and
+    the log likelihood of the first three innovation components (up to the constant),
+    as the IMM reweighting uses it.
+
+    The sigma points' headings are ``theta +- c_i`` (row 2 of the factor), so the
+    weighted sums of their sines and cosines are ``f sin(theta)`` and ``f cos(theta)``
+    with ``f = w_0 + sum_i 2 w_i cos(c_i)``: the circular means are ``theta`` (and
+    ``theta - lane heading``) where ``f > 0``, turned by pi where not. ``S`` is solved
+    through its Cholesky factor (LU with pivoting, as numpy's ``solve``, should that
+    fail); the factor's leading 3 x 3 block is that of ``S``'s ``[x, y, theta]`` block.
     """
-    a = work[0, :_N, :_N]
-    lower = work[1, :_N, :_N]
-    sig = work[2, :11, :_N]
-    hs = work[3, :11, :dz]
-    dev = work[4, :11, :dz]
-    dx = work[5, :11, :_N]
-    s_mat = work[6, :dz, :dz]
-    kt = work[7, :dz, :_N]  # K^T
-    lu = work[8, :dz, :dz]
-    vec = work[9]  # zp, y, x_post, S3^-1 y3
-    zp = vec[0, :dz]
-    y = vec[1, :dz]
-    ks = work[10, :_N, :dz]
-    code = _sigma_points(x, p, cfg, a, lower, sig, info)
+    code = _sigma_points(xa, pa, j, cfg, w, info)
     if code != _OK:
         return code, 0.0
     n0 = -lane[3]
     n1 = lane[2]
+    f = wm[0]
+    for i in range(_N):
+        c = w[_W_L, 2, i]
+        f += (wm[1 + i] + wm[1 + _N + i]) * (np.cos(c) if c != 0.0 else 1.0)
     for s in range(11):
         for k in range(3):
-            hs[s, k] = sig[s, k]
+            w[_W_HS, s, k] = w[_W_SIG, s, k]
         if dz == 5:
-            hs[s, 3] = (sig[s, 0] - lane[0]) * n0 + (sig[s, 1] - lane[1]) * n1
-            hs[s, 4] = _wrap(sig[s, 2] - lane[4])
-    _unscented(hs, wm, wc, r, 4 if dz == 5 else -1, zp, s_mat, dev)
+            w[_W_HS, s, 3] = (w[_W_SIG, s, 0] - lane[0]) * n0 + (w[_W_SIG, s, 1] - lane[1]) * n1
+            w[_W_HS, s, 4] = _wrap(w[_W_SIG, s, 2] - lane[4])
+    _mean(w, _W_HS, wm)
+    theta = xa[j, 2]
+    for k in range(2, dz, 2):  # the angles: 2, and 4 with a lane
+        a = theta if k == 2 else theta - lane[4]
+        if f > 0.0:
+            w[_W_V, _V_ZP, k] = _wrap(a)
+        else:
+            w[_W_V, _V_ZP, k] = np.arctan2(f * np.sin(a), f * np.cos(a))
     for s in range(11):
+        for k in range(dz):
+            w[_W_DEV, s, k] = w[_W_HS, s, k] - w[_W_V, _V_ZP, k]
+        w[_W_DEV, s, 2] = _wrap(w[_W_DEV, s, 2])
+        if dz == 5:
+            w[_W_DEV, s, 4] = _wrap(w[_W_DEV, s, 4])
         for k in range(_N):
-            dx[s, k] = sig[s, k] - x[k]
-        dx[s, 2] = _wrap(dx[s, 2])
-    for i in range(dz):  # K^T = S^-1 Pzx  (S symmetric)
+            w[_W_DX, s, k] = w[_W_SIG, s, k] - xa[j, k]
+        w[_W_DX, s, 2] = _wrap(w[_W_DX, s, 2])
+    _covariance(w, dz, wc, r)
+    _cross(w, _W_DEV, _W_DX, wc, _W_PZX, dz)  # Pzx, and K^T = S^-1 Pzx (S symmetric)
+    for i in range(dz):
         for k in range(_N):
-            acc = 0.0
-            for s in range(11):
-                acc += wc[s] * dx[s, k] * dev[s, i]
-            kt[i, k] = acc
-    _lu_solve(s_mat, kt, dz, lu, piv)
+            w[_W_KT, i, k] = w[_W_PZX, i, k]
     for k in range(dz):
-        y[k] = z[k] - zp[k]
-    y[2] = _wrap(y[2])
+        w[_W_V, _V_Y, k] = z[k] - w[_W_V, _V_ZP, k]
+    w[_W_V, _V_Y, 2] = _wrap(w[_W_V, _V_Y, 2])
     if dz == 5:
-        y[4] = _wrap(y[4])
-    # the likelihood of [x, y, theta]: S3^-1 y3 and log |det S3|
-    sol = work[9, 3:6, :1]
-    for k in range(3):
-        sol[k, 0] = y[k]
-    logdet = _lu_solve(s_mat, sol, 3, lu, piv)
+        w[_W_V, _V_Y, 4] = _wrap(w[_W_V, _V_Y, 4])
     maha = 0.0
-    for k in range(3):
-        maha += y[k] * sol[k, 0]
+    if _cholesky(w, _W_S, _W_LS, dz):
+        for i in range(dz):
+            w[_W_V, _V_INV, i] = 1.0 / w[_W_LS, i, i]
+        for i in range(dz):  # L L^T X = Pzx, the five columns side by side
+            for k in range(_N):
+                t = w[_W_KT, i, k]
+                for m in range(i):
+                    t -= w[_W_LS, i, m] * w[_W_KT, m, k]
+                w[_W_KT, i, k] = t * w[_W_V, _V_INV, i]
+        for i in range(dz - 1, -1, -1):
+            for k in range(_N):
+                t = w[_W_KT, i, k]
+                for m in range(i + 1, dz):
+                    t -= w[_W_LS, m, i] * w[_W_KT, m, k]
+                w[_W_KT, i, k] = t * w[_W_V, _V_INV, i]
+        for i in range(3):  # y3^T S3^-1 y3 = |L3^-1 y3|^2
+            t = w[_W_V, _V_Y, i]
+            for m in range(i):
+                t -= w[_W_LS, i, m] * w[_W_V, _V_SOL, m]
+            t *= w[_W_V, _V_INV, i]
+            w[_W_V, _V_SOL, i] = t
+            maha += t * t
+        logdet = 2.0 * np.log(w[_W_LS, 0, 0] * w[_W_LS, 1, 1] * w[_W_LS, 2, 2])
+    else:  # S not positive definite: LU with partial pivoting, as numpy's solve
+        _lu_solve(w[_W_S], w[_W_KT], dz, w[_W_LS], piv)
+        sol = w[_W_DX, :3, :1]  # dx is no longer needed
+        for k in range(3):
+            sol[k, 0] = w[_W_V, _V_Y, k]
+        logdet = _lu_solve(w[_W_S], sol, 3, w[_W_LS], piv)
+        for k in range(3):
+            maha += w[_W_V, _V_Y, k] * sol[k, 0]
     for k in range(_N):
         acc = 0.0
         for i in range(dz):
-            acc += kt[i, k] * y[i]
-        x[k] = x[k] + acc
-    x[2] = _wrap(x[2])
-    for k in range(_N):  # K S
-        for j in range(dz):
-            acc = 0.0
-            for i in range(dz):
-                acc += kt[i, k] * s_mat[i, j]
-            ks[k, j] = acc
+            acc += w[_W_KT, i, k] * w[_W_V, _V_Y, i]
+        xa[j, k] = xa[j, k] + acc
+    xa[j, 2] = _wrap(xa[j, 2])
+    # P - K S K^T = P - Pxz K^T, symmetrised: w[_W_A] = Pxz K^T (the factor is not
+    # needed any more), rows from the five sums side by side
     for i in range(_N):
-        for j in range(i, _N):
-            acc = 0.0
-            for k in range(dz):
-                acc += ks[i, k] * kt[k, j]
-            p[i, j] = p[i, j] - acc
-            if j > i:
-                acc2 = 0.0
-                for k in range(dz):
-                    acc2 += ks[j, k] * kt[k, i]
-                p[j, i] = p[j, i] - acc2
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        c3 = 0.0
+        c4 = 0.0
+        for m in range(dz):
+            f = w[_W_PZX, m, i]
+            c0 += f * w[_W_KT, m, 0]
+            c1 += f * w[_W_KT, m, 1]
+            c2 += f * w[_W_KT, m, 2]
+            c3 += f * w[_W_KT, m, 3]
+            c4 += f * w[_W_KT, m, 4]
+        w[_W_A, i, 0] = c0
+        w[_W_A, i, 1] = c1
+        w[_W_A, i, 2] = c2
+        w[_W_A, i, 3] = c3
+        w[_W_A, i, 4] = c4
     for i in range(_N):
-        for j in range(i + 1, _N):
-            c = 0.5 * (p[i, j] + p[j, i])
-            p[i, j] = c
-            p[j, i] = c
+        pa[j, i, i] = pa[j, i, i] - w[_W_A, i, i]
+        for k in range(i + 1, _N):
+            c = 0.5 * ((pa[j, i, k] - w[_W_A, i, k]) + (pa[j, k, i] - w[_W_A, k, i]))
+            pa[j, i, k] = c
+            pa[j, k, i] = c
     for k in range(_N):
-        if not np.isfinite(x[k]):
+        if not np.isfinite(xa[j, k]):
             return _POST_NOT_FINITE, 0.0
     return _OK, -0.5 * (maha + logdet)
 
@@ -1069,6 +1299,76 @@ def _reweight(mu: FloatArray, loglik: FloatArray) -> None:
 
 
 @njit
+def _mixture(
+    x: FloatArray, p: FloatArray, wts: FloatArray, out_x: FloatArray, out_p: FloatArray,
+    row: int, d: FloatArray,
+) -> None:  # fmt: skip
+    """Moment-matched mixture of ``x: (M, 5)``, ``p: (M, 5, 5)`` with weights ``wts: (M,)``.
+
+    Into ``out_x[row]``, ``out_p[row]`` (one mode: a copy). The heading is averaged as
+    an angle: offsets from the first component, wrapped.
+    """
+    m = x.shape[0]
+    if m == 1:
+        for i in range(_N):
+            out_x[row, i] = x[0, i]
+            for k in range(_N):
+                out_p[row, i, k] = p[0, i, k]
+        return
+    for i in range(m):
+        for k in range(_N):
+            d[i, k] = x[i, k] - x[0, k]
+        d[i, 2] = _wrap(d[i, 2])
+    for k in range(_N):
+        acc = 0.0
+        for i in range(m):
+            acc += wts[i] * d[i, k]
+        out_x[row, k] = acc  # the mean offset for now
+        for i in range(m):
+            d[i, k] -= acc  # the offsets from the mean
+    for i in range(_N):
+        for k in range(i, _N):
+            a = 0.0
+            b = 0.0
+            for c in range(m):
+                a += wts[c] * p[c, i, k]
+                b += wts[c] * d[c, i] * d[c, k]
+            out_p[row, i, k] = a + b
+            out_p[row, k, i] = a + b
+    for k in range(_N):
+        out_x[row, k] = x[0, k] + out_x[row, k]
+    out_x[row, 2] = _wrap(out_x[row, 2])
+
+
+@njit
+def _load(
+    x: FloatArray, p: FloatArray, mu: FloatArray, b: int, s: int, xl: FloatArray,
+    pl: FloatArray, mul: FloatArray,
+) -> None:  # fmt: skip
+    """Copy bank ``b``, slot ``s`` of the filter banks into the local ``xl``, ``pl``, ``mul``."""
+    for j in range(x.shape[2]):
+        mul[j] = mu[b, s, j]
+        for i in range(_N):
+            xl[j, i] = x[b, s, j, i]
+            for k in range(_N):
+                pl[j, i, k] = p[b, s, j, i, k]
+
+
+@njit
+def _store(
+    x: FloatArray, p: FloatArray, mu: FloatArray, b: int, s: int, xl: FloatArray,
+    pl: FloatArray, mul: FloatArray,
+) -> None:  # fmt: skip
+    """Copy the local ``xl``, ``pl``, ``mul`` into bank ``b``, slot ``s``."""
+    for j in range(x.shape[2]):
+        mu[b, s, j] = mul[j]
+        for i in range(_N):
+            x[b, s, j, i] = xl[j, i]
+            for k in range(_N):
+                p[b, s, j, i, k] = pl[j, i, k]
+
+
+@njit
 def _check_slots(
     x: FloatArray, p: FloatArray, mu: FloatArray, slots: NDArray[np.intp], lat: FloatArray,
     seen: BoolArray, time: float, lat_bias: FloatArray, off_lane: BoolArray,
@@ -1083,31 +1383,33 @@ def _check_slots(
     car drives beside its lane (``lane_bias_limit``).
     """
     m = x.shape[2]
-    xm = np.empty(_N)
-    pm = np.empty((_N, _N))
-    xp = np.empty(_N)
-    pp = np.empty((_N, _N))
+    xl = np.empty((m, _N))
+    pl = np.empty((m, _N, _N))
+    mul = np.empty(m)
+    xc = np.empty((2, _N))  # combined: 0 map-aided, 1 plain
+    pc = np.empty((2, _N, _N))
     d = np.empty((m, _N))
     limit = cfg[_CONSISTENCY]
     for a in range(slots.shape[0]):
         s = slots[a]
-        _combine(x[0, s], p[0, s], mu[0, s], xm, pm, d)
-        _combine(x[1, s], p[1, s], mu[1, s], xp, pp, d)
-        d0 = xm[0] - xp[0]
-        d1 = xm[1] - xp[1]
-        det = pp[0, 0] * pp[1, 1] - pp[0, 1] * pp[1, 0]
-        d2 = (d0 * (pp[1, 1] * d0 - pp[0, 1] * d1) + d1 * (pp[0, 0] * d1 - pp[1, 0] * d0)) / det
-        dh = _wrap(xm[2] - xp[2])
+        for b in range(2):
+            _load(x, p, mu, b, s, xl, pl, mul)
+            _mixture(xl, pl, mul, xc, pc, b, d)
+        d0 = xc[0, 0] - xc[1, 0]
+        d1 = xc[0, 1] - xc[1, 1]
+        det = pc[1, 0, 0] * pc[1, 1, 1] - pc[1, 0, 1] * pc[1, 1, 0]
+        d2 = (d0 * (pc[1, 1, 1] * d0 - pc[1, 0, 1] * d1)
+              + d1 * (pc[1, 0, 0] * d1 - pc[1, 1, 0] * d0)) / det  # fmt: skip
+        dh = _wrap(xc[0, 2] - xc[1, 2])
         if seen[a]:
             lat_bias[s] = 0.8 * lat_bias[s] + 0.2 * lat[a]
         if abs(lat_bias[s]) > cfg[_BIAS_LIMIT]:
             off_lane[s] = True
         if abs(lat_bias[s]) < 0.5 * cfg[_BIAS_LIMIT]:
             off_lane[s] = False
-        if d2 > limit or dh**2 > limit * pp[2, 2] or off_lane[s]:
-            x[0, s] = x[1, s]
-            p[0, s] = p[1, s]
-            mu[0, s] = mu[1, s]
+        if d2 > limit or dh**2 > limit * pc[1, 2, 2] or off_lane[s]:
+            _load(x, p, mu, 1, s, xl, pl, mul)
+            _store(x, p, mu, 0, s, xl, pl, mul)
             map_hold[s] = time + cfg[_HOLD]
             info[_RESETS] += 1
 
@@ -1115,12 +1417,13 @@ def _check_slots(
 @njit
 def _frame(
     x: FloatArray, p: FloatArray, mu: FloatArray, pred: NDArray[np.intp],
-    meas: NDArray[np.intp], z: FloatArray, allow: BoolArray, time: float, check: bool,
+    meas: NDArray[np.intp], z: FloatArray, time: float, check: bool,
     est: NDArray[np.intp], out_x: FloatArray, out_p: FloatArray, out_mu: FloatArray,
     out_measured: BoolArray, lat: FloatArray, seen: BoolArray, lat_bias: FloatArray,
-    off_lane: BoolArray, map_hold: FloatArray, cfg: FloatArray, wm: FloatArray,
-    wc: FloatArray, pi: FloatArray, modes: FloatArray, r3: FloatArray, seg: FloatArray,
-    owner: NDArray[np.int64], related: BoolArray, info: NDArray[np.int64],
+    off_lane: BoolArray, map_hold: FloatArray, last_seen: FloatArray, cfg: FloatArray,
+    wm: FloatArray, wc: FloatArray, pi: FloatArray, modes: FloatArray, r3: FloatArray,
+    seg: FloatArray, owner: NDArray[np.int64], related: BoolArray, grid: NDArray[np.int64],
+    info: NDArray[np.int64],
 ) -> int:  # fmt: skip
     """One tracker step of the given slots, in place on the filter banks.
 
@@ -1130,102 +1433,111 @@ def _frame(
 
     1. predict the slots ``pred`` of every bank (IMM mixing with the Markov matrix
        ``pi: (M, M)``, UKF predict with the process noise of ``modes: (M, 2)``);
-    2. update the slots ``meas`` with ``z: (len(meas), 3)``: bank 0 with the lane
-       pseudo-measurements where ``allow`` and there is a map (B = 2), bank 1 plainly;
-       reweight the modes; ``lat`` and ``seen`` get the measured lateral offset (m) from
-       the chosen lane and whether every mode found one;
+    2. update the slots ``meas`` with ``z: (len(meas), 3)`` (their ``last_seen`` is set
+       to ``time``): bank 0 with the lane pseudo-measurements where the map aid is not
+       on hold (``map_hold``) and there is a map (B = 2), bank 1 plainly; reweight the
+       modes; ``lat`` and ``seen`` get the measured lateral offset (m) from the chosen
+       lane and whether every mode found one;
     3. with ``check``, the guards against the plain filter (:func:`_check_slots`);
     4. the combined estimates of the slots ``est`` into ``out_x: (E, 5)``,
        ``out_p: (E, 5, 5)``, ``out_mu: (E, M)``, and whether each was in ``meas``.
     """
     banks, _, m, _ = x.shape
-    dt = cfg[_DT]
-    work = np.empty((11, 11, _N))
+    w = np.zeros((_W_SIZE, 11, _N))
     piv = np.empty(_N, dtype=np.int64)
-    xm = np.empty((m, _N))
+    xl = np.empty((m, _N))  # the slot's modes
+    pl = np.empty((m, _N, _N))
+    mul = np.empty(m)
+    xm = np.empty((m, _N))  # the mixed modes
     pm = np.empty((m, _N, _N))
-    w = np.empty(m)
+    wts = np.empty(m)
     c = np.empty(m)
     d = np.empty((m, _N))
-    q = np.empty((_N, _N))
-    g = np.empty((_N, 2))
     loglik = np.empty(m)
     lane = np.empty(_N)
     lane_d2 = np.empty(related.shape[0])
+    cand = np.empty(grid.shape[0], dtype=np.int64)
     z5 = np.zeros(_N)
     r5 = np.zeros((_N, _N))
-    r5[:3, :3] = r3
-    sig = work[2, :11, :_N]
-    a_mat = work[0, :_N, :_N]
-    lower = work[1, :_N, :_N]
-    dev = work[4, :11, :_N]
+    for i in range(3):
+        for k in range(3):
+            r5[i, k] = r3[i, k]
     # 1. predict
     for b in range(banks):
         for ai in range(pred.shape[0]):
             s = pred[ai]
+            _load(x, p, mu, b, s, xl, pl, mul)
             if m > 1:
                 for j in range(m):
                     acc = 0.0
                     for i in range(m):
-                        acc += mu[b, s, i] * pi[i, j]
+                        acc += mul[i] * pi[i, j]
                     c[j] = acc
                 for j in range(m):
                     for i in range(m):
-                        w[i] = mu[b, s, i] * pi[i, j] / max(c[j], 1e-300)
-                    _mixture(x[b, s], p[b, s], w, xm[j], pm[j], d)
-                mu[b, s] = c
+                        wts[i] = mul[i] * pi[i, j] / max(c[j], 1e-300)
+                    _mixture(xl, pl, wts, xm, pm, j, d)
+                for j in range(m):
+                    mul[j] = c[j]
+                for j in range(m):
+                    code = _predict_mode(xm, pm, j, modes[j, 0], modes[j, 1], cfg, wm, wc, w,
+                                         xl, pl, info)  # fmt: skip
+                    if code != _OK:
+                        info[_ERR_PHASE], info[_ERR_BANK], info[_ERR_POS], info[_ERR_MODE] = (
+                            0, b, ai, j)  # fmt: skip
+                        return code
             else:
-                xm[0] = x[b, s, 0]
-                pm[0] = p[b, s, 0]
-            for j in range(m):
-                _process_covariance(xm[j, 2], dt, modes[j, 0], modes[j, 1], q, g)
-                code = _sigma_points(xm[j], pm[j], cfg, a_mat, lower, sig, info)
-                if code == _OK:
-                    _ctrv(sig, dt)
-                    _unscented(sig, wm, wc, q, -1, x[b, s, j], p[b, s, j], dev)
-                    for k in range(_N):
-                        if not np.isfinite(x[b, s, j, k]):
-                            code = _PRIOR_NOT_FINITE
+                code = _predict_mode(xl, pl, 0, modes[0, 0], modes[0, 1], cfg, wm, wc, w,
+                                     xl, pl, info)  # fmt: skip
                 if code != _OK:
-                    info[_ERR_PHASE], info[_ERR_BANK], info[_ERR_POS], info[_ERR_MODE] = 0, b, ai, j
+                    info[_ERR_PHASE], info[_ERR_BANK], info[_ERR_POS], info[_ERR_MODE] = (
+                        0, b, ai, 0)  # fmt: skip
                     return code
+            _store(x, p, mu, b, s, xl, pl, mul)
     # 2. update
+    for ai in range(meas.shape[0]):
+        last_seen[meas[ai]] = time
     for b in range(banks):
         for ai in range(meas.shape[0]):
             s = meas[ai]
+            _load(x, p, mu, b, s, xl, pl, mul)
             lat_sum = 0.0
             all_found = True
             for j in range(m):
-                xj = x[b, s, j]
-                pj = p[b, s, j]
                 if b == 0 and banks == 2:
-                    found = _lookup(xj[0], xj[1], xj[2], cfg, seg, owner, related, lane_d2, lane)
+                    found = _lookup(xl[j, 0], xl[j, 1], xl[j, 2], cfg, seg, owner, related,
+                                    grid, cand, lane_d2, lane)  # fmt: skip
                     n0 = -lane[3]
                     n1 = lane[2]
                     lat_sum += (z[ai, 0] - lane[0]) * n0 + (z[ai, 1] - lane[1]) * n1
                     all_found = all_found and found
-                    found = found and allow[ai]
-                    quad = n0 * pj[0, 0] * n0 + n0 * pj[0, 1] * n1
-                    quad += n1 * pj[1, 0] * n0
-                    quad += n1 * pj[1, 1] * n1
+                    found = found and map_hold[s] <= time
+                    quad = n0 * pl[j, 0, 0] * n0 + n0 * pl[j, 0, 1] * n1
+                    quad += n1 * pl[j, 1, 0] * n0
+                    quad += n1 * pl[j, 1, 1] * n1
                     var_lat = quad + cfg[_LANE_VAR]
-                    off = (xj[0] - lane[0]) * n0 + (xj[1] - lane[1]) * n1
-                    dh = _wrap(xj[2] - lane[4])
-                    var_h = pj[2, 2] + cfg[_LANE_H_VAR]
+                    off = (xl[j, 0] - lane[0]) * n0 + (xl[j, 1] - lane[1]) * n1
+                    dh = _wrap(xl[j, 2] - lane[4])
+                    var_h = pl[j, 2, 2] + cfg[_LANE_H_VAR]
                     use = (found and off**2 <= cfg[_GATE2] * var_lat
                            and dh**2 <= cfg[_GATE2] * var_h)  # fmt: skip
                     r5[3, 3] = cfg[_LANE_VAR] if use else 1e12
                     r5[4, 4] = cfg[_LANE_H_VAR] if use else 1e12
-                    z5[:3] = z[ai]
-                    code, loglik[j] = _ukf_update(xj, pj, z5, r5, lane, 5, cfg, wm, wc, work,
+                    for k in range(3):
+                        z5[k] = z[ai, k]
+                    code, loglik[j] = _ukf_update(xl, pl, j, z5, r5, lane, 5, cfg, wm, wc, w,
                                                   piv, info)  # fmt: skip
                 else:
-                    code, loglik[j] = _ukf_update(xj, pj, z[ai], r3, lane, 3, cfg, wm, wc, work,
+                    for k in range(3):
+                        z5[k] = z[ai, k]
+                    code, loglik[j] = _ukf_update(xl, pl, j, z5, r3, lane, 3, cfg, wm, wc, w,
                                                   piv, info)  # fmt: skip
                 if code != _OK:
-                    info[_ERR_PHASE], info[_ERR_BANK], info[_ERR_POS], info[_ERR_MODE] = 1, b, ai, j
+                    info[_ERR_PHASE], info[_ERR_BANK], info[_ERR_POS], info[_ERR_MODE] = (
+                        1, b, ai, j)  # fmt: skip
                     return code
-            _reweight(mu[b, s], loglik)
+            _reweight(mul, loglik)
+            _store(x, p, mu, b, s, xl, pl, mul)
             if b == 0:
                 lat[ai] = lat_sum / m
                 seen[ai] = all_found
@@ -1238,7 +1550,9 @@ def _frame(
         flag[meas[ai]] = True
     for ai in range(est.shape[0]):
         s = est[ai]
-        _combine(x[0, s], p[0, s], mu[0, s], out_x[ai], out_p[ai], d)
-        out_mu[ai] = mu[0, s]
+        _load(x, p, mu, 0, s, xl, pl, mul)
+        _mixture(xl, pl, mul, out_x, out_p, ai, d)
+        for j in range(m):
+            out_mu[ai, j] = mul[j]
         out_measured[ai] = flag[s]
     return _OK
