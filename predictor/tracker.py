@@ -1341,6 +1341,43 @@ def _mixture(
 
 
 @njit
+def _mix_modes(
+    x: FloatArray, p: FloatArray, wts: FloatArray, out_x: FloatArray, out_p: FloatArray,
+    d: FloatArray,
+) -> None:  # fmt: skip
+    """The IMM mixing: :func:`_mixture` of ``x: (M, 5)``, ``p: (M, 5, 5)`` for every mode.
+
+    Mode j's weights are ``wts[j]: (M,)``, its mixture goes into ``out_x[j]``,
+    ``out_p[j]``: the same arithmetic as M calls of :func:`_mixture`, side by side.
+    """
+    m = x.shape[0]
+    for i in range(m):
+        for k in range(_N):
+            d[i, k] = x[i, k] - x[0, k]
+        d[i, 2] = _wrap(d[i, 2])
+    for j in range(m):
+        for k in range(_N):
+            acc = 0.0
+            for i in range(m):
+                acc += wts[j, i] * d[i, k]
+            out_x[j, k] = acc  # the mean offset for now
+    for i in range(_N):
+        for k in range(i, _N):
+            for j in range(m):
+                a = 0.0
+                b = 0.0
+                for c in range(m):
+                    a += wts[j, c] * p[c, i, k]
+                    b += wts[j, c] * (d[c, i] - out_x[j, i]) * (d[c, k] - out_x[j, k])
+                out_p[j, i, k] = a + b
+                out_p[j, k, i] = a + b
+    for j in range(m):
+        for k in range(_N):
+            out_x[j, k] = x[0, k] + out_x[j, k]
+        out_x[j, 2] = _wrap(out_x[j, 2])
+
+
+@njit
 def _load(
     x: FloatArray, p: FloatArray, mu: FloatArray, b: int, s: int, xl: FloatArray,
     pl: FloatArray, mul: FloatArray,
@@ -1450,7 +1487,7 @@ def _frame(
     mul = np.empty(m)
     xm = np.empty((m, _N))  # the mixed modes
     pm = np.empty((m, _N, _N))
-    wts = np.empty(m)
+    wmix = np.empty((m, m))  # the mixing weights
     c = np.empty(m)
     d = np.empty((m, _N))
     loglik = np.empty(m)
@@ -1475,8 +1512,8 @@ def _frame(
                     c[j] = acc
                 for j in range(m):
                     for i in range(m):
-                        wts[i] = mul[i] * pi[i, j] / max(c[j], 1e-300)
-                    _mixture(xl, pl, wts, xm, pm, j, d)
+                        wmix[j, i] = mul[i] * pi[i, j] / max(c[j], 1e-300)
+                _mix_modes(xl, pl, wmix, xm, pm, d)
                 for j in range(m):
                     mul[j] = c[j]
                 for j in range(m):
