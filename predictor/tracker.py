@@ -768,11 +768,12 @@ def _sigma_points(
     """
     scale = cfg[_SCALE]
     for i in range(_N):
-        for k in range(_N):
+        for k in range(i, _N):
             v = 0.5 * (scale * pa[j, i, k] + scale * pa[j, k, i])
             if not np.isfinite(v):
                 return _COV_NOT_FINITE
             w[_W_A, i, k] = v
+            w[_W_A, k, i] = v
     if not _cholesky(w, _W_A, _W_L, _N):  # rare: the eigenvalue-clipping repair
         vals, vecs = np.linalg.eigh(w[_W_A, :_N, :_N].copy())
         floor = cfg[_MIN_EIG] * max(1.0, np.max(np.abs(vals)))
@@ -910,9 +911,7 @@ def _predict_mode(
     g10 = half_dt2 * np.sin(theta)
     va = accel_std**2
     vw = yaw_std**2
-    for i in range(_N):
-        for k in range(_N):
-            w[_W_Q, i, k] = 0.0
+    # (the other entries of w[_W_Q] are 0 from the kernel's start)
     w[_W_Q, 0, 0] = g00 * va * g00
     w[_W_Q, 0, 1] = g00 * va * g10
     w[_W_Q, 1, 0] = g10 * va * g00
@@ -1176,13 +1175,15 @@ def _ukf_update(
     for i in range(_N):
         c = w[_W_L, 2, i]
         f += (wm[1 + i] + wm[1 + _N + i]) * (np.cos(c) if c != 0.0 else 1.0)
-    for s in range(11):
-        for k in range(3):
-            w[_W_HS, s, k] = w[_W_SIG, s, k]
-        if dz == 5:
+    hs = _W_SIG  # the sigma points' measurements: [x, y, theta] are the first three
+    if dz == 5:
+        hs = _W_HS
+        for s in range(11):
+            for k in range(3):
+                w[_W_HS, s, k] = w[_W_SIG, s, k]
             w[_W_HS, s, 3] = (w[_W_SIG, s, 0] - lane[0]) * n0 + (w[_W_SIG, s, 1] - lane[1]) * n1
             w[_W_HS, s, 4] = _wrap(w[_W_SIG, s, 2] - lane[4])
-    _mean(w, _W_HS, wm)
+    _mean(w, hs, wm)
     theta = xa[j, 2]
     for k in range(2, dz, 2):  # the angles: 2, and 4 with a lane
         a = theta if k == 2 else theta - lane[4]
@@ -1192,7 +1193,7 @@ def _ukf_update(
             w[_W_V, _V_ZP, k] = np.arctan2(f * np.sin(a), f * np.cos(a))
     for s in range(11):
         for k in range(dz):
-            w[_W_DEV, s, k] = w[_W_HS, s, k] - w[_W_V, _V_ZP, k]
+            w[_W_DEV, s, k] = w[hs, s, k] - w[_W_V, _V_ZP, k]
         w[_W_DEV, s, 2] = _wrap(w[_W_DEV, s, 2])
         if dz == 5:
             w[_W_DEV, s, 4] = _wrap(w[_W_DEV, s, 4])
