@@ -27,31 +27,44 @@ are simulated and scored incrementally (running residual sums), so a step costs
 O(max_particles) whatever the track's length.
 
 Implementation. :class:`BatchChamp` holds the particles of all cars in arrays (cars x
-particles x policies: simulated state, path cursor, running sums, each policy's
-reference path as points and arc lengths) and advances every car of a frame in one call
-of a numba kernel, which also makes a new particle's two reference paths from the flat
-lane tables of :class:`~predictor.policies.PolicyLibrary` (lanes matched by
-:class:`~predictor.lanematch.LaneMatcher`). :class:`OnlineChamp` is a one-car view of it;
-:func:`segment_track` runs that over a whole track and recovers the MAP change points and
-segment policies by backtracking the Viterbi path. There is one implementation (no
-Python fallback).
+particles x policies: simulated state, path cursors, running sums) and advances every
+car of a frame in one call of a numba kernel, which also gives a new particle its two
+reference paths (lanes matched by :class:`~predictor.lanematch.LaneMatcher`). A
+reference path is not copied per particle: it is the car's start point followed by a
+slice of a shared route, made once per library from the flat lane tables of
+:class:`~predictor.policies.PolicyLibrary` (each lane's centreline with the ring lanes,
+junction lanes or straight end after it, and the fixed merge polylines); only the short
+straight lane-keep paths of cars on a connection or on a lane's last segment are private
+points. So a car's particles take about 15 kB whatever the map (not 150 kB of path
+copies, plus the backtracking history either way), a new particle copies no points, and
+200 cars stay in cache. :class:`OnlineChamp` is
+a one-car view of it; :func:`segment_track` runs that over a whole track and recovers
+the MAP change points and segment policies by backtracking the Viterbi path. There is
+one implementation (no Python fallback).
 
 Why numba: the work is a closed-loop simulation per particle and policy (a short
-nearest-segment search, a pure-pursuit target, seven libm calls) with data-dependent
-branches (merge paths stop at their end, particles come and go), which does not
-vectorise into numpy array operations without recomputing or masking most of it, but is
-a tight scalar loop in compiled code. The kernel repeats the per-car Python code's float
-operations in the same order (CPython's ``math.remainder`` and ``math.hypot``, numpy's
-pairwise ``np.sum``, Python's ``min``/``max``), so the answers are the same bit for bit
-(``tests/test_champ.py`` replays the stored reference of the old per-car code:
-policies, posteriors and segments identical). ``scripts/bench_champ.py`` on the shared
-2-core development machine (load 2-3; medians of 5 runs): cars circling the paper ring,
-default parameters (27-30 particles), 9.4 / 10.1 / 11.1 us per car per frame at 10 / 50
-/ 200 cars, lane matching included (the old pure-Python per-car ``OnlineChamp``: 0.8-1.0
-ms per update on the same machine in the same session); 1.09x at 600 s versus 10 s of
-track; the one-car ``OnlineChamp`` view costs about 30 us per update (per-call overhead);
-the first call in a fresh process compiles for about 7 s, later processes load the
-cached kernels in about 0.3 s.
+nearest-segment search, a pure-pursuit target, a CTRV step) with data-dependent branches
+(merge paths stop at their end, particles come and go), which does not vectorise into
+numpy array operations without recomputing or masking most of it, but is a tight scalar
+loop in compiled code. The step calls no libm function: each simulated heading is kept
+as (cos, sin) and turned by rotations, pure pursuit's sin(alpha) is the cross product of
+the heading with the unit vector to the target, the half-step turn's cos, sin and sinc
+are short series (|omega dt / 2| <= max_yaw_rate dt / 2, 0.1 rad by default), the heading
+residual is the angle between two unit vectors (a series below 0.2 rad, else one
+atan2), and the segments' 1 / length^2 are stored with the route points. The targets of
+all of a car's particles are found first and the steps and scores done after, so the
+arithmetic of different particles overlaps. These move the answers at rounding level
+against the old per-car Python code (``tests/test_champ.py`` replays its stored
+reference: policies and segments identical, posteriors within 3e-14, asserted to 1e-9;
+``scripts/evaluate_champ.py`` prints the same figures). ``scripts/bench_champ.py`` on
+the shared 2-core development machine (medians of 5 runs; the previous, bit-exact kernel
+in the same session): cars circling the paper ring, default parameters (27-30
+particles), 5.7 / 4.8 / 5.2 us per car per frame at 10 / 50 / 200 cars, lane matching
+(about 1 us per car) included (previous kernel: 8.8 / 9.8 / 10.3 us); 1.03x at 600 s
+versus 10 s of track; the one-car ``OnlineChamp`` view costs about 20 us per update
+(per-call overhead, as does the 10-car case: about 10 us per call for numba's argument
+checks and the Python around the kernel); the first call in a fresh process compiles
+for about 5 s, later processes load the cached kernels.
 """
 
 from __future__ import annotations
@@ -72,6 +85,7 @@ from predictor.policies import (
     POLICY_NAMES,
     RING,
     Path,
+    PathTables,
     PolicyError,
     PolicyLibrary,
     PolicyParams,
@@ -180,14 +194,26 @@ class Segment:
 
 
 # ---------------------------------------------------------------------------- kernels
-# Float arithmetic below is written operation for operation as the per-car reference
-# (Python floats: math.remainder, math.hypot, min/max, numpy's pairwise np.sum), so the
-# answers are the same bit for bit, not only close.
+# Per simulated policy the state is a position and the heading as (cos, sin), turned by
+# rotations: no angle is stored, and the closed-loop step calls no libm function (pure
+# pursuit's sin(alpha) is a cross product, the half-step turn a short series); the
+# heading residual is one atan2 of the two unit vectors.
 
-_SIM_X, _SIM_Y, _SIM_TH, _SIM_E2, _SIM_EN, _SIM_H2 = 0, 1, 2, 3, 4, 5
-_ST_HAS, _ST_CURSOR, _ST_N, _ST_STOPPED, _ST_M, _ST_STOP_END = 0, 1, 2, 3, 4, 5
+# sim[c, j, pol, :] (one cache line per simulated policy): position m, heading's cos and
+# sin, running sums of squared xy residuals, of lateral residuals, of squared heading
+# residuals, and the arc offset of the path's route points (see _pt)
+_SIM_X, _SIM_Y, _SIM_C, _SIM_S, _SIM_E2, _SIM_EN, _SIM_H2, _SIM_SOFF = 0, 1, 2, 3, 4, 5, 6, 7
+_SIM_FIELDS = 8
+# st[c, j, pol, :]: path points (0: no path), foot-point cursor, samples scored, whether
+# it stops at its path's end (_END_*), lookahead-point cursor, and where its points are
+# (head 0/1, its row, the first row after it: see _at)
+_ST_M, _ST_CURSOR, _ST_N, _ST_END, _ST_LOOK, _ST_HEAD, _ST_BASE, _ST_R0 = range(8)
+_ST_FIELDS = 8
+_END_GOES_ON, _END_STOPS, _END_STOPPED = 0, 1, 2
+_PRIV = 3  # private points of a path (the car's own start point, or a whole short path)
 _LANE_KEEP, _MERGE = 0, 1
 _ERR_PATH = 1  # a reference path with fewer than two distinct points
+_ERR_NONFINITE = 2  # + the row of the first non-finite observation (nothing is updated)
 
 
 @njit
@@ -203,130 +229,41 @@ def _pymax(a: float, b: float) -> float:
 
 
 @njit
-def _wrap(angle: float) -> float:
-    """Wrap to (-pi, pi]: ``math.remainder(angle, 2 pi)`` as CPython computes it."""
-    absx = abs(angle)
-    if absx < math.pi:  # the remainder is the angle itself (exactly: 2 pi - |x| > |x|)
-        return angle
-    y = 2.0 * math.pi
-    m = np.fmod(absx, y)
-    c = y - m
-    if m < c:
-        r = m
-    elif m > c:
-        r = -c
-    else:
-        r = m - 2.0 * np.fmod(0.5 * (absx - m), y)
-    out = math.copysign(1.0, angle) * r
-    return math.pi if out == -math.pi else out
+def _half_turn(h: float) -> tuple[float, float, float]:
+    """``cos h``, ``sin h`` and ``sin h / h``; for ``|h| <= 0.25`` by series (< 2e-16).
 
-
-@njit
-def _two_product(x: float, y: float) -> tuple[float, float]:
-    """``x * y`` and its exact rounding error (Dekker's split)."""
-    z = x * y
-    t = x * 134217729.0
-    xh = t - (t - x)
-    xl = x - xh
-    t = y * 134217729.0
-    yh = t - (t - y)
-    yl = y - yh
-    return z, ((xh * yh - z) + xh * yl + xl * yh) + xl * yl
-
-
-@njit
-def _py_hypot(x: float, y: float) -> float:
-    """``math.hypot(x, y)`` as CPython 3.10+ computes it (its ``vector_norm``)."""
-    ax, ay = abs(x), abs(y)
-    mx = ay if ay > ax else ax
-    if math.isinf(mx):
-        return mx
-    if math.isnan(ax) or math.isnan(ay):
-        return math.nan
-    if mx == 0.0:
-        return mx
-    factor = 1.0
-    _, e = math.frexp(mx)
-    if e < -1023:  # subnormal: CPython scales by DBL_MIN and recurses once
-        factor = 2.2250738585072014e-308
-        ax, ay, mx = ax / factor, ay / factor, mx / factor
-        _, e = math.frexp(mx)
-    scale = math.ldexp(1.0, -e)
-    csum, frac1, frac2 = 1.0, 0.0, 0.0
-    for v in (ax, ay):
-        hi, lo = _two_product(v * scale, v * scale)
-        total = csum + hi
-        frac2 += (csum - total) + hi
-        csum = total
-        frac1 += lo
-    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
-    hi, lo = _two_product(-h, h)
-    total = csum + hi
-    frac2 += (csum - total) + hi
-    csum = total
-    frac1 += lo
-    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
-    return factor * (h / scale)
-
-
-@njit
-def _np_block_sum(a: FloatArray, lo: int, n: int) -> float:
-    """Numpy's pairwise-summation leaf: ``n <= 128`` values, eight accumulators."""
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res += a[lo + i]
-        return res
-    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-    i = 8
-    while i < n - (n % 8):
-        r0 += a[lo + i]
-        r1 += a[lo + i + 1]
-        r2 += a[lo + i + 2]
-        r3 += a[lo + i + 3]
-        r4 += a[lo + i + 4]
-        r5 += a[lo + i + 5]
-        r6 += a[lo + i + 6]
-        r7 += a[lo + i + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res += a[lo + i]
-        i += 1
-    return float(res)
-
-
-@njit
-def _np_sum(a: FloatArray, lo: int, n: int) -> float:
-    """``np.sum(a[lo : lo + n])`` as numpy computes it (pairwise, float64).
-
-    numpy halves blocks longer than 128 (the first half a multiple of 8) and adds the
-    halves' sums; done here with an explicit stack (numba's cache cannot hold a
-    recursive function safely).
+    The pure-pursuit step turns by ``h = omega dt / 2``, at most ``max_yaw_rate dt / 2``
+    (0.1 rad with the defaults), so the series is the usual case.
     """
-    task_lo = np.empty(64, dtype=np.int64)
-    task_n = np.empty(64, dtype=np.int64)  # -1: add the two sums on top of the stack
-    vals = np.empty(64)
-    nt, nv = 1, 0
-    task_lo[0], task_n[0] = lo, n
-    while nt:
-        nt -= 1
-        tl, tn = task_lo[nt], task_n[nt]
-        if tn < 0:
-            nv -= 1
-            vals[nv - 1] = vals[nv - 1] + vals[nv]
-        elif tn <= 128:
-            vals[nv] = _np_block_sum(a, tl, tn)
-            nv += 1
-        else:
-            n2 = tn // 2
-            n2 -= n2 % 8
-            task_lo[nt], task_n[nt] = 0, -1
-            task_lo[nt + 1], task_n[nt + 1] = tl + n2, tn - n2
-            task_lo[nt + 2], task_n[nt + 2] = tl, n2
-            nt += 3
-    return float(vals[0])
+    if abs(h) > 0.25:
+        s = math.sin(h)
+        return math.cos(h), s, s / h
+    h2 = h * h
+    c = 1.0 + h2 * (-1.0 / 2.0 + h2 * (1.0 / 24.0 + h2 * (-1.0 / 720.0 + h2 * (
+        1.0 / 40320.0 + h2 * (-1.0 / 3628800.0 + h2 * (1.0 / 479001600.0))))))  # fmt: skip
+    sinc = 1.0 + h2 * (-1.0 / 6.0 + h2 * (1.0 / 120.0 + h2 * (-1.0 / 5040.0 + h2 * (
+        1.0 / 362880.0 + h2 * (-1.0 / 39916800.0)))))  # fmt: skip
+    return c, h * sinc, sinc
+
+
+@njit
+def _angle(sin_a: float, cos_a: float) -> float:
+    """The angle (-pi, pi] of unit vector ``(cos_a, sin_a)``: ``atan2``, by series if small.
+
+    For ``|a| < 0.2`` rad, ``a = 2 atan(t)`` with ``t = tan(a / 2) = sin_a / (1 + cos_a)``
+    (``|t| < 0.1``) by eight terms of the arctangent series (error < 1e-17).
+    """
+    if cos_a > 0.98 and abs(sin_a) < 0.19:
+        t = sin_a / (1.0 + cos_a)
+        if abs(t) < 0.1:
+            t2 = t * t
+            tail = 1.0 / 9.0 + t2 * (-1.0 / 11.0 + t2 * (1.0 / 13.0 + t2 * (-1.0 / 15.0)))
+            return (
+                2.0
+                * t
+                * (1.0 + t2 * (-1.0 / 3.0 + t2 * (1.0 / 5.0 + t2 * (-1.0 / 7.0 + t2 * tail))))
+            )
+    return math.atan2(sin_a, cos_a)
 
 
 @njit
@@ -346,44 +283,29 @@ def _lane_point(
 
 
 @njit
-def _push(
-    px: FloatArray,
-    py: FloatArray,
-    ps: FloatArray,
-    c: int,
-    j: int,
-    pol: int,
-    m: int,
-    x: float,
-    y: float,
-    rx: float,
-    ry: float,
-) -> int:
+def _push(pts: FloatArray, base: int, m: int, x: float, y: float, rx: float, ry: float) -> int:
     """Append raw point ``(x, y)`` after raw point ``(rx, ry)`` (``Path.from_points``).
 
-    A point within 1e-6 m of the raw point before it is dropped; arc lengths are summed
-    over the kept points. Returns the new number of kept points.
+    The path's points are ``pts[base : base + m]`` ((N, 4): x m, y m, arc length m, and
+    segment factor, see :func:`_at`). A point within 1e-6 m of the raw point before it
+    is dropped; arc lengths are summed over the kept points. Returns the new number of
+    kept points.
     """
+    k = base + m
     if m == 0:
-        px[c, j, pol, 0], py[c, j, pol, 0], ps[c, j, pol, 0] = x, y, 0.0
+        pts[k, 0], pts[k, 1], pts[k, 2] = x, y, 0.0
         return 1
     if not (math.hypot(x - rx, y - ry) > 1e-6):
         return m
-    ps[c, j, pol, m] = ps[c, j, pol, m - 1] + math.hypot(
-        x - px[c, j, pol, m - 1], y - py[c, j, pol, m - 1]
-    )
-    px[c, j, pol, m], py[c, j, pol, m] = x, y
+    d = math.hypot(x - pts[k - 1, 0], y - pts[k - 1, 1])
+    pts[k, 0], pts[k, 1], pts[k, 2] = x, y, pts[k - 1, 2] + d
     return m + 1
 
 
 @njit
 def _push_lane(
-    px: FloatArray,
-    py: FloatArray,
-    ps: FloatArray,
-    c: int,
-    j: int,
-    pol: int,
+    pts: FloatArray,
+    base: int,
     m: int,
     pool_xy: FloatArray,
     pool_seg: FloatArray,
@@ -399,6 +321,10 @@ def _push_lane(
     difference) for all points but the first, and it is also the arc step when that raw
     point was kept. Returns the new number of kept points and the last raw point.
     """
+    if k1 <= k0:
+        return m, rx, ry
+    at = base + m
+    lx, ly, arc = pts[at - 1, 0], pts[at - 1, 1], pts[at - 1, 2]  # the last kept point
     kept = True
     for k in range(k0, k1):
         x, y = pool_xy[k, 0], pool_xy[k, 1]
@@ -407,39 +333,87 @@ def _push_lane(
             kept = False
             continue
         if not (kept and k > k0):
-            d = math.hypot(x - px[c, j, pol, m - 1], y - py[c, j, pol, m - 1])
-        ps[c, j, pol, m] = ps[c, j, pol, m - 1] + d
-        px[c, j, pol, m], py[c, j, pol, m] = x, y
-        m += 1
+            d = math.hypot(x - lx, y - ly)
+        arc += d
+        pts[at, 0], pts[at, 1], pts[at, 2] = x, y, arc
+        lx, ly = x, y
+        at += 1
         kept = True
-    if k1 > k0:
-        rx, ry = pool_xy[k1 - 1, 0], pool_xy[k1 - 1, 1]
-    return m, rx, ry
+    return at - base, pool_xy[k1 - 1, 0], pool_xy[k1 - 1, 1]
 
 
 @njit
-def _push_fixed(
-    px: FloatArray,
-    py: FloatArray,
-    ps: FloatArray,
-    c: int,
-    j: int,
-    pol: int,
-    fix_xy: FloatArray,
-    f0: int,
-    fn: int,
-) -> int:
+def _push_fixed(pts: FloatArray, base: int, fix_xy: FloatArray, f0: int, fn: int) -> int:
     """Make the path of a fixed polyline; returns its number of kept points."""
-    m = _push(px, py, ps, c, j, pol, 0, fix_xy[f0, 0], fix_xy[f0, 1], 0.0, 0.0)
+    m = _push(pts, base, 0, fix_xy[f0, 0], fix_xy[f0, 1], 0.0, 0.0)
     for k in range(f0 + 1, f0 + fn):
-        m = _push(
-            px, py, ps, c, j, pol, m, fix_xy[k, 0], fix_xy[k, 1], fix_xy[k - 1, 0], fix_xy[k - 1, 1]
-        )
+        m = _push(pts, base, m, fix_xy[k, 0], fix_xy[k, 1], fix_xy[k - 1, 0], fix_xy[k - 1, 1])
     return m
 
 
 @njit
-def _build_paths(
+def _at(p: int, head: int, base: int, r0: int) -> int:
+    """Row of ``pts`` that holds point ``p`` of a path.
+
+    A path's points are, in ``pts`` ((N, 4): x m, y m, arc length m + ``soff``, and the
+    segment factor: 1 / the squared length of the segment to the next point, 0 where
+    that is not above 1e-12 m^2), ``head`` (0 or 1) private point at row ``base`` (the
+    car's start point) and then the rows from ``r0`` on: a slice of a shared route, or
+    a short private path. Arc lengths are the rows' less the path's ``soff``.
+    """
+    return base if p < head else r0 + p - head
+
+
+@njit
+def _inv_l2(dx: float, dy: float) -> float:
+    """1 / (dx^2 + dy^2), or 0 where that is not above 1e-12 m^2."""
+    l2 = dx * dx + dy * dy
+    return 1.0 / l2 if l2 > 1e-12 else 0.0
+
+
+@njit
+def _head_on(
+    pts: FloatArray,
+    st: IntArray,
+    sim: FloatArray,
+    c: int,
+    j: int,
+    pol: int,
+    base: int,
+    ax: float,
+    ay: float,
+    r0: int,
+    end: int,
+) -> int:
+    """Path ``[(ax, ay)] + pts[r0:end]`` (``Path.from_points``); its number of points.
+
+    The head goes to row ``base``; the route point that starts within 1e-6 m of it is
+    dropped.
+    """
+    if r0 < end and not (math.hypot(pts[r0, 0] - ax, pts[r0, 1] - ay) > 1e-6):
+        r0 += 1
+    if r0 >= end:
+        return 1
+    d0 = math.hypot(pts[r0, 0] - ax, pts[r0, 1] - ay)
+    soff = pts[r0, 2] - d0
+    pts[base, 0], pts[base, 1], pts[base, 2] = ax, ay, soff
+    pts[base, 3] = _inv_l2(pts[r0, 0] - ax, pts[r0, 1] - ay)
+    st[c, j, pol, _ST_HEAD], st[c, j, pol, _ST_BASE], st[c, j, pol, _ST_R0] = 1, base, r0
+    sim[c, j, pol, _SIM_SOFF] = soff
+    return 1 + end - r0
+
+
+@njit
+def _private(pts: FloatArray, st: IntArray, c: int, j: int, pol: int, base: int, m: int) -> int:
+    """Mark the ``m`` points from row ``base`` as the whole path; set segment factors."""
+    for k in range(base, base + m - 1):
+        pts[k, 3] = _inv_l2(pts[k + 1, 0] - pts[k, 0], pts[k + 1, 1] - pts[k, 1])
+    st[c, j, pol, _ST_HEAD], st[c, j, pol, _ST_BASE], st[c, j, pol, _ST_R0] = 0, base, base
+    return m
+
+
+@njit
+def _attach(
     lane: int,
     s: float,
     horizon: float,
@@ -453,60 +427,53 @@ def _build_paths(
     pool_cum: FloatArray,
     pool_seg: FloatArray,
     ring_next: IntArray,
-    conn_next: IntArray,
     exit_fix: IntArray,
     entry_fix: IntArray,
-    fix0: IntArray,
-    fixn: IntArray,
-    fix_xy: FloatArray,
-    px: FloatArray,
-    py: FloatArray,
-    ps: FloatArray,
+    pts: FloatArray,
+    n_shared: int,
+    lane_end: IntArray,
+    lane_pos: IntArray,
+    ring_end: IntArray,
+    fix_route: IntArray,
+    fix_end: IntArray,
+    st: IntArray,
+    sim: FloatArray,
     c: int,
     j: int,
-    scratch: FloatArray,
 ) -> tuple[int, int, int]:
     """Both reference paths of a car matched at arc ``s`` (m) of ``lane``.
 
-    Writes lane keep into ``px[c, j, 0], py[c, j, 0], ps[c, j, 0]`` and merge into
-    ``[c, j, 1]`` ((C, P, 2, M) arrays: points, m, and arc lengths, m), the paths the
-    per-car ``PolicyLibrary.paths`` made. Returns the
-    number of points of each (0: no such path) and whether merge stops at its end (1).
+    The paths the per-car ``PolicyLibrary.paths`` made, as the car's start point and a
+    slice of a shared route (see :func:`_routes`), or as a short private path (rows
+    ``n_shared + ((c P + j) 2 + pol) _PRIV`` on of ``pts``): lane keep into ``[c, j,
+    0]`` and merge into ``[c, j, 1]`` of ``st`` and ``sim``. Returns the number of
+    points of each (0: no such path) and whether merge stops at its end (1).
     """
     p0, n0 = pt0[lane], npt[lane]
     lk, mg, stop = 0, 0, 0
+    b_lk = n_shared + (c * st.shape[1] + j) * 2 * _PRIV
+    b_mg = b_lk + _PRIV
+    for pol in range(2):
+        sim[c, j, pol, _SIM_SOFF] = 0.0
     if kind[lane] == CONNECTION:
+        # merge: the rest of the connection; lane keep: straight on (private)
         ax, ay, i = _lane_point(pool_xy, pool_cum, pool_seg, p0, n0, _pymin(s, length[lane] - 0.5))
-        rx, ry = ax, ay
-        mg = _push(px, py, ps, c, j, 1, 0, ax, ay, 0.0, 0.0)
-        k0, k1 = p0 + i + 1, p0 + n0
-        mg, rx, ry = _push_lane(px, py, ps, c, j, 1, mg, pool_xy, pool_seg, k0, k1, rx, ry)
-        cur, guard = lane, 0
-        while conn_next[cur] >= 0 and guard < 64:
-            guard += 1
-            cur = conn_next[cur]
-            k0, k1 = pt0[cur] + 1, pt0[cur] + npt[cur]
-            mg, rx, ry = _push_lane(px, py, ps, c, j, 1, mg, pool_xy, pool_seg, k0, k1, rx, ry)
+        mg = _head_on(pts, st, sim, c, j, 1, b_mg, ax, ay, lane_pos[p0 + i + 1], lane_end[lane])
         stop = 1
         k = p0 + i + 1
         theta = math.atan2(pool_xy[k, 1] - ay, pool_xy[k, 0] - ax)
         ex, ey = ax + horizon * math.cos(theta), ay + horizon * math.sin(theta)
-        lk = _push(px, py, ps, c, j, 0, 0, ax, ay, 0.0, 0.0)
-        lk = _push(px, py, ps, c, j, 0, lk, ex, ey, ax, ay)
+        lk = _push(pts, b_lk, 0, ax, ay, 0.0, 0.0)
+        lk = _private(pts, st, c, j, 0, b_lk, _push(pts, b_lk, lk, ex, ey, ax, ay))
         return lk, mg, stop
     ax, ay, i = _lane_point(pool_xy, pool_cum, pool_seg, p0, n0, s)
-    lk = _push(px, py, ps, c, j, 0, 0, ax, ay, 0.0, 0.0)
-    k0, k1 = p0 + i + 1, p0 + n0
-    lk, rx, ry = _push_lane(px, py, ps, c, j, 0, lk, pool_xy, pool_seg, k0, k1, ax, ay)
     if kind[lane] == RING:
-        # length of the lane from s (np.sum of the rest's segment lengths, pairwise)
+        # the ring lanes ahead up to the horizon (counted from s); the exit connection
+        # of the first lane that ends within merge_reach
         k = p0 + i + 1
-        scratch[0] = math.hypot(pool_xy[k, 0] - ax, pool_xy[k, 1] - ay)
-        count = 1
+        total = math.hypot(pool_xy[k, 0] - ax, pool_xy[k, 1] - ay)
         for k in range(p0 + i + 1, p0 + n0 - 1):
-            scratch[count] = pool_seg[k]
-            count += 1
-        total = _np_sum(scratch, 0, count)
+            total += pool_seg[k]
         cur, guard, exit_path = lane, 0, -1
         while total < horizon and guard < 64:
             guard += 1
@@ -514,124 +481,188 @@ def _build_paths(
             if exit_path < 0 and total <= merge_reach:
                 exit_path = exit_fix[cur]
             if nxt < 0:
+                guard -= 1
                 break
-            k0, k1 = pt0[nxt] + 1, pt0[nxt] + npt[nxt]
-            lk, rx, ry = _push_lane(px, py, ps, c, j, 0, lk, pool_xy, pool_seg, k0, k1, rx, ry)
             total += length[nxt]
             cur = nxt
+        lk = _head_on(pts, st, sim, c, j, 0, b_lk, ax, ay, lane_pos[p0 + i + 1],
+                      ring_end[lane, guard])  # fmt: skip
         if exit_path >= 0:
-            mg = _push_fixed(px, py, ps, c, j, 1, fix_xy, fix0[exit_path], fixn[exit_path])
+            f0 = fix_route[exit_path]
+            mg = _head_on(pts, st, sim, c, j, 1, b_mg, pts[f0, 0], pts[f0, 1], f0 + 1,
+                          fix_end[exit_path])  # fmt: skip
             stop = 1
         return lk, mg, stop
     # approach, exit, other: along the lane, then straight on
-    lx, ly = pool_xy[p0 + n0 - 1, 0], pool_xy[p0 + n0 - 1, 1]
-    if i + 1 < n0 - 1:
-        bx, by = pool_xy[p0 + n0 - 2, 0], pool_xy[p0 + n0 - 2, 1]
-    else:
-        bx, by = ax, ay
-    theta = math.atan2(ly - by, lx - bx)
-    ex, ey = lx + horizon * math.cos(theta), ly + horizon * math.sin(theta)
-    lk = _push(px, py, ps, c, j, 0, lk, ex, ey, lx, ly)
+    if i + 1 < n0 - 1:  # the straight end is that of the lane's route
+        lk = _head_on(pts, st, sim, c, j, 0, b_lk, ax, ay, lane_pos[p0 + i + 1], lane_end[lane])
+    else:  # on the last segment: the end's direction is from the car's point (private)
+        lx, ly = pool_xy[p0 + n0 - 1, 0], pool_xy[p0 + n0 - 1, 1]
+        theta = math.atan2(ly - ay, lx - ax)
+        ex, ey = lx + horizon * math.cos(theta), ly + horizon * math.sin(theta)
+        lk = _push(pts, b_lk, 0, ax, ay, 0.0, 0.0)
+        lk = _push(pts, b_lk, lk, lx, ly, ax, ay)
+        lk = _private(pts, st, c, j, 0, b_lk, _push(pts, b_lk, lk, ex, ey, lx, ly))
     f = entry_fix[lane]
     if approach[lane] and length[lane] - s <= merge_reach and f >= 0:
-        mg = _push_fixed(px, py, ps, c, j, 1, fix_xy, fix0[f], fixn[f])
+        f0 = fix_route[f]
+        mg = _head_on(pts, st, sim, c, j, 1, b_mg, pts[f0, 0], pts[f0, 1], f0 + 1, fix_end[f])
         stop = 1
     return lk, mg, stop
 
 
+def _routes(
+    tab: PathTables, horizon: float
+) -> tuple[FloatArray, IntArray, IntArray, IntArray, IntArray, IntArray]:
+    """The shared routes the reference paths are slices of (built once per library).
+
+    Per lane, its centreline from its first point on and what follows it: a ring lane's
+    ring lanes ahead up to ``horizon`` beyond its end, a connection's chain of junction
+    lanes, another lane's straight end (``horizon`` m along its last segment); per fixed
+    polyline, the polyline. Points within 1e-6 m of the point before are dropped, as a
+    path drops them.
+
+    Returns:
+        route (R, 4): rows as :func:`_at` describes (arc length along its route);
+        lane_end (L,): end of each lane's route; lane_pos (P,): route row of each lane
+        point; ring_end (L, 65): end of a ring lane's route with 0, 1, ... ring lanes
+        after it; fix_route (F,) and fix_end (F,): start and end of each fixed
+        polyline's route.
+    """
+    nl = len(tab.kind)
+    cap = 65 * int(tab.npt.max()) + int(tab.fixn.max(initial=2)) + 2
+    buf = np.zeros((cap, 4))
+    parts: list[FloatArray] = []
+    at = 0
+    lane_end = np.zeros(nl, dtype=np.int64)
+    lane_pos = np.zeros(len(tab.pool_xy), dtype=np.int64)
+    ring_end = np.zeros((nl, 65), dtype=np.int64)
+    xy = tab.pool_xy
+    for lane in range(nl):
+        p0, n0 = int(tab.pt0[lane]), int(tab.npt[lane])
+        m = _push(buf, 0, 0, xy[p0, 0], xy[p0, 1], 0.0, 0.0)
+        m, rx, ry = _push_lane(buf, 0, m, xy, tab.pool_seg, p0 + 1, p0 + n0, xy[p0, 0], xy[p0, 1])
+        r = 0  # each lane point's row on the route (a dropped point: the next kept one)
+        for k in range(p0, p0 + n0):
+            lane_pos[k] = at + r
+            if r < m and buf[r, 0] == xy[k, 0] and buf[r, 1] == xy[k, 1]:
+                r += 1
+        marks = [m]
+        if tab.kind[lane] == RING:
+            cur, total = lane, 0.0
+            while total < horizon and len(marks) < 65:
+                nxt = int(tab.ring_next[cur])
+                if nxt < 0:
+                    break
+                k0, k1 = int(tab.pt0[nxt]) + 1, int(tab.pt0[nxt] + tab.npt[nxt])
+                m, rx, ry = _push_lane(buf, 0, m, xy, tab.pool_seg, k0, k1, rx, ry)
+                marks.append(m)
+                total += float(tab.length[nxt])
+                cur = nxt
+        elif tab.kind[lane] == CONNECTION:
+            cur, guard = lane, 0
+            while tab.conn_next[cur] >= 0 and guard < 64:
+                guard += 1
+                cur = int(tab.conn_next[cur])
+                k0, k1 = int(tab.pt0[cur]) + 1, int(tab.pt0[cur] + tab.npt[cur])
+                m, rx, ry = _push_lane(buf, 0, m, xy, tab.pool_seg, k0, k1, rx, ry)
+        else:
+            lx, ly = xy[p0 + n0 - 1]
+            bx, by = xy[p0 + n0 - 2] if n0 > 2 else xy[p0]
+            theta = math.atan2(ly - by, lx - bx)
+            ex, ey = lx + horizon * math.cos(theta), ly + horizon * math.sin(theta)
+            m = _push(buf, 0, m, ex, ey, lx, ly)
+        marks += [marks[-1]] * (65 - len(marks))
+        ring_end[lane] = at + np.array(marks)
+        parts.append(buf[:m].copy())
+        at += m
+        lane_end[lane] = at
+    nf = len(tab.fixn)
+    fix_route, fix_end = np.zeros(nf, dtype=np.int64), np.zeros(nf, dtype=np.int64)
+    for f in range(nf):
+        m = _push_fixed(buf, 0, tab.fix_xy, int(tab.fix0[f]), int(tab.fixn[f]))
+        parts.append(buf[:m].copy())
+        fix_route[f], fix_end[f] = at, at + m
+        at += m
+    route = np.vstack(parts)
+    for r in range(len(route) - 1):  # a route's last point's factor is not used
+        route[r, 3] = _inv_l2(route[r + 1, 0] - route[r, 0], route[r + 1, 1] - route[r, 1])
+    return np.ascontiguousarray(route), lane_end, lane_pos, ring_end, fix_route, fix_end
+
+
 @njit
 def _pursuit(
-    sim: FloatArray,
-    st: IntArray,
-    px: FloatArray,
-    py: FloatArray,
-    ps: FloatArray,
-    c: int,
-    j: int,
-    pol: int,
-    speed: float,
-    ctrl: FloatArray,
-) -> tuple[bool, float, float, float]:
-    """First half of a policy's closed-loop step: foot point and pure-pursuit target.
+    sim: FloatArray, st: IntArray, pts: FloatArray, c: int, j: int, pol: int, look: float
+) -> tuple[bool, float, float]:
+    """Foot point and pure-pursuit target of one simulated policy.
 
     Moves the path cursor to the foot point of the simulated car (searched in a window
-    of 6 segments from the cursor) and stops a merge at its path's end. The step itself
-    (CTRV at the commanded yaw rate) is done by the kernel for all policies of a car at
-    once, so the libm calls of different particles overlap.
+    of 6 segments from the cursor), stops a merge at its path's end, and finds the point
+    ``look`` m further along the path (from the cursor of the last target: it moves
+    little between steps).
 
     Args:
-        sim: (C, P, 2, 6) x m, y m, theta rad and the residual sums of each car's
-            particles' policies.
-        st: (C, P, 2, 6) flags and counters (has, cursor, n, stopped, points, stop at end);
-            ``[c, j, pol]`` is updated in place.
-        px: (C, P, 2, M) x of the reference paths' points, m.
-        py: (C, P, 2, M) their y, m.
-        ps: (C, P, 2, M) arc length at each point, m.
+        sim: (C, P, 2, _SIM_FIELDS) state of each car's particles' policies.
+        st: (C, P, 2, _ST_FIELDS) their flags and cursors; ``[c, j, pol]`` is updated.
+        pts: (N, 4) the paths' points (see :func:`_at`).
         c: Car slot.
         j: Particle slot.
         pol: Policy index.
-        speed: m/s.
-        ctrl: (4,) lookahead time s, lookahead min m, lookahead max m, max yaw rate rad/s.
+        look: Lookahead, m.
 
     Returns:
-        Whether the simulated car moves, the target's offset from it (m, m) and the
-        lookahead (m).
+        Whether the simulated car moves, and the target's offset from it (m, m).
     """
     x, y = sim[c, j, pol, _SIM_X], sim[c, j, pol, _SIM_Y]
-    m = st[c, j, pol, _ST_M]
-    path_len = ps[c, j, pol, m - 1]
+    soff = sim[c, j, pol, _SIM_SOFF]
+    m, head = st[c, j, pol, _ST_M], st[c, j, pol, _ST_HEAD]
+    base, r0 = st[c, j, pol, _ST_BASE], st[c, j, pol, _ST_R0]
+    path_len = pts[_at(m - 1, head, base, r0), 2] - soff
     last = m - 2
     i0 = min(st[c, j, pol, _ST_CURSOR], last)
-    best_d, s_here, best_i = np.inf, 0.0, i0
+    best_d, best_t, best_i = np.inf, 0.0, i0
+    k = _at(i0, head, base, r0)
+    ax, ay, inv = pts[k, 0], pts[k, 1], pts[k, 3]
     for i in range(i0, min(i0 + 6, last + 1)):
-        ax, ay = px[c, j, pol, i], py[c, j, pol, i]
-        dx, dy = px[c, j, pol, i + 1] - ax, py[c, j, pol, i + 1] - ay
-        l2 = dx * dx + dy * dy
-        t = ((x - ax) * dx + (y - ay) * dy) / l2 if l2 > 1e-12 else 0.0
-        t = _pymin(_pymax(t, 0.0), 1.0)
+        k = _at(i + 1, head, base, r0)
+        bx, by = pts[k, 0], pts[k, 1]
+        dx, dy = bx - ax, by - ay
+        t = _pymin(_pymax(((x - ax) * dx + (y - ay) * dy) * inv, 0.0), 1.0)
         fx, fy = ax + t * dx - x, ay + t * dy - y
         d = fx * fx + fy * fy
         if d < best_d:
-            best_d, s_here, best_i = d, ps[c, j, pol, i] + t * math.sqrt(l2), i
+            best_d, best_t, best_i = d, t, i
+        ax, ay, inv = bx, by, pts[k, 3]
+    s0 = pts[_at(best_i, head, base, r0), 2]
+    s_here = s0 + best_t * (pts[_at(best_i + 1, head, base, r0), 2] - s0) - soff
     st[c, j, pol, _ST_CURSOR] = best_i
-    stop_end = st[c, j, pol, _ST_STOP_END] != 0
+    stop_end = st[c, j, pol, _ST_END] != _END_GOES_ON
     if stop_end and s_here >= path_len - 1e-6:
-        st[c, j, pol, _ST_STOPPED] = 1
-    if st[c, j, pol, _ST_STOPPED]:
-        return False, 0.0, 0.0, 0.0
-    look = _pymin(_pymax(speed * ctrl[0], ctrl[1]), ctrl[2])
+        st[c, j, pol, _ST_END] = _END_STOPPED
+    if st[c, j, pol, _ST_END] == _END_STOPPED:
+        return False, 0.0, 0.0
     if stop_end and s_here + look > path_len:
         # aim along the end tangent so the car does not cut the last metres
         extra = s_here + look - path_len
-        ax, ay = px[c, j, pol, m - 2], py[c, j, pol, m - 2]
-        bx, by = px[c, j, pol, m - 1], py[c, j, pol, m - 1]
-        norm = _pymax(_py_hypot(bx - ax, by - ay), 1e-12)
-        tx, ty = bx + extra * (bx - ax) / norm, by + extra * (by - ay) / norm
-    else:
-        sq = _pymin(_pymax(s_here + look, 0.0), path_len)
-        i = best_i  # bisect_right(s, sq) - 1, as sq >= s_here >= s[best_i]
-        while i + 1 < m and ps[c, j, pol, i + 1] <= sq:
-            i += 1
-        i = min(max(i, 0), m - 2)
-        f = (sq - ps[c, j, pol, i]) / _pymax(ps[c, j, pol, i + 1] - ps[c, j, pol, i], 1e-12)
-        ax, ay = px[c, j, pol, i], py[c, j, pol, i]
-        tx = ax + f * (px[c, j, pol, i + 1] - ax)
-        ty = ay + f * (py[c, j, pol, i + 1] - ay)
-    return True, ty - y, tx - x, look
-
-
-@njit
-def _log_likelihood(sim: FloatArray, c: int, j: int, pol: int, n: int, noise: FloatArray) -> float:
-    """Max log p(o | policy, offset) of a policy's samples so far (eqs. 44-45).
-
-    ``noise`` is (3,): x/y residual variance m^2, heading variance rad^2, and the
-    per-sample normaliser log(2 pi var_xy) + 0.5 log(2 pi var_h).
-    """
-    if n == 0:
-        return 0.0
-    offset = sim[c, j, pol, _SIM_EN] / n
-    sse = _pymax(sim[c, j, pol, _SIM_E2] - n * offset * offset, 0.0)
-    return float(-0.5 * sse / noise[0] - 0.5 * sim[c, j, pol, _SIM_H2] / noise[1] - n * noise[2])
+        ka, kb = _at(m - 2, head, base, r0), _at(m - 1, head, base, r0)
+        bx, by = pts[kb, 0], pts[kb, 1]
+        dx, dy = bx - pts[ka, 0], by - pts[ka, 1]
+        scale = extra / _pymax(math.sqrt(dx * dx + dy * dy), 1e-12)
+        return True, bx + scale * dx - x, by + scale * dy - y
+    sq = _pymin(_pymax(s_here + look, 0.0), path_len) + soff  # in the rows' arc lengths
+    # the last point at or before sq from best_i on (bisect_right(s, sq) - 1, as sq >=
+    # s_here >= s[best_i]), walked to from the last target's segment
+    i = max(st[c, j, pol, _ST_LOOK], best_i)
+    while i > best_i and pts[_at(i, head, base, r0), 2] > sq:
+        i -= 1
+    while i + 1 < m and pts[_at(i + 1, head, base, r0), 2] <= sq:
+        i += 1
+    i = min(i, m - 2)
+    st[c, j, pol, _ST_LOOK] = i
+    ka, kb = _at(i, head, base, r0), _at(i + 1, head, base, r0)
+    ax, ay, s0 = pts[ka, 0], pts[ka, 1], pts[ka, 2]
+    f = (sq - s0) / _pymax(pts[kb, 2] - s0, 1e-12)
+    return True, ax + f * (pts[kb, 0] - ax) - x, ay + f * (pts[kb, 1] - ay) - y
 
 
 @njit
@@ -644,24 +675,21 @@ def _current(value: FloatArray, order: IntArray, c: int, npart: int) -> tuple[in
         c: The car's slot.
         npart: Its particles kept (the first ``npart`` of ``order[c]``).
     """
-    tot = np.empty(2)
-    for pol in range(2):
-        m = -np.inf
-        for k in range(npart):
-            m = _pymax(m, value[c, order[c, k], pol])
-        if m > -np.inf:
-            acc = 0.0
-            for k in range(npart):
-                acc += math.exp(value[c, order[c, k], pol] - m)
-            tot[pol] = m + math.log(acc)
-        else:
-            tot[pol] = -np.inf
-    top = _pymax(tot[0], tot[1])
-    norm = 0.0
-    for pol in range(2):
-        if tot[pol] > -np.inf:
-            norm += math.exp(tot[pol] - top)
-    return (1 if tot[1] > tot[0] else 0), 1.0 / norm
+    top = -np.inf
+    for k in range(npart):
+        q = order[c, k]
+        top = _pymax(_pymax(top, value[c, q, 0]), value[c, q, 1])
+    s0, s1 = 0.0, 0.0  # each policy's sum of exp(value - top); below e^-60 adds nothing
+    for k in range(npart):
+        q = order[c, k]
+        d0, d1 = value[c, q, 0] - top, value[c, q, 1] - top
+        if d0 > -60.0:
+            s0 += math.exp(d0)
+        if d1 > -60.0:
+            s1 += math.exp(d1)
+    if s1 > s0:
+        return 1, s1 / (s0 + s1)
+    return 0, s0 / (s0 + s1)
 
 
 @njit
@@ -690,6 +718,7 @@ def _update_kernel(
     log_g: FloatArray,
     log_surv: FloatArray,
     log_n: FloatArray,
+    inv_n: FloatArray,
     ctrl: FloatArray,
     noise: FloatArray,
     geo: FloatArray,
@@ -702,12 +731,8 @@ def _update_kernel(
     pool_cum: FloatArray,
     pool_seg: FloatArray,
     ring_next: IntArray,
-    conn_next: IntArray,
     exit_fix: IntArray,
     entry_fix: IntArray,
-    fix0: IntArray,
-    fixn: IntArray,
-    fix_xy: FloatArray,
     t_of: IntArray,
     nsamp: IntArray,
     npart: IntArray,
@@ -718,16 +743,18 @@ def _update_kernel(
     value: FloatArray,
     sim: FloatArray,
     st: IntArray,
-    path_x: FloatArray,
-    path_y: FloatArray,
-    path_s: FloatArray,
+    pts: FloatArray,
+    n_shared: int,
+    lane_end: IntArray,
+    lane_pos: IntArray,
+    ring_end: IntArray,
+    fix_route: IntArray,
+    fix_end: IntArray,
     back_start: IntArray,
     back_pol: IntArray,
     first_sample: IntArray,
-    scratch: FloatArray,
     used: IntArray,
     score: FloatArray,
-    sims: IntArray,
     work: FloatArray,
     out_policy: IntArray,
     out_p: FloatArray,
@@ -740,6 +767,16 @@ def _update_kernel(
     ``out_policy``/``out_p``. Standing samples (speed < stop_speed) only join the step
     before them. Returns 0, or an error code.
     """
+    for r in range(slots.shape[0]):  # every observation finite, or nothing is done
+        if not (
+            math.isfinite(xy[r, 0])
+            and math.isfinite(xy[r, 1])
+            and math.isfinite(heading[r])
+            and math.isfinite(speed[r])
+        ):
+            return _ERR_NONFINITE + r
+    k_xy, k_h, norm = -0.5 / noise[0], -0.5 / noise[1], noise[2]
+    max_yaw = ctrl[3]
     for r in range(slots.shape[0]):
         c = slots[r]
         ox, oy, h, v = xy[r, 0], xy[r, 1], heading[r], speed[r]
@@ -752,6 +789,7 @@ def _update_kernel(
         first_sample[c, tt] = nsamp[c]
         nsamp[c] += 1
         pm = last_map[c] if tt > 0 else 0.0
+        hc, hs = math.cos(h), math.sin(h)
         # a new segment may start here: the free particle slot gets both paths
         used[:] = 0
         for k in range(npart[c]):
@@ -759,24 +797,24 @@ def _update_kernel(
         j = 0
         while used[j]:
             j += 1
-        lk, mg, stop = _build_paths(
+        lk, mg, stop = _attach(
             lane[r], along[r], geo[0], geo[1], kind, approach, length, pt0, npt, pool_xy,
-            pool_cum, pool_seg, ring_next, conn_next, exit_fix, entry_fix, fix0, fixn,
-            fix_xy, path_x, path_y, path_s, c, j, scratch,
+            pool_cum, pool_seg, ring_next, exit_fix, entry_fix, pts, n_shared, lane_end,
+            lane_pos, ring_end, fix_route, fix_end, st, sim, c, j,
         )  # fmt: skip
         if lk == 1 or mg == 1:
             return _ERR_PATH
         for pol in range(2):
             m = lk if pol == _LANE_KEEP else mg
-            st[c, j, pol, _ST_HAS] = 1 if m > 0 else 0
             st[c, j, pol, _ST_CURSOR] = 0
             st[c, j, pol, _ST_N] = 0
-            st[c, j, pol, _ST_STOPPED] = 0
             st[c, j, pol, _ST_M] = m
-            st[c, j, pol, _ST_STOP_END] = stop if pol == _MERGE else 0
+            st[c, j, pol, _ST_END] = _END_STOPS if pol == _MERGE and stop else _END_GOES_ON
+            st[c, j, pol, _ST_LOOK] = 0
             sim[c, j, pol, _SIM_X] = ox
             sim[c, j, pol, _SIM_Y] = oy
-            sim[c, j, pol, _SIM_TH] = h
+            sim[c, j, pol, _SIM_C] = hc
+            sim[c, j, pol, _SIM_S] = hs
             sim[c, j, pol, _SIM_E2] = 0.0
             sim[c, j, pol, _SIM_EN] = 0.0
             sim[c, j, pol, _SIM_H2] = 0.0
@@ -784,61 +822,72 @@ def _update_kernel(
         prev_map[c, j] = pm
         order[c, npart[c]] = j
         npart[c] += 1
-        # every kept policy of every particle, in list order
-        ns = 0
+        look = _pymin(_pymax(v * ctrl[0], ctrl[1]), ctrl[2])
+        gain = 2.0 * v / look
+        vdt = v * dt
+        # every kept policy of every particle, in list order: the closed-loop step (CTRV
+        # under pure pursuit), the residuals of this observation (eqs. 44-45), evidence
+        # and the recursion
+        # first the pure-pursuit targets of all, then the steps and scores of all: the
+        # branchy path search apart from the arithmetic, whose chains then overlap
         for k in range(npart[c]):
             q = order[c, k]
             for pol in range(2):
-                if st[c, q, pol, _ST_HAS] == 0:
-                    value[c, q, pol] = -np.inf
-                else:
-                    sims[ns, 0], sims[ns, 1], sims[ns, 2] = q, pol, k
-                    ns += 1
-        # the closed-loop step (CTRV under pure pursuit), in phases over all of them so
-        # that independent libm calls overlap: targets, commanded yaw rate, step
-        for u in range(ns):
-            q, pol = sims[u, 0], sims[u, 1]
-            moving = False
-            if st[c, q, pol, _ST_N] > 0:
-                moving, dy, dx, look = _pursuit(sim, st, path_x, path_y, path_s, c, q, pol, v,
-                                                ctrl)  # fmt: skip
-            work[u, 0] = 1.0 if moving else 0.0
-            if moving:
-                alpha = math.atan2(dy, dx) - sim[c, q, pol, _SIM_TH]
-                omega = 2.0 * v * math.sin(alpha) / look
-                work[u, 1] = _pymin(_pymax(omega, -ctrl[3]), ctrl[3])
-        for u in range(ns):
-            if work[u, 0] != 0.0:
-                half = 0.5 * work[u, 1] * dt
-                work[u, 2] = half
-                work[u, 3] = v * dt * (math.sin(half) / half if abs(half) > 1e-9 else 1.0)
-        for u in range(ns):
-            if work[u, 0] != 0.0:
-                q, pol = sims[u, 0], sims[u, 1]
-                theta, half, dist = sim[c, q, pol, _SIM_TH], work[u, 2], work[u, 3]
-                sim[c, q, pol, _SIM_X] += dist * math.cos(theta + half)
-                sim[c, q, pol, _SIM_Y] += dist * math.sin(theta + half)
-                sim[c, q, pol, _SIM_TH] = _wrap(theta + work[u, 1] * dt)
-        # residuals of this observation (eqs. 44-45), evidence and the recursion
+                u = 2 * k + pol
+                work[u, 0] = 0.0
+                if st[c, q, pol, _ST_M] > 0 and st[c, q, pol, _ST_N] > 0:
+                    moving, dx, dy = _pursuit(sim, st, pts, c, q, pol, look)
+                    if moving:
+                        work[u, 0], work[u, 1], work[u, 2] = 1.0, dx, dy
         best_map, best_start, best_pol = -np.inf, tt, 0
-        for u in range(ns):
-            q, pol = sims[u, 0], sims[u, 1]
-            theta = sim[c, q, pol, _SIM_TH]
-            ex, ey = ox - sim[c, q, pol, _SIM_X], oy - sim[c, q, pol, _SIM_Y]
-            nx, ny = -math.sin(theta), math.cos(theta)
-            st[c, q, pol, _ST_N] += 1
-            sim[c, q, pol, _SIM_E2] += ex * ex + ey * ey
-            sim[c, q, pol, _SIM_EN] += ex * nx + ey * ny
-            eh = _wrap(h - theta)
-            sim[c, q, pol, _SIM_H2] += eh * eh
+        for k in range(npart[c]):
+            q = order[c, k]
             n = tt - start[c, q] + 1
-            nq = st[c, q, pol, _ST_N]
-            evidence = _log_likelihood(sim, c, q, pol, nq, noise) - half_k[pol] * log_n[n]
-            base = evidence + log_ppi[pol] + prev_map[c, q]
-            value[c, q, pol] = log_surv[n - 1] + base
-            cand = log_g[n] + base
-            if cand > best_map:
-                best_map, best_start, best_pol = cand, start[c, q], pol
+            for pol in range(2):
+                if st[c, q, pol, _ST_M] == 0:
+                    value[c, q, pol] = -np.inf
+                    continue
+                x, y = sim[c, q, pol, _SIM_X], sim[c, q, pol, _SIM_Y]
+                hx, hy = sim[c, q, pol, _SIM_C], sim[c, q, pol, _SIM_S]
+                u = 2 * k + pol
+                if work[u, 0] != 0.0:
+                    # the closed-loop step: CTRV at omega = 2 v sin(alpha) / look, where
+                    # sin(alpha) = heading x unit vector to the target
+                    dx, dy = work[u, 1], work[u, 2]
+                    dist = math.sqrt(dx * dx + dy * dy)
+                    sin_a = (hx * dy - hy * dx) / dist if dist > 0.0 else -hy
+                    omega = _pymin(_pymax(gain * sin_a, -max_yaw), max_yaw)
+                    ch, sh, sinc = _half_turn(0.5 * omega * dt)
+                    step = vdt * sinc
+                    mx, my = hx * ch - hy * sh, hy * ch + hx * sh  # heading at mid-step
+                    x += step * mx
+                    y += step * my
+                    hx, hy = mx * ch - my * sh, my * ch + mx * sh
+                    fix = 1.5 - 0.5 * (hx * hx + hy * hy)  # keep it a unit vector
+                    hx, hy = hx * fix, hy * fix
+                    sim[c, q, pol, _SIM_X], sim[c, q, pol, _SIM_Y] = x, y
+                    sim[c, q, pol, _SIM_C], sim[c, q, pol, _SIM_S] = hx, hy
+                # residuals of this observation (eqs. 44-45), evidence and the recursion
+                ex, ey = ox - x, oy - y
+                nq = st[c, q, pol, _ST_N] + 1
+                st[c, q, pol, _ST_N] = nq
+                e2 = sim[c, q, pol, _SIM_E2] + (ex * ex + ey * ey)
+                en = sim[c, q, pol, _SIM_EN] + (ey * hx - ex * hy)  # along the left normal
+                eh = _angle(hs * hx - hc * hy, hc * hx + hs * hy)  # wrap(h - theta)
+                h2 = sim[c, q, pol, _SIM_H2] + eh * eh
+                sim[c, q, pol, _SIM_E2], sim[c, q, pol, _SIM_EN] = e2, en
+                sim[c, q, pol, _SIM_H2] = h2
+                # max log p(o | policy, offset) (eqs. 44-45): the offset is the mean lateral
+                # residual
+                offset = en * inv_n[nq]
+                sse = _pymax(e2 - nq * offset * offset, 0.0)
+                loglik = k_xy * sse + k_h * h2 - nq * norm
+                evidence = loglik - half_k[pol] * log_n[n]
+                base = evidence + log_ppi[pol] + prev_map[c, q]
+                value[c, q, pol] = log_surv[n - 1] + base
+                cand = log_g[n] + base
+                if cand > best_map:
+                    best_map, best_start, best_pol = cand, start[c, q], pol
         last_map[c] = best_map
         back_start[c, tt] = best_start
         back_pol[c, tt] = best_pol
@@ -885,27 +934,24 @@ def reference_paths(
         np.asarray(xy, dtype=np.float64)[None], np.array([heading]), prm.max_angle
     )
     lane = list(road.lanes).index(ids[0])
-    m = max(tab.max_points, 2)
-    px, py, ps = np.zeros((1, 1, 2, m)), np.zeros((1, 1, 2, m)), np.zeros((1, 1, 2, m))
-    lk, mg, stop = _build_paths(
+    st = np.zeros((1, 1, 2, _ST_FIELDS), dtype=np.int64)
+    sim = np.zeros((1, 1, 2, _SIM_FIELDS))
+    route, lane_end, lane_pos, ring_end, fix_route, fix_end = _routes(tab, prm.horizon)
+    pts = np.vstack([route, np.zeros((2 * _PRIV, 4))])
+    lk, mg, stop = _attach(
         lane, float(along[0]), prm.horizon, prm.merge_reach, tab.kind, tab.approach, tab.length,
-        tab.pt0, tab.npt, tab.pool_xy, tab.pool_cum, tab.pool_seg, tab.ring_next,
-        tab.conn_next, tab.exit_fix, tab.entry_fix, tab.fix0, tab.fixn, tab.fix_xy,
-        px, py, ps, 0, 0, np.zeros(m),
+        tab.pt0, tab.npt, tab.pool_xy, tab.pool_cum, tab.pool_seg, tab.ring_next, tab.exit_fix,
+        tab.entry_fix, pts, len(route), lane_end, lane_pos, ring_end, fix_route, fix_end, st,
+        sim, 0, 0,
     )  # fmt: skip
     out: dict[str, Path | None] = {}
     for pol, count, stops in ((0, lk, False), (1, mg, bool(stop))):
         if count == 1:
             raise PolicyError("a reference path needs two distinct points")
-        out[POLICY_NAMES[pol]] = (
-            Path(
-                np.column_stack([px[0, 0, pol, :count], py[0, 0, pol, :count]]),
-                ps[0, 0, pol, :count].copy(),
-                stops,
-            )
-            if count
-            else None
-        )
+        head, base, r0 = (int(v) for v in st[0, 0, pol, [_ST_HEAD, _ST_BASE, _ST_R0]])
+        rows = pts[[_at(p, head, base, r0) for p in range(count)]]
+        arc = rows[:, 2] - sim[0, 0, pol, _SIM_SOFF]
+        out[POLICY_NAMES[pol]] = Path(rows[:, :2].copy(), arc, stops) if count else None
     return out
 
 
@@ -917,7 +963,7 @@ class BatchChamp:
     :meth:`update` advances all cars of a frame in one call of a numba kernel, which also
     makes a new particle's two reference paths from the lane tables of the
     :class:`~predictor.policies.PolicyLibrary`. The answers are those of the per-car
-    recursion of the module docstring, bit for bit.
+    recursion of the module docstring (those of the old per-car code, to rounding).
 
     Args:
         library: Reference paths on the road map.
@@ -950,7 +996,9 @@ class BatchChamp:
             [pp.lookahead_time, pp.lookahead_min, pp.lookahead_max, pp.max_yaw_rate]
         )
         self._geo = np.array([pp.horizon, pp.merge_reach])
-        self._m = max(library.tables.max_points, 2)
+        (self._shared, self._lane_end, self._lane_pos, self._ring_end, self._fix_route,
+         self._fix_end) = _routes(library.tables, pp.horizon)  # fmt: skip
+        self._n_shared = len(self._shared)
         self._pp = prm.max_particles + 1
         self._slot: dict[str, int] = {}
         self._free: list[int] = []
@@ -959,18 +1007,17 @@ class BatchChamp:
         self._log_g = np.zeros(0)
         self._log_surv = np.zeros(0)
         self._log_n = np.zeros(0)
-        self._scratch = np.zeros(self._m)
+        self._inv_n = np.zeros(0)
         self._used = np.zeros(self._pp, dtype=np.int64)
         self._score = np.zeros(self._pp)
-        self._sims = np.zeros((2 * self._pp, 3), dtype=np.int64)
-        self._work = np.zeros((2 * self._pp, 4))
+        self._work = np.zeros((2 * self._pp, 3))
         self._grow_cars(max(int(capacity), 1))
         self._grow_history(64)
         self._grow_prior(256)
 
     # ------------------------------------------------------------------ storage
     def _grow_cars(self, cap: int) -> None:
-        old, pp, m, h = self._cap, self._pp, self._m, self._hist
+        old, pp, h = self._cap, self._pp, self._hist
 
         def grown(a: NDArray[Any] | None, shape: tuple[int, ...], dtype: type, fill: float) -> Any:
             out: NDArray[Any] = np.full((cap, *shape), fill, dtype=dtype)
@@ -987,11 +1034,13 @@ class BatchChamp:
         self._start = grown(g(self, "_start", None), (pp,), np.int64, 0)
         self._prev_map = grown(g(self, "_prev_map", None), (pp,), np.float64, 0.0)
         self._value = grown(g(self, "_value", None), (pp, 2), np.float64, NEG_INF)
-        self._sim = grown(g(self, "_sim", None), (pp, 2, 6), np.float64, 0.0)
-        self._st = grown(g(self, "_st", None), (pp, 2, 6), np.int64, 0)
-        self._path_x = grown(g(self, "_path_x", None), (pp, 2, m), np.float64, 0.0)
-        self._path_y = grown(g(self, "_path_y", None), (pp, 2, m), np.float64, 0.0)
-        self._path_s = grown(g(self, "_path_s", None), (pp, 2, m), np.float64, 0.0)
+        self._sim = grown(g(self, "_sim", None), (pp, 2, _SIM_FIELDS), np.float64, 0.0)
+        self._st = grown(g(self, "_st", None), (pp, 2, _ST_FIELDS), np.int64, 0)
+        # the shared routes, then each car's particles' policies' private rows (see _at)
+        pts = np.zeros((self._n_shared + cap * pp * 2 * _PRIV, 4))
+        had = getattr(self, "_pts", None)
+        pts[: self._n_shared if had is None else len(had)] = self._shared if had is None else had
+        self._pts = pts
         if h:
             self._back_start = grown(g(self, "_back_start", None), (h,), np.int64, 0)
             self._back_pol = grown(g(self, "_back_pol", None), (h,), np.int64, 0)
@@ -1020,6 +1069,7 @@ class BatchChamp:
         # math.log of the segment length, as the per-car code took it (log 0 unused)
         self._log_n = np.concatenate([self._log_n, [math.log(k) if k else 0.0 for k in new]])
         self._log_surv = np.concatenate([self._log_surv, [self.prior.log_survival(k) for k in new]])
+        self._inv_n = np.concatenate([self._inv_n, [1.0 / k if k else 0.0 for k in new]])
 
     # ------------------------------------------------------------------ API
     @property
@@ -1075,11 +1125,6 @@ class BatchChamp:
         out_p = np.zeros(n)
         if n == 0:
             return out_policy, out_p
-        finite = np.isfinite(xy).all(axis=1) & np.isfinite(heading) & np.isfinite(speed)
-        if not finite.all():
-            bad = ids[int(np.argmin(finite))]
-            at = self._nsamp[self._slot[bad]] if bad in self._slot else 0
-            raise SegmentationError(f"non-finite observation of track {bad!r} at sample {at}")
         if len(set(ids)) != n:
             raise ValueError("update: each track id may appear at most once per frame")
         slot_of = self._slot
@@ -1092,7 +1137,7 @@ class BatchChamp:
             _reset_kernel(np.array(fresh, dtype=np.int64), self._t, self._nsamp, self._npart,
                           self._last_map)  # fmt: skip
         slots = np.array([slot_of[car] for car in ids], dtype=np.int64)
-        top = int(self._t[slots].max()) + 2  # the highest step this frame can reach, + 1
+        top = int(self._t.max()) + 2  # the highest step this frame can reach (+ 1) or more
         if top >= self._hist:
             self._grow_history(max(2 * self._hist, top + 1))
         if top + 1 >= len(self._log_g):
@@ -1106,17 +1151,22 @@ class BatchChamp:
         err = _update_kernel(
             slots, xy, heading, speed, lane, along, self.dt, prm.stop_speed, prm.prune_nats,
             prm.max_particles, self._log_ppi, self._half_k, self._log_g, self._log_surv,
-            self._log_n, self._ctrl, self._noise, self._geo, tab.kind, tab.approach,
+            self._log_n, self._inv_n, self._ctrl, self._noise, self._geo, tab.kind, tab.approach,
             tab.length, tab.pt0, tab.npt, tab.pool_xy, tab.pool_cum, tab.pool_seg,
-            tab.ring_next, tab.conn_next,
-            tab.exit_fix, tab.entry_fix, tab.fix0, tab.fixn, tab.fix_xy, self._t, self._nsamp,
-            self._npart, self._last_map, self._order, self._start, self._prev_map,
-            self._value, self._sim, self._st, self._path_x, self._path_y, self._path_s,
-            self._back_start, self._back_pol, self._first, self._scratch, self._used,
-            self._score, self._sims, self._work, out_policy, out_p,
+            tab.ring_next, tab.exit_fix, tab.entry_fix, self._t, self._nsamp, self._npart,
+            self._last_map, self._order, self._start, self._prev_map, self._value, self._sim,
+            self._st, self._pts, self._n_shared, self._lane_end, self._lane_pos,
+            self._ring_end, self._fix_route, self._fix_end, self._back_start, self._back_pol,
+            self._first, self._used, self._score, self._work, out_policy, out_p,
         )  # fmt: skip
         if err == _ERR_PATH:
             raise PolicyError("a reference path needs two distinct points")
+        if err >= _ERR_NONFINITE:
+            bad = ids[err - _ERR_NONFINITE]
+            at = self._nsamp[self._slot[bad]] if bad not in new else 0
+            for car in reversed(new):  # nothing is updated: nor are new tracks taken
+                self._free.append(slot_of.pop(car))
+            raise SegmentationError(f"non-finite observation of track {bad!r} at sample {at}")
         return out_policy, out_p
 
     def current(self, track_id: str) -> tuple[int, float]:

@@ -7,7 +7,8 @@ within reach), all moving:
 
 - the cost of :meth:`BatchChamp.update` per car per frame for 10, 50 and 200 cars, after
   20 s of warm-up so every car holds its steady number of particles (median of
-  repeats; target <= 10 us at 50 cars, and flat in the number of cars);
+  repeats; target <= 6 us at 50 cars, CHAMP's share of the stack's 20 us per car, and
+  flat in the number of cars);
 - the track-length check: per car per frame over the last 10 s of 10 s, 60 s and 600 s
   tracks of 50 cars (must not grow with the track's length: particles are pruned, the
   policies are scored incrementally);
@@ -123,8 +124,8 @@ def main() -> None:
         per_car[cars] = float(np.median(runs))
         print(f"{cars:5d} {per_car[cars]:38.2f} {' '.join(f'{r:.2f}' for r in runs):>28s}")
     flat = max(per_car.values()) / min(per_car.values())
-    met = "MET" if per_car[50] <= 10.0 else "NOT MET"
-    print(f"50 cars: {per_car[50]:.2f} us per car per frame (target <= 10 us: {met});"
+    met = "MET" if per_car[50] <= 6.0 else "NOT MET"
+    print(f"50 cars: {per_car[50]:.2f} us per car per frame (target <= 6 us: {met});"
           f" 200 cars / 10 cars: {per_car[200] / per_car[10]:.2f}x")  # fmt: skip
     print(f"max / min over 10, 50, 200 cars: {flat:.2f}x")
     print(f"{'track':>8s} {'us per car per frame, 50 cars, last 10 s':>42s}")

@@ -243,11 +243,18 @@ def reference() -> Any:
 
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_batch_champ_gives_the_per_car_reference_answers(name: str, reference: Any) -> None:
-    """One BatchChamp over every car of 20 s of traffic = the old per-car OnlineChamp."""
+    """One BatchChamp over every car of 20 s of traffic = the old per-car OnlineChamp.
+
+    Policies and segments exactly, posteriors to rounding.
+    """
     policy, posterior, segments = _replay(name, reference)
     np.testing.assert_array_equal(policy, reference[f"{name}/policy"])
-    # bit for bit in practice; 1e-12 leaves room for a libm that rounds differently
-    np.testing.assert_allclose(posterior, reference[f"{name}/posterior"], rtol=0, atol=1e-12)
+    # not bit for bit: the kernel turns headings by rotations and small-angle series, takes
+    # pure pursuit's sin(alpha) from a cross product and the arc lengths from shared routes
+    # instead of the per-car code's libm calls and running sums, so posteriors move at
+    # rounding level (measured: at most 3e-14); 1e-9 is far below any change of answer
+    # (policies and segments stay exactly equal) and leaves room for other libms/CPUs
+    np.testing.assert_allclose(posterior, reference[f"{name}/posterior"], rtol=0, atol=1e-9)
     want: dict[str, list[tuple[int, int, int]]] = {}
     for car, a, b, pol in zip(*(reference[f"{name}/seg_{k}"] for k in
                                 ("id", "start", "end", "policy")), strict=True):  # fmt: skip
