@@ -851,6 +851,27 @@ def _mean(w: FloatArray, a: int, wm: FloatArray) -> None:
 
 
 @njit
+def _deviations(w: FloatArray, src: int, dst: int, c: FloatArray, row: int, angle2: int) -> None:
+    """``w[dst, s] = w[src, s] - c[row]`` for the 11 rows s and the 5 columns.
+
+    Column 2, and ``angle2`` where >= 0, wrapped; the centre is held in locals while the
+    rows are stored.
+    """
+    c0 = c[row, 0]
+    c1 = c[row, 1]
+    c2 = c[row, 2]
+    c3 = c[row, 3]
+    c4 = c[row, 4]
+    for s in range(11):
+        w[dst, s, 0] = w[src, s, 0] - c0
+        w[dst, s, 1] = w[src, s, 1] - c1
+        w[dst, s, 2] = _wrap(w[src, s, 2] - c2)
+        w[dst, s, 3] = w[src, s, 3] - c3
+        d4 = w[src, s, 4] - c4
+        w[dst, s, 4] = _wrap(d4) if angle2 == 4 else d4
+
+
+@njit
 def _covariance(w: FloatArray, d: int, wc: FloatArray, noise: FloatArray) -> None:
     """``w[_W_S, :d, :d]`` = sum of ``wc[s] dev[s] dev[s]^T`` + ``noise``, symmetrised.
 
@@ -963,10 +984,7 @@ def _predict_mode(
     for k in range(_N):
         xo[j, k] = w[_W_V, _V_ZP, k]
     xo[j, 2] = np.arctan2(ss, cc)
-    for s in range(11):
-        for k in range(_N):
-            w[_W_DEV, s, k] = w[_W_SIG, s, k] - xo[j, k]
-        w[_W_DEV, s, 2] = _wrap(w[_W_DEV, s, 2])
+    _deviations(w, _W_SIG, _W_DEV, xo, j, -1)
     _covariance(w, _N, wc, w[_W_Q])
     for i in range(_N):
         for k in range(_N):
@@ -1191,15 +1209,9 @@ def _ukf_update(
             w[_W_V, _V_ZP, k] = _wrap(a)
         else:
             w[_W_V, _V_ZP, k] = np.arctan2(f * np.sin(a), f * np.cos(a))
-    for s in range(11):
-        for k in range(dz):
-            w[_W_DEV, s, k] = w[hs, s, k] - w[_W_V, _V_ZP, k]
-        w[_W_DEV, s, 2] = _wrap(w[_W_DEV, s, 2])
-        if dz == 5:
-            w[_W_DEV, s, 4] = _wrap(w[_W_DEV, s, 4])
-        for k in range(_N):
-            w[_W_DX, s, k] = w[_W_SIG, s, k] - xa[j, k]
-        w[_W_DX, s, 2] = _wrap(w[_W_DX, s, 2])
+    # (for dz = 3, the columns 3 and 4 of dev are unused)
+    _deviations(w, hs, _W_DEV, w[_W_V], _V_ZP, 4 if dz == 5 else -1)
+    _deviations(w, _W_SIG, _W_DX, xa, j, -1)
     _covariance(w, dz, wc, r)
     _cross(w, _W_DEV, _W_DX, wc, _W_PZX, dz)  # Pzx, and K^T = S^-1 Pzx (S symmetric)
     for i in range(dz):
