@@ -57,10 +57,11 @@ arithmetic of different particles overlaps. These move the answers at rounding l
 against the old per-car Python code (``tests/test_champ.py`` replays its stored
 reference: policies and segments identical, posteriors within 3e-14, asserted to 1e-9;
 ``scripts/evaluate_champ.py`` prints the same figures). ``scripts/bench_champ.py`` on
-the shared 2-core development machine (medians of 5 runs; the previous, bit-exact kernel
-in the same session): cars circling the paper ring, default parameters (27-30
-particles), 5.7 / 4.8 / 5.2 us per car per frame at 10 / 50 / 200 cars, lane matching
-(about 1 us per car) included (previous kernel: 8.8 / 9.8 / 10.3 us); 1.03x at 600 s
+the shared 2-core development machine (median over 4 sessions of each session's median
+of 5 runs, the previous bit-exact kernel run in the same sessions): cars circling the
+paper ring, default parameters (27-30 particles), 6.0 / 5.1 / 5.5 us per car per frame
+at 10 / 50 / 200 cars (single sessions 4.8-7.0 at 50 cars, with the machine's load),
+lane matching (about 1 us per car) included (previous kernel: 9.5 / 9.8 / 10.9 us); 1.03x at 600 s
 versus 10 s of track; the one-car ``OnlineChamp`` view costs about 20 us per update
 (per-call overhead, as does the 10-car case: about 10 us per call for numba's argument
 checks and the Python around the kernel); the first call in a fresh process compiles
