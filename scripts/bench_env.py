@@ -69,9 +69,18 @@ def timed_parts() -> Iterator[dict[str, float]]:
             setattr(cls, meth, orig)
 
 
-def decision_rate(env: gym.Env, steps: int, seed: int = 0) -> float:  # type: ignore[type-arg]
+def decision_rate(env: gym.Env, steps: int, seed: int = 0, warmup: int = 20) -> float:  # type: ignore[type-arg]
+    """Decision steps per second over ``steps`` timed steps (resets not timed).
+
+    ``warmup`` untimed steps first, so numba's kernels are loaded (or compiled, on a
+    first run: ``scripts/bench_stack.py`` reports that time) before the clock runs.
+    """
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
+    for _ in range(warmup):
+        _, _, term, trunc, _ = env.step(2)
+        if term or trunc:
+            env.reset()
     elapsed, done = 0.0, 0
     while done < steps:
         action = env.action_space.sample() if rng.random() < 0.5 else 2
