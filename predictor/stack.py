@@ -253,10 +253,26 @@ class PredictionStack:
                 [-1 if ln.arm is None else ln.arm for ln in lanes], dtype=np.intp
             )
             self._lane_junction = np.array([_junction(road, ln) for ln in lanes], dtype=np.intp)
+        self._filter_params = filter_params
         self._ctx = _Context()
         self._ids: tuple[str, ...] = ()
         self._frame: Frame | None = None
         self._ended: dict[str, list[Segment]] = {}
+
+    def reset(self) -> None:
+        """Forget every car (a new episode or recording); keep the map's prepared tables.
+
+        The forecaster's route cache, CHAMP's policy library and the lane matcher depend
+        only on the map, so they are kept: a reset costs a new tracker and CHAMP state.
+        """
+        if self.tracker is not None:
+            self.tracker = Tracker(self.dt, self._filter_params, self.road)
+        if self.champ is not None:
+            self.champ = BatchChamp(self.champ.library, self.dt, self.champ.params)
+        self._ctx = _Context()
+        self._ids = ()
+        self._frame = None
+        self._ended = {}
 
     # ------------------------------------------------------------------ frames
     @property

@@ -328,3 +328,20 @@ def test_bad_use_is_a_clear_error() -> None:
     with pytest.raises(StackError, match="time step"):
         list(PredictionStack(road, 0.2).frames(track))
     assert math.isfinite(track.time_step())
+
+
+def test_reset_forgets_every_car_and_gives_a_fresh_stacks_answers(reference: dict) -> None:
+    ref = reference
+    tracks = _measurements(ref, "paper")
+    used = PredictionStack(_road("paper"), 0.1)
+    for _ in used.frames(tracks):
+        pass
+    used.step(float(tracks.time.max()) + 0.1, ["someone"], np.array([[0.0, 0.0, 0.0]]))
+    used.reset()
+    assert used.track_ids == () and used.frame is None
+    fresh = PredictionStack(_road("paper"), 0.1)
+    for a, b in zip(used.frames(tracks), fresh.frames(tracks), strict=True):
+        assert a.frame.ids == b.frame.ids
+        np.testing.assert_array_equal(a.frame.x, b.frame.x)
+        np.testing.assert_array_equal(a.frame.posterior, b.frame.posterior)
+        np.testing.assert_array_equal(a.frame.exits_passed, b.frame.exits_passed)

@@ -159,6 +159,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._closed = False
         self._states: VehicleStates | None = None
         self._window: Any = None  # the matplotlib figure of render_mode "human"
+        self._stack: PredictionStack | None = None  # predicted mode
 
     # ------------------------------------------------------------------ episode
     def reset(
@@ -228,9 +229,12 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._noise_std = np.array([cfg.xy_std, cfg.xy_std, cfg.heading_std])
         self._last_meas: dict[str, tuple[float, float]] = {}
         if cfg.obs_mode == "predicted":
-            self._stack = PredictionStack(
-                self.road, cfg.step_length, forecast_params=ForecastParams(horizon=cfg.horizon)
-            )
+            if self._stack is None:  # built once: its map tables and route cache are kept
+                self._stack = PredictionStack(
+                    self.road, cfg.step_length, forecast_params=ForecastParams(horizon=cfg.horizon)
+                )
+            else:
+                self._stack.reset()
             self._sense(states)
         obs, info = self._observe(), self._info(False, False, {})
         if self.render_mode == "human":
@@ -403,6 +407,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         near = np.flatnonzero(in_range)
         noise = self._rng_noise.standard_normal((len(near), 3)) * self._noise_std
         z = np.column_stack([states.xy[near], states.heading[near]]) + noise
+        assert self._stack is not None
         self._stack.step(states.time, [states.ids[i] for i in near], z)
 
     def _observe(self) -> Any:
@@ -466,15 +471,16 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         dt = 0.1
         times = dt * np.arange(1, round(cfg.horizon / dt) + 1)
         if cfg.obs_mode == "predicted":
-            est = self._stack.frame
-            assert est is not None and self._stack.forecaster is not None
+            stack = self._stack
+            assert stack is not None and stack.frame is not None and stack.forecaster is not None
+            est = stack.frame
             ids = est.ids
             x, y, h, v = est.x[:, 0], est.x[:, 1], est.x[:, 2], est.x[:, 3]
             sx, sy = np.sqrt(est.P[:, 0, 0]), np.sqrt(est.P[:, 1, 1])
             merge = est.merge_probability
-            hyps = self._stack.forecast(est)
+            hyps = stack.forecast(est)
             self._last_forecast = (est.x.copy(), est.P.copy(), hyps, merge)
-            fp = self._stack.forecaster.params
+            fp = stack.forecaster.params
             times = fp.dt * np.arange(1, fp.steps + 1)
             hypotheses = tuple(
                 tuple((hy.name, float(hy.probability), hy.mean) for hy in car) for car in hyps
