@@ -63,18 +63,42 @@ bank) was dominated by the per-call overhead of many small array operations on
 frame whatever the number of cars; compiled loops over the slots do the same arithmetic
 without that overhead, in one implementation (no numpy copy to keep in step), typed for
 mypy through :func:`predictor._jit.njit`. The kernels follow ``predictor/ukf.py`` and
-``predictor/ctrv.py`` operation by operation (sigma points from the upper Cholesky
-factor, circular means, wrapped residuals, symmetrisation, the eigenvalue-clipping
-repair, :class:`~predictor.ukf.FilterDivergedError`); ``tests/test_tracker.py`` checks
-them against the numpy tracker's stored outputs to 1e-9 (they agree to about 1e-11).
+``predictor/ctrv.py`` (sigma points from the upper Cholesky factor, circular means,
+wrapped residuals, symmetrisation, the eigenvalue-clipping repair, kept on the rare
+path where the factor fails, :class:`~predictor.ukf.FilterDivergedError`) with the same
+answers up to rounding; ``tests/test_tracker.py`` checks them against the numpy
+tracker's stored outputs to 1e-9 (they agree to about 1e-11).
+
+What makes them fast, measured: no array views in the per-car loops (numba counts
+references to every view: each slot's modes are copied into small local arrays, and
+the UKF's temporaries are rows of one scratch array allocated once per call, indexed
+with constants); sums over the sigma points computed five side by side, each in its
+own order, so the additions overlap instead of waiting on each other (and kept in
+locals: stores into an array that may alias the operands forced reloads); no sine or
+cosine per sigma point (the update's sigma points are symmetric in the heading, so the
+circular mean is the heading itself where ``w_0 + sum 2 w_i cos c_i > 0``; the
+predict's ``sin``/``cos`` of ``theta + omega dt / 2`` come from those of the centre and
+of the factor's columns by the addition theorems, ``sinc`` and ``cos`` of
+``omega dt / 2`` from series, with multiplications, not divisions); ``S`` solved
+through its Cholesky factor (its leading 3 x 3 block gives the IMM likelihood's
+determinant and Mahalanobis distance), with numpy's pivoted LU only where that fails;
+the IMM mixing of all modes in one pass; the lane lookup through a coarse grid of the
+segments (:class:`_LaneTable`: the same segment and ambiguity result as looking at all
+of them, which it falls back to far from a lane). In :meth:`Tracker.step`, the live
+slots and ids are cached between births and deaths, and the step's ids when they are
+the last step's, the stale-track search runs only where a live track went unmeasured
+and the finite check is compiled.
 
 Numbers (``scripts/bench_ukf.py``, us per car per frame at N = 1, 10, 50, 200 cars, on a
 shared 2-core machine, so +-30 %): the numpy tracker took 663, 90, 35, 33 without a map
-and 1549, 267, 123, 147 with the paper scenario's map; these kernels take about 40, 15,
-12, 12 without and 55, 25, 28, 28 with it. The cost per car is flat from 50 to 200 cars.
-The per-car cost is the arithmetic itself now (with a map, 2 banks x 3 modes of 11-point
-UKFs and 3 lane lookups over the map's segments per car and frame); the fixed cost of a
-frame is about 20 us of Python bookkeeping around the one kernel call. The first call
+and 1549, 267, 123, 147 with the paper scenario's map; the first kernels (commit
+59266fd) took 28, 10, 8.3, 8.2 without and 38, 21, 19, 18 with it; these take 11, 4.8,
+4.0, 3.8 without and 17, 10, 9.4, 9.2 with it (both runs on the same quiet-ish machine
+minutes apart; in interleaved runs the ratio is 2.0-2.4 at every N). The
+cost per car is flat from 50 to 200 cars: with a map, 2 banks x 3 modes of 11-point
+UKF predicts (about 0.5 us each) and updates (0.6-0.75 us), 2 IMM mixings (0.3 us) and 3
+lane lookups (0.25 us) per car and frame. A frame's fixed cost is about 5 us of Python
+around the kernel call and 3 us of the call's argument handling. The first call
 compiles the kernels (15-35 s); numba caches them on disk, so later processes do not.
 """
 
