@@ -94,7 +94,8 @@ shared 2-core machine, so +-30 %): the numpy tracker took 663, 90, 35, 33 withou
 and 1549, 267, 123, 147 with the paper scenario's map; the first kernels (commit
 59266fd) took 28, 10, 8.3, 8.2 without and 38, 21, 19, 18 with it; these take 11, 4.8,
 4.0, 3.8 without and 17, 10, 9.4, 9.2 with it (both runs on the same quiet-ish machine
-minutes apart; in interleaved runs the ratio is 2.0-2.4 at every N). The
+minutes apart; two more runs under other sessions' load gave 13.6 and 15.1 with the map
+at 50 cars; in interleaved runs the ratio to the first kernels is 2.0-2.4 at every N). The
 cost per car is flat from 50 to 200 cars: with a map, 2 banks x 3 modes of 11-point
 UKF predicts (about 0.5 us each) and updates (0.6-0.75 us), 2 IMM mixings (0.3 us) and 3
 lane lookups (0.25 us) per car and frame. A frame's fixed cost is about 5 us of Python
