@@ -5,9 +5,11 @@ origin-destination pair in turn) at 6-10 m/s along the lane centrelines, observe
 the paper's noise (0.5 m, 0.5 rad) at 10 Hz; a car that reaches the end of its route is
 replaced by a new one on the next route, so tracks are born and end all the time, as in
 real traffic. Each N runs 20 s of warm-up frames (births, CHAMP's particle sets filling
-up), then 30 s of timed frames through :meth:`PredictionStack.step` (tracker + CHAMP +
-route context), split by part: the tracker's ``step`` and CHAMP's ``update`` are timed
-around their calls, the rest is the stack's own work (lane match, context, births).
+up), then three blocks of timed frames through :meth:`PredictionStack.step` (tracker +
+CHAMP + route context), split by part: the tracker's ``step`` and CHAMP's ``update`` are
+timed around their calls, the rest is the stack's own work (lane match, context, births).
+Times are the calling thread's CPU time (single-threaded work, so preemption by other programs
+on a shared machine does not count), and each N reports its median block.
 
 The issue's targets: at 50 cars at most 20 µs per car per frame for tracker + CHAMP, and
 the cost per car not rising with the number of cars. The numba kernels' first-call
@@ -92,50 +94,55 @@ class Traffic:
         return ids, z
 
 
-def run(road: RoadMap, n: int, seconds: float) -> dict[str, float]:
-    """µs per car per frame, by part, for ``n`` cars."""
+def run(road: RoadMap, n: int, seconds: float, blocks: int = 3) -> dict[str, float]:
+    """µs per car per frame, by part, for ``n`` cars (the median of ``blocks`` blocks)."""
     traffic = Traffic(road, n)
     stack = PredictionStack(road, DT)
     spent: dict[str, float] = defaultdict(float)
     originals: list[tuple[type, str, Any]] = []
+    clock = time.thread_time
     for name, cls, meth in (("tracker", Tracker, "step"), ("CHAMP", BatchChamp, "update")):
         orig = getattr(cls, meth)
 
         def wrapper(*a: Any, _o: Any = orig, _n: str = name, **k: Any) -> Any:
-            t0 = time.perf_counter()
+            t0 = clock()
             try:
                 return _o(*a, **k)
             finally:
-                spent[_n] += time.perf_counter() - t0
+                spent[_n] += clock() - t0
 
         setattr(cls, meth, wrapper)
         originals.append((cls, meth, orig))
+    results = []
     try:
         t = 0.0
         for _ in range(round(20.0 / DT)):  # warm-up
             stack.step(t, *traffic.frame())
             t += DT
-        spent.clear()
-        frames = round(seconds / DT)
-        cars = 0
-        elapsed = 0.0
-        for _ in range(frames):
-            ids, z = traffic.frame()
-            t0 = time.perf_counter()
-            f = stack.step(t, ids, z)
-            elapsed += time.perf_counter() - t0
-            cars += len(f.ids)
-            t += DT
+        for _ in range(blocks):
+            spent.clear()
+            frames = round(seconds / blocks / DT)
+            cars = 0
+            elapsed = 0.0
+            for _ in range(frames):
+                ids, z = traffic.frame()
+                t0 = clock()
+                f = stack.step(t, ids, z)
+                elapsed += clock() - t0
+                cars += len(f.ids)
+                t += DT
+            per = 1e6 / cars
+            out = {k: v * per for k, v in spent.items()}
+            out["rest"] = elapsed * per - sum(out.values())
+            out["total"] = elapsed * per
+            out["frame_ms"] = 1e3 * elapsed / frames
+            out["tracked"] = cars / frames
+            results.append(out)
     finally:
         for cls, meth, orig in originals:
             setattr(cls, meth, orig)
-    per = 1e6 / cars
-    out = {k: v * per for k, v in spent.items()}
-    out["rest"] = elapsed * per - sum(out.values())
-    out["total"] = elapsed * per
-    out["frame_ms"] = 1e3 * elapsed / frames
-    out["tracked"] = cars / frames
-    return out
+    results.sort(key=lambda r: r["total"])
+    return results[len(results) // 2]
 
 
 def compile_seconds() -> float:
