@@ -6,6 +6,10 @@ code on first call with ``cache=True`` (the compiled code is stored beside the m
 the compile time; ``scripts/bench_stack.py`` reports it). There is one implementation of
 each kernel, no pure-Python fallback copy.
 
+A kernel calls compiled helpers of its own module only: numba's cache checks the source of
+the module a kernel lives in, so a cached kernel would keep an old copy of a helper that
+changed in another module.
+
 :func:`njit` keeps the decorated function's type for mypy (numba ships no type hints).
 """
 
