@@ -346,7 +346,8 @@ class PredictionStack:
 
     def _advance(self, est: Estimates, births: dict[str, Birth]) -> Frame:
         ids = est.ids
-        for car in set(self._ids).difference(ids):
+        now = set(ids)
+        for car in [c for c in self._ids if c not in now]:  # in order: slots reused alike
             self.end_track(car)
         self._ids = ids
         ended, self._ended = self._ended, {}
