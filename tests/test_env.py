@@ -157,14 +157,15 @@ def test_render_gives_an_rgb_array() -> None:
 
 
 @pytest.mark.slow
-def test_soak_1000_resets_leak_no_process_file_or_memory() -> None:
+@pytest.mark.parametrize("obs_mode", ["truth", "predicted"])
+def test_soak_1000_resets_leak_no_process_file_or_memory(obs_mode: str) -> None:
     import os
     import resource
 
     def open_files() -> int:
         return len(os.listdir(f"/proc/{os.getpid()}/fd"))
 
-    env = gym.make("Roundabout-v0", warmup=2.0)
+    env = gym.make("Roundabout-v0", warmup=2.0, obs_mode=obs_mode)
     env.reset(seed=0)
     files0 = open_files()
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
