@@ -107,26 +107,23 @@ def segment_tracks(
     change = np.zeros(n, dtype=np.int64)
     online_policy = np.full(n, "", dtype=object)
     online_prob = np.zeros(n)
-    sample_rows: dict[str, list[int]] = {}  # per car: the table row of each CHAMP sample
     names = np.array(POLICY_NAMES, dtype=object)
     for step in stack.frames(table, progress=progress):
         f = step.frame
         for tid, b in f.births.items():
             rows = step.birth_rows[tid]
-            sample_rows.setdefault(tid, []).extend(rows.tolist())
             have = rows >= 0
             online_policy[rows[have]] = names[b.policy[have]]
             online_prob[rows[have]] = b.posterior[have]
-        for tid, row in zip(f.ids, step.car_rows.tolist(), strict=True):
-            sample_rows.setdefault(tid, []).append(row)
         have = step.car_rows >= 0
         online_policy[step.car_rows[have]] = names[f.policy[have]]
         online_prob[step.car_rows[have]] = f.posterior[have]
         for tid, segments in step.ended.items():
-            samples = sample_rows.pop(tid, [])
+            samples = step.ended_rows[tid]
             for seg in merge_runs(segments):
-                rows_seg = [r for r in samples[seg.start : seg.end + 1] if r >= 0]
-                if rows_seg:
+                rows_seg = samples[seg.start : seg.end + 1]
+                rows_seg = rows_seg[rows_seg >= 0]
+                if rows_seg.size:
                     policy[rows_seg] = seg.policy
                     change[rows_seg[0]] = 1
     missing = np.flatnonzero(policy == "")

@@ -484,6 +484,7 @@ class PredictionStack:
             ticks_of[tid] = (tick[idx], idx)
             ending.setdefault(int(tick[idx[-1]]), []).append(tid)
         states = _table_states(tracks) if self.tracker is None else None
+        sample_rows: dict[str, list[int]] = {}  # per car: the table row of each CHAMP sample
         for k in range(total):
             rows = order[starts[k] : starts[k + 1]]
             ids = [ids_all[i] for i in rows]
@@ -501,12 +502,16 @@ class PredictionStack:
                 want = np.rint((b.times[:-1] - t0) / dt).astype(np.int64)
                 at = np.minimum(np.searchsorted(ticks, want), len(ticks) - 1)
                 birth_rows[car] = np.where(ticks[at] == want, idx[at], -1).astype(np.intp)
+                sample_rows[car] = birth_rows[car].tolist()
+            for car, row in zip(frame.ids, car_rows.tolist(), strict=True):
+                sample_rows.setdefault(car, []).append(row)
             ended = dict(frame.ended)
             for tid in ending.get(k, ()):
                 if tid in self._ctx.slot:
                     ended[tid] = self.end_track(tid)
                     del self._ended[tid]
-            yield TableStep(frame, rows, car_rows, birth_rows, ended)
+            ended_rows = {car: np.array(sample_rows.pop(car, []), dtype=np.intp) for car in ended}
+            yield TableStep(frame, rows, car_rows, birth_rows, ended, ended_rows)
             if progress is not None:
                 progress(k + 1, total)
 
@@ -523,6 +528,9 @@ class TableStep:
         birth_rows: For each car born now, the rows of its replayed samples (K - 1,).
         ended: Cars ended at this step (stale, or after their last row), with CHAMP's
             MAP segmentation of their samples.
+        ended_rows: For each ended car, the table row of each of its CHAMP samples (-1
+            where a sample had no row: predicted only), so ``rows[seg.start : seg.end + 1]``
+            are a segment's samples.
     """
 
     frame: Frame
@@ -530,6 +538,7 @@ class TableStep:
     car_rows: IntArray
     birth_rows: Mapping[str, IntArray]
     ended: Mapping[str, list[Segment]]
+    ended_rows: Mapping[str, IntArray]
 
 
 def _junction(road: RoadMap, lane: Lane) -> int:

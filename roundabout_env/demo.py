@@ -77,7 +77,6 @@ def run_demo(
     stack = PredictionStack(road, dt)
     steps = stack.forecaster.params.steps if stack.forecaster else 0
     online: dict[int, str] = {}
-    sample_rows: dict[str, list[int]] = {}  # per car: the table row of each CHAMP sample
     found: dict[int, str] = {}  # row -> policy of CHAMP's MAP segment of the car's history
     errors: list[float] = []
     fde: list[float] = []
@@ -89,11 +88,8 @@ def run_demo(
     for step in stack.frames(noisy):
         f = step.frame
         k = t0 + round((f.time - noisy.time.min()) / dt)
-        for car, rows in step.birth_rows.items():
-            sample_rows.setdefault(car, []).extend(rows.tolist())
         policies = f.policies
-        for i, (car, row) in enumerate(zip(f.ids, step.car_rows.tolist(), strict=True)):
-            sample_rows.setdefault(car, []).append(row)
+        for i, row in enumerate(step.car_rows.tolist()):
             if row >= 0:  # measured now: the answers of this frame are the causal ones
                 online[row] = policies[i]
                 errors.append(float(np.hypot(f.x[i, 0] - truth.x[row], f.x[i, 1] - truth.y[row])))
@@ -107,9 +103,9 @@ def run_demo(
             if k == picture_tick:
                 scene = ((f.x, f.P, step.rows), hyps, policies)
         for car, segments in step.ended.items():  # CHAMP's MAP segmentation of the history
-            samples = sample_rows.pop(car, [])
+            samples = step.ended_rows[car]
             for seg in segments:
-                for r in samples[seg.start : seg.end + 1]:
+                for r in samples[seg.start : seg.end + 1].tolist():
                     if r >= 0:
                         found[r] = seg.policy
     labels = truth.policy
