@@ -80,7 +80,7 @@ def exits_passed(kinds: Sequence[str]) -> int:
     return sum(1 for a, b in itertools.pairwise(kinds) if b == "ring_connection" and a != b)
 
 
-def _junction_arm(road: RoadMap, lane_id: str) -> tuple[int | None, str]:
+def junction_arm(road: RoadMap, lane_id: str) -> tuple[int | None, str]:
     """Arm of a ring junction lane (by its nearest arm) and the lane's kind."""
     lane = road.lane(lane_id)
     if lane.kind not in ("exit_connection", "ring_connection"):
@@ -125,7 +125,7 @@ def exit_samples(
             lane = road.lane(str(lane_ids[row]))
             if lane.kind == "approach" and entry_arm is None:
                 entry_arm = lane.arm
-            arm, kind = _junction_arm(road, str(lane_ids[row]))
+            arm, kind = junction_arm(road, str(lane_ids[row]))
             if arm is None:
                 prev_arm = None
                 continue

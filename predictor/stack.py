@@ -44,7 +44,6 @@ Without a tracker (``filtered=False``) the frames carry states directly
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -53,6 +52,7 @@ from numpy.typing import NDArray
 
 from predictor._jit import njit
 from predictor.champ import BatchChamp, ChampParams, Segment
+from predictor.exit_intent import junction_arm
 from predictor.forecast import CarContext, Forecaster, ForecastParams, Hypothesis, Model
 from predictor.lanematch import LaneMatcher
 from predictor.policies import ESTIMATE_RESIDUALS, POLICY_NAMES, PolicyLibrary, PolicyParams
@@ -551,8 +551,8 @@ def _junction(road: RoadMap, lane: Lane) -> int:
         return -1 if lane.arm is None else lane.arm
     if lane.kind != "ring_connection":
         return -1
-    mid = lane.shape[len(lane.shape) // 2]
-    return road.arm_of_angle(math.atan2(mid[1] - road.centre[1], mid[0] - road.centre[0]))
+    arm, _ = junction_arm(road, lane.id)
+    return -1 if arm is None else arm
 
 
 @njit
