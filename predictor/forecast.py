@@ -1137,7 +1137,6 @@ def forecast_table(
     """
     from predictor.policies import ESTIMATE_RESIDUALS
     from predictor.stack import PredictionStack
-    from predictor.tracker import FilterParams
 
     params = params or ForecastParams()
     if not (math.isfinite(every) and every > 0):
@@ -1149,7 +1148,7 @@ def forecast_table(
     stack = PredictionStack(road, dt, policy_params=ESTIMATE_RESIDUALS, forecast_params=params,
                             forecast_model=model, filtered=filtered)  # fmt: skip
     # the tracker's first init_samples - 1 estimates are fitted after the fact: skip them
-    first = FilterParams().init_samples - 1 if filtered else 0
+    first = stack.tracker.params.init_samples - 1 if stack.tracker is not None else 0
     pos = np.empty(len(tracks), dtype=np.intp)  # each row's place in its track
     order: dict[str, int] = {}
     for tid, idx in tracks.groups():

@@ -194,9 +194,13 @@ def setup_batch(n: int, steps: int, seed: int) -> Runner:
 
 
 # ---------------------------------------------------------------------- Tracker
-def setup_tracker(n: int, steps: int, seed: int) -> Runner:
-    _, z = scenario(n, WARMUP_STEPS + steps, seed)
-    tracker = Tracker(DT, FilterParams())
+def setup_tracker(n: int, steps: int, seed: int, road: RoadMap | None = None) -> Runner:
+    """A runner of ``steps`` tracker steps of ``n`` cars (on the map's lanes if ``road``)."""
+    if road is None:
+        _, z = scenario(n, WARMUP_STEPS + steps, seed)
+    else:
+        z = lane_scenario(road, n, WARMUP_STEPS + steps, seed)
+    tracker = Tracker(DT, FilterParams(), road=road)
     ids = [f"veh{i}" for i in range(n)]
     for k in range(WARMUP_STEPS):
         tracker.step(k * DT, ids, z[k])
@@ -240,19 +244,7 @@ def paper_road() -> RoadMap:
 
 
 def setup_tracker_map(n: int, steps: int, seed: int) -> Runner:
-    road = paper_road()
-    z = lane_scenario(road, n, WARMUP_STEPS + steps, seed)
-    tracker = Tracker(DT, FilterParams(), road=road)
-    ids = [f"veh{i}" for i in range(n)]
-    for k in range(WARMUP_STEPS):
-        tracker.step(k * DT, ids, z[k])
-    assert len(tracker.track_ids) == n
-
-    def run() -> None:
-        for k in range(WARMUP_STEPS, WARMUP_STEPS + steps):
-            tracker.step(k * DT, ids, z[k])
-
-    return run
+    return setup_tracker(n, steps, seed, paper_road())
 
 
 def compile_time() -> float:
