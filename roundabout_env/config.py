@@ -44,6 +44,16 @@ class RewardWeights:
     harsh_braking: float = -0.2
     harsh_decel: float = 4.0
 
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+            ):
+                raise ConfigError(f"reward weight {f.name!r} must be a number, got {value!r}")
+
 
 @dataclass(frozen=True)
 class RoundaboutConfig:
@@ -170,5 +180,10 @@ class RoundaboutConfig:
         elif "reward" in opts and not isinstance(opts["reward"], RewardWeights):
             raise ConfigError("option 'reward' must be a mapping of weights or RewardWeights")
         if "ego_route" in opts and opts["ego_route"] is not None:
-            opts["ego_route"] = tuple(opts["ego_route"])
+            try:
+                opts["ego_route"] = tuple(opts["ego_route"])
+            except TypeError:
+                raise ConfigError(
+                    f"option 'ego_route' must be (entry arm, exit arm), got {opts['ego_route']!r}"
+                ) from None
         return cls(**opts)

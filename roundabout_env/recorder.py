@@ -30,6 +30,10 @@ from roundabout_env.scenarios import Scenario
 from roundabout_env.sumo_adapter import Backend, SumoConfig, SumoSimulation
 
 
+class RecordingError(ValueError):
+    """A recording that cannot be made as asked (a bad duration); names the value."""
+
+
 def record(
     scenario: Scenario,
     seconds: float,
@@ -50,9 +54,15 @@ def record(
         step_length: SUMO step and sample period, s.
         backend: ``libsumo`` or ``traci``.
         road: The scenario's map, if already loaded (else loaded from the net).
+
+    Raises:
+        RecordingError: ``seconds`` is not a positive number.
+        UnknownScenarioError: the scenario has no routes of ``density``.
+        SumoConfigError: a bad ``step_length`` or ``backend``, a missing net or routes file.
+        SumoStartError: SUMO rejected the net or routes.
     """
     if not (isinstance(seconds, (int, float)) and np.isfinite(seconds) and seconds > 0):
-        raise ValueError(f"seconds must be a positive number, got {seconds!r}")
+        raise RecordingError(f"seconds must be a positive number, got {seconds!r}")
     road = road if road is not None else load_sumo_net(scenario.net_file)
     rng = np.random.default_rng(seed)
     sim = SumoSimulation(

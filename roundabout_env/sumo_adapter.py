@@ -61,6 +61,22 @@ class SimulationAlreadyRunningError(SimulationError):
     """A second libsumo simulation was started in a process that already runs one."""
 
 
+class SumoStartError(SimulationError):
+    """SUMO itself failed to start (it rejected the net or routes), or a backend is missing.
+
+    Unlike the other :class:`SimulationError` cases (an object used in the wrong state,
+    which is a bug of the caller), this is about the user's files or installation.
+    """
+
+
+class SumoConfigError(ValueError):
+    """A :class:`SumoConfig` with a bad value; the message names the field and the value."""
+
+
+class SumoFileNotFoundError(SumoConfigError, FileNotFoundError):
+    """A net or route file of a :class:`SumoConfig` that does not exist (names the path)."""
+
+
 @dataclass(frozen=True)
 class SumoConfig:
     """How to run SUMO.
@@ -93,18 +109,18 @@ class SumoConfig:
 
     def __post_init__(self) -> None:
         if not Path(self.net_file).is_file():
-            raise FileNotFoundError(f"SUMO net file not found: {self.net_file}")
+            raise SumoFileNotFoundError(f"{self.net_file}: SUMO net file not found")
         for rf in self.route_files:
             if not Path(rf).is_file():
-                raise FileNotFoundError(f"SUMO route file not found: {rf}")
+                raise SumoFileNotFoundError(f"{rf}: SUMO route file not found")
         if not (isinstance(self.step_length, (int, float)) and 0 < self.step_length <= 1.0):
-            raise ValueError(f"step_length must be in (0, 1] s, got {self.step_length!r}")
+            raise SumoConfigError(f"step_length must be in (0, 1] s, got {self.step_length!r}")
         if self.backend not in ("libsumo", "traci"):
-            raise ValueError(f"backend must be 'libsumo' or 'traci', got {self.backend!r}")
+            raise SumoConfigError(f"backend must be 'libsumo' or 'traci', got {self.backend!r}")
         if self.gui and self.backend != "traci":
-            raise ValueError("gui=True needs backend='traci' (libsumo has no GUI)")
+            raise SumoConfigError("gui=True needs backend='traci' (libsumo has no GUI)")
         if self.collision_action not in ("none", "warn", "teleport", "remove"):
-            raise ValueError(f"unknown collision_action {self.collision_action!r}")
+            raise SumoConfigError(f"unknown collision_action {self.collision_action!r}")
 
 
 @dataclass(frozen=True)
@@ -228,7 +244,8 @@ class SumoSimulation:
 
         Raises:
             SimulationAlreadyRunningError: libsumo already runs a simulation in this process.
-            SimulationError: this object is already running, or SUMO failed to start.
+            SumoStartError: SUMO failed to start (a bad net or routes, a missing backend).
+            SimulationError: this object is already running (a bug of the caller).
         """
         global _LIBSUMO_OWNER
         if self.running:
@@ -250,7 +267,9 @@ class SumoSimulation:
             try:
                 libsumo.start(cmd)
             except Exception as exc:
-                raise SimulationError(f"SUMO failed to start: {exc}") from exc
+                raise SumoStartError(
+                    f"SUMO failed to start on {self.config.net_file}: {exc}"
+                ) from exc
             _LIBSUMO_OWNER = self
             self._api = libsumo
         else:
@@ -261,7 +280,9 @@ class SumoSimulation:
                 with contextlib.redirect_stdout(io.StringIO()):
                     traci.start(cmd, label=label)
             except Exception as exc:
-                raise SimulationError(f"SUMO failed to start: {exc}") from exc
+                raise SumoStartError(
+                    f"SUMO failed to start on {self.config.net_file}: {exc}"
+                ) from exc
             self._label = label
             self._api = traci.getConnection(label)
         self._lengths = {}
@@ -496,7 +517,7 @@ def _import_backend(name: str) -> Any:
 
         return traci
     except ImportError as exc:
-        raise SimulationError(
+        raise SumoStartError(
             f"the SUMO backend {name!r} is not installed: `pip install {name}` "
             "(both are dependencies of roundabout-gym)"
         ) from exc
@@ -507,7 +528,10 @@ __all__ = [
     "SimulationAlreadyRunningError",
     "SimulationError",
     "SumoConfig",
+    "SumoConfigError",
+    "SumoFileNotFoundError",
     "SumoSimulation",
+    "SumoStartError",
     "VehicleStates",
     "heading_to_sumo_angle",
     "sumo_angle_to_heading",

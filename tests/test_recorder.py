@@ -4,6 +4,7 @@ import pytest
 from predictor.roadmap import load_sumo_net
 from roundabout_env.recorder import (
     PASSAGE_SEQUENCE,
+    RecordingError,
     complete_passages,
     policy_sequence,
     record,
@@ -98,7 +99,7 @@ def test_density_changes_the_traffic() -> None:
 def test_bad_arguments() -> None:
     sc = get_scenario("paper")
     for bad in (0, -5, float("nan"), float("inf")):
-        with pytest.raises(ValueError, match="seconds"):
+        with pytest.raises(RecordingError, match="seconds"):  # a ValueError too
             record(sc, bad, seed=1)
 
 

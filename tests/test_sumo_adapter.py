@@ -11,6 +11,8 @@ from roundabout_env.sumo_adapter import (
     SimulationAlreadyRunningError,
     SimulationError,
     SumoConfig,
+    SumoConfigError,
+    SumoFileNotFoundError,
     SumoSimulation,
     heading_to_sumo_angle,
     sumo_angle_to_heading,
@@ -130,6 +132,19 @@ def test_state_errors_and_bad_config(tmp_path) -> None:  # type: ignore[no-untyp
         _config(backend="carla")
     with pytest.raises(ValueError, match="gui=True needs"):
         _config(gui=True)
+
+
+def test_bad_config_errors_are_the_adapters_own_and_name_the_path(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # the CLI prints these as one line (SumoConfigError); a plain ValueError would be a bug
+    missing = tmp_path / "missing.net.xml"
+    with pytest.raises(SumoFileNotFoundError, match=r"missing\.net\.xml: SUMO net file not found"):
+        SumoConfig(missing)
+    with pytest.raises(SumoFileNotFoundError, match=r"no\.rou\.xml"):
+        _config(route_files=(tmp_path / "no.rou.xml",))
+    for bad in ({"step_length": 0.0}, {"backend": "carla"}, {"gui": True},
+                {"collision_action": "explode"}):  # fmt: skip
+        with pytest.raises(SumoConfigError):
+            _config(**bad)
 
 
 def test_seed_comes_from_the_callers_rng() -> None:
