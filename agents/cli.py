@@ -1,9 +1,11 @@
 """The ``roundabout`` command line: a thin layer over the library (nothing imports it).
 
-The command-line contract is in ``docs/cli.md``. Every error is one line on stderr,
-``roundabout <command>: error: <what and where>``, with exit status 2 (1 for an
-unexpected failure); no traceback, and no partly written output file: outputs are
-checked to be writable before any work and written atomically.
+The command-line contract is in ``docs/cli.md``. A user error (bad input, a missing or
+unreadable file, an output in a missing directory, a bad option) is one line on stderr,
+``roundabout <command>: error: <what and where>``, with exit status 2, and no partly
+written output file: outputs are checked to be writable before any work and written
+atomically. User errors are the project's own exception types (:data:`USER_ERRORS`);
+anything else is a bug and ends in Python's full traceback, exit status 1.
 """
 
 from __future__ import annotations
@@ -14,11 +16,46 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
+
+if TYPE_CHECKING:
+    from predictor.tracks import Tracks
 
 
 class CliError(Exception):
     """A user error: printed as one line, exit status 2."""
+
+
+#: The project's error types that mean bad user input (files, options, maps, runs), by
+#: module: each is printed as one line with exit status 2. Every other exception is a bug
+#: and propagates with its traceback. A module that was never imported cannot have
+#: raised its errors, so :func:`user_error_types` imports nothing.
+USER_ERRORS: dict[str, tuple[str, ...]] = {
+    "predictor.tracks": ("TrackFileError", "OutputPathError"),
+    "predictor.roadmap": ("RoadMapError",),
+    "predictor.policies": ("PolicyError",),
+    "predictor.champ": ("SegmentationError",),
+    "predictor.stack": ("StackError",),
+    "predictor.ukf": ("FilterDivergedError",),
+    "roundabout_env.config": ("ConfigError",),
+    "roundabout_env.scenarios": ("UnknownScenarioError",),
+    "roundabout_env.sumo_home": ("SumoNotFoundError",),
+    "roundabout_env.sumo_adapter": ("SumoConfigError", "SumoStartError"),
+    "roundabout_env.recorder": ("RecordingError",),
+    "agents.train": ("TrainingError",),
+    "agents.evaluate": ("EvaluationError",),
+    "agents.episode": ("EpisodeError",),
+}
+
+
+def user_error_types() -> tuple[type[BaseException], ...]:
+    """:class:`CliError` and the :data:`USER_ERRORS` of the modules imported so far."""
+    found: list[type[BaseException]] = [CliError]
+    for module, names in USER_ERRORS.items():
+        mod = sys.modules.get(module)
+        if mod is not None:
+            found += [getattr(mod, name) for name in names]
+    return tuple(found)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -114,6 +151,9 @@ def _scenario_from_args(args: argparse.Namespace):  # type: ignore[no-untyped-de
     if args.net is not None:
         if args.scenario is not None:
             raise CliError("give either --scenario or --net, not both")
+        _check_input_file(args.net, "SUMO net file")
+        if args.routes is not None:
+            _check_input_file(args.routes, "SUMO route file")
         return Scenario.from_net(args.net, args.routes)
     if args.routes is not None:
         raise CliError("--routes goes with --net")
@@ -128,7 +168,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
     check_writable(args.out)
     if args.plot:
-        check_writable(args.plot)
+        _check_picture(args.plot)
     scenario = _scenario_from_args(args)
     road = load_sumo_net(scenario.net_file)
     tracks = record(
@@ -155,6 +195,62 @@ def cmd_record(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_input_file(path: str, what: str) -> None:
+    """A CliError naming ``path`` unless it is a readable file."""
+    import os
+
+    p = Path(path)
+    if not p.exists():
+        raise CliError(f"{path}: {what} not found")
+    if not p.is_file():
+        raise CliError(f"{path}: {what} is not a file")
+    if not os.access(p, os.R_OK):
+        raise CliError(f"{path}: {what} is not readable (permission denied)")
+
+
+def _check_picture(path: str) -> None:
+    """Refuse, before any work, a picture path of an unknown format or that is unwritable."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    from predictor.tracks import check_writable
+
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    known = FigureCanvasBase.get_supported_filetypes()
+    if fmt not in known:
+        raise CliError(
+            f"cannot write a picture as {Path(path).name!r}: unknown format {fmt!r}; "
+            f"use one of {', '.join(sorted(known))}"
+        )
+    check_writable(path)
+
+
+def _read_input(path: str, min_rows: int, what: str) -> Tracks:
+    """Read a trajectory CSV whose every track has at least ``min_rows`` rows.
+
+    The library's own checks of these (a plain ValueError deep in the stack) would not
+    name the file; here they do, before any work.
+    """
+    from predictor.tracks import read_tracks
+
+    tracks = read_tracks(path)
+    if len(tracks) == 0:
+        raise CliError(f"{path}: the file has no rows")
+    lengths = [(tid, len(idx)) for tid, idx in tracks.groups()]
+    for tid, n in lengths:
+        if n < min_rows:
+            raise CliError(
+                f"{path}: track {tid!r} has {n} row(s), too short to {what} (needs {min_rows})"
+            )
+    if max(n for _, n in lengths) < 2:
+        raise CliError(f"{path}: no track has two rows, so there is no time step")
+    return tracks
+
+
+def _stack_error(path: str, exc: Exception) -> CliError:
+    """The prediction stack's error on the rows of ``path``, naming the file."""
+    return CliError(f"{path}: {exc}")
+
+
 def _plot(tracks, road, path: str, title: str) -> None:  # type: ignore[no-untyped-def]
     from roundabout_env.plotting import save_figure, tracks_figure
 
@@ -169,6 +265,8 @@ def cmd_noisify(args: argparse.Namespace) -> int:
 
     check_writable(args.out)
     tracks = read_tracks(args.input)
+    if len(tracks) == 0:
+        raise CliError(f"{args.input}: the file has no rows")
     noisy = noisify(tracks, args.xy_std, args.heading_std, rng=np.random.default_rng(args.seed))
     write_tracks(noisy, args.out)
     print(
@@ -182,19 +280,21 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     """``roundabout estimate``: UKF estimates and their standard deviations per row."""
     from predictor.estimation import estimate_tracks
     from predictor.roadmap import load_map
+    from predictor.stack import StackError
     from predictor.tracker import PAPER_UKF, FilterParams
-    from predictor.tracks import check_writable, read_tracks, write_tracks
+    from predictor.tracks import check_writable, write_tracks
+    from predictor.ukf import FilterDivergedError
 
     check_writable(args.out)
-    tracks = read_tracks(args.input)
-    road = load_map(args.map) if args.map else None
     base = PAPER_UKF if args.filter == "ukf" else FilterParams()
     params = dataclasses.replace(base, xy_std=args.xy_std, heading_std=args.heading_std)
+    tracks = _read_input(args.input, params.init_samples, "initialise a filter")
+    road = load_map(args.map) if args.map else None
     progress = _Progress("estimate")
     try:
         est = estimate_tracks(tracks, params, road, smooth=args.smooth, progress=progress)
-    except ValueError as exc:
-        raise CliError(f"{args.input}: {exc}") from None
+    except (StackError, FilterDivergedError) as exc:
+        raise _stack_error(args.input, exc) from None
     write_tracks(est, args.out)
     mode = "smoothed" if args.smooth else "causal"
     aid = f", map {args.map}" if args.map else ""
@@ -210,19 +310,24 @@ def cmd_segment(args: argparse.Namespace) -> int:
     """``roundabout segment``: CHAMP policy and change points of every row."""
     import numpy as np
 
+    from predictor.champ import SegmentationError
     from predictor.roadmap import load_map
     from predictor.segmentation import Source, segment_tracks
-    from predictor.tracks import check_writable, read_tracks, write_tracks
+    from predictor.stack import StackError
+    from predictor.tracker import FilterParams
+    from predictor.tracks import check_writable, write_tracks
+    from predictor.ukf import FilterDivergedError
 
     check_writable(args.out)
-    tracks = read_tracks(args.input)
-    road = load_map(args.map)
     source: Source = "none" if args.no_filter else ("causal" if args.causal else "smooth")
+    min_rows = 2 if args.no_filter else FilterParams().init_samples
+    tracks = _read_input(args.input, min_rows, "segment")
+    road = load_map(args.map)
     progress = _Progress("segment")
     try:
         seg = segment_tracks(tracks, road, source=source, online=args.online, progress=progress)
-    except ValueError as exc:
-        raise CliError(f"{args.input}: {exc}") from None
+    except (SegmentationError, StackError, FilterDivergedError) as exc:
+        raise _stack_error(args.input, exc) from None
     write_tracks(seg, args.out)
     changes = int(seg.extra["changepoint"].sum())
     merges = int(np.sum((seg.policy == "merge") & (seg.extra["changepoint"] == 1)))
@@ -236,23 +341,31 @@ def cmd_segment(args: argparse.Namespace) -> int:
 
 def cmd_forecast(args: argparse.Namespace) -> int:
     """``roundabout forecast``: route hypotheses with probabilities, every ``--every`` s."""
+    from predictor.champ import SegmentationError
     from predictor.forecast import ForecastParams, forecast_table
     from predictor.roadmap import load_map
-    from predictor.tracks import atomic_output, check_writable, read_tracks
+    from predictor.stack import StackError
+    from predictor.tracks import atomic_output, check_writable
+    from predictor.ukf import FilterDivergedError
 
     check_writable(args.out)
-    tracks = read_tracks(args.input)
-    road = load_map(args.map)
     if args.horizon > 5.0:
         raise CliError(f"--horizon must be at most 5 s, got {args.horizon:g}")
+    tracks = _read_input(args.input, 1, "forecast")
+    if args.no_filter and (tracks.speed is None or tracks.yaw_rate is None):
+        raise CliError(
+            f"{args.input}: --no-filter needs estimates with speed and yaw_rate columns "
+            "(an `estimate` output)"
+        )
+    road = load_map(args.map)
     progress = _Progress("forecast")
     try:
         rows = forecast_table(
             tracks, road, params=ForecastParams(horizon=args.horizon), every=args.every,
             model=args.model, filtered=not args.no_filter, progress=progress,
         )  # fmt: skip
-    except ValueError as exc:
-        raise CliError(f"{args.input}: {exc}") from None
+    except (SegmentationError, StackError, FilterDivergedError) as exc:
+        raise _stack_error(args.input, exc) from None
     cols = "track_id,t0,hypothesis,probability,time,x,y"
     with atomic_output(args.out) as handle:
         handle.write(cols + (",std_x,std_y,cov_xy" if args.spread else "") + "\n")
@@ -267,14 +380,16 @@ def cmd_forecast(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """``roundabout demo``: SUMO traffic through the whole prediction stack."""
-    from predictor.tracks import check_writable
     from roundabout_env.demo import run_demo
     from roundabout_env.scenarios import get_scenario
 
-    check_writable(args.out)
+    _check_picture(args.out)
     if args.episode != "none":
-        check_writable(args.episode)
-    summary = run_demo(get_scenario(args.scenario), args.seconds, args.seed, args.out)
+        from agents.episode import check_episode_path
+
+        check_episode_path(args.episode)  # e.g. an .mp4 without ffmpeg: before any work
+    scenario = get_scenario(args.scenario)
+    summary = run_demo(scenario, args.seconds, args.seed, args.out)
     for line in summary.lines():
         print(line)
     print(f"picture of t = {summary.picture_time:.1f} s -> {args.out}")
@@ -333,26 +448,23 @@ def _env_options(pairs: Sequence[str]) -> tuple[tuple[str, object], ...]:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """``roundabout train``: a stable-baselines3 agent on a roundabout env."""
-    from agents.train import TrainConfig, TrainingError, train
+    from agents.train import TrainConfig, train
 
-    try:
-        cfg = TrainConfig(
-            algo=args.algo,
-            obs_mode=args.obs_mode,
-            timesteps=args.timesteps,
-            n_envs=args.n_envs,
-            seed=args.seed,
-            out=args.out,
-            env_id=args.env,
-            env_options=_env_options(args.env_option),
-            eval_every=args.eval_every,
-            eval_episodes=args.eval_episodes,
-            checkpoint_every=args.checkpoint_every,
-            progress=not args.no_progress,
-        )
-        doc = train(cfg, resume=args.resume)
-    except TrainingError as exc:
-        raise CliError(str(exc)) from None
+    cfg = TrainConfig(
+        algo=args.algo,
+        obs_mode=args.obs_mode,
+        timesteps=args.timesteps,
+        n_envs=args.n_envs,
+        seed=args.seed,
+        out=args.out,
+        env_id=args.env,
+        env_options=_env_options(args.env_option),
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        checkpoint_every=args.checkpoint_every,
+        progress=not args.no_progress,
+    )
+    doc = train(cfg, resume=args.resume)  # TrainingError, ConfigError: one line
     print(
         f"trained {doc['algo']} on {doc['env_id']} ({doc['obs_mode']}) for "
         f"{doc['trained_timesteps']} steps in {doc['wall_seconds']:.0f} s -> {args.out}/model.zip"
@@ -362,30 +474,18 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """``roundabout evaluate``: agents on the same seeds; a table, JSON and a bar chart."""
-    from agents.evaluate import (
-        EvaluationError,
-        agent_spec,
-        evaluate,
-        plot,
-        report,
-        table,
-        write_json,
-    )
+    from agents.evaluate import agent_spec, evaluate, plot, report, table, write_json
     from predictor.tracks import check_writable
 
-    for out in (args.json, args.plot):
-        if out is not None:
-            check_writable(out)
+    if args.json is not None:
+        check_writable(args.json)
+    if args.plot is not None:
+        _check_picture(args.plot)
     seeds = args.seeds if args.seeds is not None else list(range(args.episodes or 100))
     if args.seeds is not None and args.episodes is not None and args.episodes != len(seeds):
         raise CliError(f"--episodes {args.episodes} but --seeds gives {len(seeds)} seeds")
-    try:
-        specs = {a: agent_spec(a, args.obs_mode, args.env) for a in args.agent}
-        results = {}
-        for name, spec in specs.items():
-            results[name] = evaluate(spec, seeds, workers=args.workers)
-    except EvaluationError as exc:
-        raise CliError(str(exc)) from None
+    specs = {a: agent_spec(a, args.obs_mode, args.env) for a in args.agent}
+    results = {name: evaluate(spec, seeds, workers=args.workers) for name, spec in specs.items()}
     doc = report(results, specs)
     doc["env_id"] = args.env
     print(table(doc))
@@ -409,9 +509,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     """``roundabout plot``: the net and the tracks, coloured by policy."""
     from predictor.roadmap import load_map
-    from predictor.tracks import check_writable, read_tracks
+    from predictor.tracks import read_tracks
 
-    check_writable(args.out)
+    _check_picture(args.out)
     tracks = read_tracks(args.input)
     if args.map is not None:
         road = load_map(args.map)
@@ -604,16 +704,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     prog = f"roundabout {args.command}"
     try:
         return func(args)
-    except (CliError, ValueError, FileNotFoundError, KeyError, RuntimeError, OSError) as exc:
-        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        print(f"{prog}: error: {message}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:
-        print(f"{prog}: error: unexpected {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
+        if not isinstance(exc, user_error_types()):
+            raise  # a bug: Python prints the whole traceback, exit status 1
+        message = " ".join(str(exc).split("\n"))
+        print(f"{prog}: error: {message}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

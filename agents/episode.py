@@ -1,9 +1,11 @@
 """Record one episode of an agent as an animation (the demo's second half).
 
 Frames come from the env's ``rgb_array`` rendering. A ``.gif`` is written with Pillow
-(matplotlib's own dependency, so always there), an ``.mp4`` with ffmpeg when it is on the
-PATH; without ffmpeg, or for a path without a suffix, the frames are written as numbered
-PNGs into a directory instead. Files appear complete or not at all.
+(matplotlib's own dependency, so always there), an ``.mp4`` with ffmpeg, and a path
+without a suffix is a directory of numbered PNG frames. :func:`record_episode` checks the
+path before driving anything (:func:`check_episode_path`): an ``.mp4`` without ffmpeg on
+the PATH, or another suffix, is an :class:`EpisodeError`. Files appear complete or not at
+all.
 """
 
 from __future__ import annotations
@@ -19,6 +21,43 @@ import gymnasium as gym
 import numpy as np
 
 from agents.scripted import AGENTS, DEFAULT_OBS_MODE
+
+#: The episode formats, by suffix ("" is a directory of PNG frames).
+FORMATS = {".gif": "GIF (Pillow)", ".mp4": "MP4 (ffmpeg)", "": "a directory of PNG frames"}
+
+
+class EpisodeError(ValueError):
+    """An episode that cannot be recorded as asked (the path's format, ffmpeg, the agent)."""
+
+
+def check_episode_path(path: str | Path) -> None:
+    """Refuse, before any work, an episode path that could not be written as asked.
+
+    Raises:
+        EpisodeError: ``.mp4`` without ffmpeg on the PATH, or a suffix other than
+            ``.gif``, ``.mp4`` or none (a directory); the message names the path.
+        OutputPathError: the file's directory does not exist or is not writable.
+    """
+    from predictor.tracks import check_writable
+
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix not in FORMATS:
+        raise EpisodeError(
+            f"{p}: unknown episode format {p.suffix!r}; use .gif, .mp4 (needs ffmpeg) or a "
+            "directory (a path without a suffix) for PNG frames"
+        )
+    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise EpisodeError(
+            f"{p}: writing an MP4 needs ffmpeg, which is not on the PATH; install ffmpeg, or "
+            "write a .gif or a directory of PNG frames (a path without a suffix) instead"
+        )
+    if suffix:
+        check_writable(p)
+    elif p.exists() and not p.is_dir():
+        raise EpisodeError(f"{p}: exists and is not a directory (PNG frames need a directory)")
+    elif not p.exists():
+        check_writable(p)  # its parent must exist and be writable
 
 
 @dataclass(frozen=True)
@@ -42,10 +81,12 @@ def record_episode(
     """Drive one episode with a scripted ``agent`` and write its frames to ``path``.
 
     Raises:
-        ValueError: Unknown agent.
+        EpisodeError: Unknown agent, or a path that cannot be written as asked
+            (:func:`check_episode_path`); both before the episode is driven.
     """
     if agent not in AGENTS:
-        raise ValueError(f"unknown scripted agent {agent!r}; use one of {sorted(AGENTS)}")
+        raise EpisodeError(f"unknown scripted agent {agent!r}; use one of {sorted(AGENTS)}")
+    check_episode_path(path)
     import roundabout_env  # noqa: F401  (registers the ids)
 
     env = gym.make(env_id, obs_mode=DEFAULT_OBS_MODE[agent], render_mode="rgb_array")
@@ -75,7 +116,11 @@ def record_episode(
 
 
 def write_frames(frames: list[np.ndarray], path: Path, fps: float) -> Path:
-    """Write RGB frames as GIF, MP4 (ffmpeg) or a directory of PNGs; returns what was written."""
+    """Write RGB frames as GIF, MP4 (ffmpeg) or a directory of PNGs; returns what was written.
+
+    This low-level writer still falls back to PNG frames for an ``.mp4`` without ffmpeg;
+    :func:`record_episode` refuses that case up front (:func:`check_episode_path`).
+    """
     from PIL import Image
 
     suffix = path.suffix.lower()
@@ -131,7 +176,8 @@ def _write_mp4(frames: list[np.ndarray], path: Path, fps: float) -> Path:
             cmd, input=b"".join(f.tobytes() for f in frames), capture_output=True, check=False
         )
         if proc.returncode != 0:
-            raise RuntimeError(f"ffmpeg could not write {path}: {proc.stderr.decode()[-300:]}")
+            tail = " ".join(proc.stderr.decode(errors="replace").split())[-300:]
+            raise EpisodeError(f"{path}: ffmpeg could not write it: {tail}")
         part.replace(path)
     return path
 
@@ -144,4 +190,12 @@ def describe(rec: EpisodeRecording, agent: str = "scripted-predictive") -> str:
     )
 
 
-__all__ = ["EpisodeRecording", "describe", "record_episode", "write_frames"]
+__all__ = [
+    "FORMATS",
+    "EpisodeError",
+    "EpisodeRecording",
+    "check_episode_path",
+    "describe",
+    "record_episode",
+    "write_frames",
+]

@@ -252,7 +252,12 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     from roundabout_env.config import RoundaboutConfig
 
     RoundaboutConfig.from_options(cfg.options)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise TrainingError(
+            f"{out}: cannot create the run directory ({exc.strerror or exc})"
+        ) from None
     if not os.access(out, os.W_OK):
         raise TrainingError(f"cannot write to {out}")
     envs = _vec_env(cfg, cfg.n_envs, cfg.seed)

@@ -319,3 +319,37 @@ def test_train_cli_errors_leave_no_run_behind(
 def test_evaluate_unknown_env_id() -> None:
     with pytest.raises(EvaluationError, match="unknown environment id"):
         agent_spec("cautious", env_id="NoSuch-v0")
+
+
+def test_an_mp4_episode_without_ffmpeg_is_refused_before_driving(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import shutil
+
+    from agents import episode
+    from agents.episode import EpisodeError, check_episode_path, record_episode
+
+    def no_env(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the episode was driven before the path was checked")
+
+    monkeypatch.setattr(shutil, "which", lambda _: None)
+    monkeypatch.setattr(episode.gym, "make", no_env)
+    with pytest.raises(EpisodeError, match=r"ffmpeg.*\.gif.*directory"):
+        record_episode(tmp_path / "e.mp4")
+    with pytest.raises(EpisodeError, match=r"unknown episode format '\.png'"):
+        check_episode_path(tmp_path / "e.png")
+    with pytest.raises(ValueError, match="does not exist"):
+        check_episode_path(tmp_path / "no" / "e.gif")
+    (tmp_path / "frames").mkdir()
+    check_episode_path(tmp_path / "frames")  # an existing folder of PNG frames is fine
+    check_episode_path(tmp_path / "e.gif")
+    assert list(tmp_path.iterdir()) == [tmp_path / "frames"]
+
+
+def test_train_into_a_path_under_a_file_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    (tmp_path / "file").write_text("x")
+    assert main(["train", "--out", str(tmp_path / "file" / "run"), "--timesteps", "10"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot create the run directory" in err and len(err.strip().splitlines()) == 1

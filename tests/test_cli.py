@@ -276,3 +276,121 @@ def test_demo_prints_the_stack_summary_and_writes_a_picture(tmp_path: Path) -> N
         run("demo", "--out", str(pic), "--episode", str(tmp_path / "no" / "e.gif")),
         "does not exist",
     )
+
+
+# ------------------------------------------------------------- user errors against bugs
+def test_every_listed_user_error_type_exists() -> None:
+    import importlib
+
+    from agents.cli import USER_ERRORS, CliError, user_error_types
+
+    for module, names in USER_ERRORS.items():
+        mod = importlib.import_module(module)
+        for name in names:
+            cls = getattr(mod, name)
+            assert isinstance(cls, type) and issubclass(cls, Exception), (module, name)
+            assert cls in user_error_types()
+    assert CliError in user_error_types()
+
+
+@pytest.mark.parametrize(
+    "error",
+    [ZeroDivisionError("division by zero"), KeyError("lane"), ValueError("plain"), OSError(5, "x")],
+)
+def test_an_unexpected_exception_is_not_turned_into_a_user_error(
+    error: Exception, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import agents.cli as cli
+
+    def broken(args: object) -> int:
+        raise error
+
+    monkeypatch.setattr(cli, "cmd_scenarios", broken)
+    with pytest.raises(type(error)):
+        cli.main(["scenarios"])
+
+
+def test_a_bug_prints_its_traceback_and_exits_non_zero() -> None:
+    code = (
+        "import agents.cli as cli\n"
+        "def broken(args):\n"
+        "    return {}['no such key']\n"
+        "cli.cmd_scenarios = broken\n"
+        "raise SystemExit(cli.main(['scenarios']))\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert res.returncode == 1, res.stderr
+    assert "Traceback (most recent call last)" in res.stderr
+    assert "in broken" in res.stderr and "KeyError: 'no such key'" in res.stderr
+    assert "roundabout scenarios: error" not in res.stderr
+
+
+def test_missing_and_unreadable_inputs_name_the_path(tmp_path: Path) -> None:
+    net = str(get_scenario("paper").net_file)
+    out = tmp_path / "out.csv"
+    missing = tmp_path / "missing.csv"
+    for args in (
+        ["estimate", str(missing), "--out", str(out)],
+        ["segment", str(missing), "--map", net, "--out", str(out)],
+        ["forecast", str(missing), "--map", net, "--out", str(out)],
+        ["plot", str(missing), "--out", str(tmp_path / "p.png")],
+    ):
+        _one_error_line(run(*args), "missing.csv", "not found")
+    _one_error_line(run("estimate", str(tmp_path), "--out", str(out)), "is a directory")
+    _one_error_line(run("map", str(tmp_path / "no.net.xml")), "no.net.xml", "not found")
+    res = run("record", "--net", str(tmp_path / "no.net.xml"), "--seconds", "5", "--seed", "1",
+              "--out", str(out))  # fmt: skip
+    _one_error_line(res, "no.net.xml", "not found")
+    res = run("record", "--net", net, "--routes", str(tmp_path / "no.rou.xml"), "--seconds", "5",
+              "--seed", "1", "--out", str(out))  # fmt: skip
+    _one_error_line(res, "no.rou.xml", "not found")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_outputs_in_a_missing_directory_or_of_an_unknown_format_fail_first(
+    recorded: Path, tmp_path: Path
+) -> None:
+    net = str(get_scenario("paper").net_file)
+    nowhere = tmp_path / "nowhere"
+    for args in (
+        ["noisify", str(recorded), "--seed", "1", "--out", str(nowhere / "n.csv")],
+        ["estimate", str(recorded), "--out", str(nowhere / "e.csv")],
+        ["segment", str(recorded), "--map", net, "--out", str(nowhere / "s.csv")],
+        ["forecast", str(recorded), "--map", net, "--out", str(nowhere / "f.csv")],
+        ["map", net, "--json", str(nowhere / "m.json")],
+        ["evaluate", "--agent", "cautious", "--episodes", "1", "--json", str(nowhere / "e.json")],
+    ):
+        _one_error_line(run(*args), "nowhere", "does not exist")
+    res = run("record", "--scenario", "paper", "--seconds", "5", "--seed", "1",
+              "--out", str(tmp_path / "t.csv"), "--plot", str(tmp_path / "t.xyz"))  # fmt: skip
+    _one_error_line(res, "unknown format 'xyz'")
+    res = run("evaluate", "--agent", "cautious", "--episodes", "1", "--plot", str(tmp_path / "e.x"))
+    _one_error_line(res, "unknown format 'x'")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_forecast_no_filter_needs_estimates(tmp_path: Path) -> None:
+    raw = tmp_path / "raw.csv"
+    raw.write_text("track_id,time,x,y,heading\n" + "".join(
+        f"1,{i / 10:.1f},{i},0,0\n" for i in range(20)))  # fmt: skip
+    res = run("forecast", str(raw), "--map", str(get_scenario("paper").net_file), "--no-filter",
+              "--out", str(tmp_path / "f.csv"))  # fmt: skip
+    _one_error_line(res, "raw.csv", "speed and yaw_rate")
+
+
+def test_demo_mp4_without_ffmpeg_fails_before_any_work(tmp_path: Path) -> None:
+    import os
+
+    pic = tmp_path / "demo.png"
+    empty = tmp_path / "bin"
+    empty.mkdir()
+    res = subprocess.run(
+        [sys.executable, "-m", "agents.cli", "demo", "--seconds", "5", "--out", str(pic),
+         "--episode", str(tmp_path / "e.mp4")],
+        capture_output=True, text=True, check=False, env={**os.environ, "PATH": str(empty)},
+    )  # fmt: skip
+    _one_error_line(res, "e.mp4", "ffmpeg", ".gif", "directory")
+    assert res.stdout == "" and not pic.exists()
+    res = run("demo", "--seconds", "5", "--out", str(pic), "--episode", str(tmp_path / "e.png"))
+    _one_error_line(res, "e.png", "unknown episode format")
+    assert not pic.exists()
