@@ -307,17 +307,11 @@ def test_human_render_draws_into_a_window_without_returning_frames() -> None:
     assert not plt.fignum_exists(window.number)
 
 
-class _States:
-    """Just enough of VehicleStates for the TTC computation."""
+def _ttc(xy: list, heading: list, speed: list) -> float:
+    from roundabout_env.envs.ttc import time_to_collision
 
-    def __init__(self, xy: list, heading: list, speed: list) -> None:
-        self.ids = ["ego", *(f"c{i}" for i in range(len(xy) - 1))]
-        self.xy = np.array(xy, dtype=float)
-        self.heading = np.array(heading, dtype=float)
-        self.speed = np.array(speed, dtype=float)
-
-    def index(self, vid: str) -> int:
-        return self.ids.index(vid)
+    xy_, h, v = np.array(xy, dtype=float), np.array(heading, dtype=float), np.array(speed, float)
+    return time_to_collision(xy_[0], h[0], v[0], xy_[1:], h[1:], v[1:])
 
 
 @pytest.mark.parametrize(
@@ -332,21 +326,13 @@ class _States:
     ],
 )
 def test_time_to_collision_of_boxes(xy: list, heading: list, speed: list, expected: float) -> None:
-    from roundabout_env.envs.roundabout import RoundaboutEnv
-
-    ttc = RoundaboutEnv._time_to_collision(None, _States(xy, heading, speed))  # type: ignore[arg-type]
-    assert ttc == pytest.approx(expected)
+    assert _ttc(xy, heading, speed) == pytest.approx(expected)
 
 
 def test_time_to_collision_of_a_crossing_car_is_when_the_boxes_first_touch() -> None:
-    from roundabout_env.envs.roundabout import RoundaboutEnv
-
     # both reach (20, 0) at 2 s; at right angles the bounding box of the other car in the
     # ego's frame is 3.4 m each side on both axes (2.5 + 0.9), reached 0.34 s earlier
-    ttc = RoundaboutEnv._time_to_collision(
-        None,  # type: ignore[arg-type]
-        _States([[0, 0], [20, -20]], [0, math.pi / 2], [10, 10]),
-    )
+    ttc = _ttc([[0, 0], [20, -20]], [0, math.pi / 2], [10, 10])
     assert ttc == pytest.approx(1.66)
 
 

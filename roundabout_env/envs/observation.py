@@ -1,0 +1,87 @@
+"""Observation encoding: a Scene and the ego to the observation array (or dict)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from roundabout_env.scene import Scene
+
+FloatArray = NDArray[np.float64]
+EGO_FEATURES = 5
+NEIGHBOUR_FEATURES = 15
+#: Every observation component is clipped to +-OBS_BOUND (m, m/s): far beyond any
+#: distance in the sensor range or along a route, but finite for the space checks.
+OBS_BOUND = 1000.0
+
+
+class ObservationEncoder:
+    """Owns the observation space; the layout is in :class:`RoundaboutEnv`'s docstring.
+
+    Args:
+        neighbours: K, the number of nearest cars with a row.
+        horizon: Forecast horizon, s: rows carry the most likely hypothesis at
+            horizon/3, 2 horizon/3 and horizon.
+        obs_format: ``box`` (one flat float32 vector) or ``dict`` (``ego``, ``neighbours``).
+    """
+
+    def __init__(self, neighbours: int, horizon: float, obs_format: Literal["box", "dict"]) -> None:
+        self.k = neighbours
+        self.horizon = horizon
+        self.obs_format = obs_format
+        self.space: spaces.Space[Any]
+        if obs_format == "box":
+            n = EGO_FEATURES + NEIGHBOUR_FEATURES * neighbours
+            self.space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
+        else:
+            self.space = spaces.Dict({
+                "ego": spaces.Box(-OBS_BOUND, OBS_BOUND, (EGO_FEATURES,), np.float32),
+                "neighbours": spaces.Box(
+                    -OBS_BOUND, OBS_BOUND, (neighbours, NEIGHBOUR_FEATURES), np.float32
+                ),
+            })  # fmt: skip
+
+    def encode(
+        self, ego_features: FloatArray, ego_xy: FloatArray, ego_heading: float, scene: Scene
+    ) -> Any:
+        """The observation of ``ego_features`` (5,) and the K nearest cars of ``scene``.
+
+        The rows are in the frame of an ego at ``ego_xy`` (m) heading ``ego_heading`` (rad).
+        """
+        feats = self.neighbour_rows(scene, float(ego_xy[0]), float(ego_xy[1]), ego_heading)
+        table = np.zeros((self.k, NEIGHBOUR_FEATURES))
+        if len(feats):
+            order = np.argsort(np.hypot(feats[:, 1], feats[:, 2]))[: self.k]
+            table[: len(order)] = feats[order]
+        ego = np.clip(ego_features, -OBS_BOUND, OBS_BOUND)
+        table = np.clip(table, -OBS_BOUND, OBS_BOUND)
+        if self.obs_format == "box":
+            return np.concatenate([ego, table.ravel()]).astype(np.float32)
+        return {"ego": ego.astype(np.float32), "neighbours": table.astype(np.float32)}
+
+    def neighbour_rows(self, scene: Scene, ex: float, ey: float, eh: float) -> FloatArray:
+        """(N, 15) rows of every car of ``scene``, in scene order, ego frame."""
+        n = len(scene.ids)
+        if not n:
+            return np.zeros((0, NEIGHBOUR_FEATURES))
+        c, sn = math.cos(eh), math.sin(eh)
+
+        def frame(px: FloatArray, py: FloatArray) -> tuple[FloatArray, FloatArray]:
+            dx, dy = px - ex, py - ey
+            return c * dx + sn * dy, -sn * dx + c * dy
+
+        times = scene.times
+        steps = [int(np.argmin(np.abs(times - self.horizon * k / 3.0))) for k in (1, 2, 3)]
+        fut = np.array([hyps[0][2][steps] for hyps in scene.hypotheses])  # (N, 3, 2)
+        rx, ry = frame(scene.xy[:, 0], scene.xy[:, 1])
+        fx, fy = frame(fut[..., 0], fut[..., 1])
+        rel = scene.heading - eh
+        sx, sy = scene.std[:, 0], scene.std[:, 1]
+        cols = [np.ones(n), rx, ry, np.cos(rel), np.sin(rel), scene.speed, sx, sy]
+        cols += [scene.merge_probability]
+        cols += [fx[:, 0], fy[:, 0], fx[:, 1], fy[:, 1], fx[:, 2], fy[:, 2]]
+        return np.column_stack(cols)

@@ -1,0 +1,203 @@
+"""What the ego knows of the other cars: one :class:`Perception` per observation mode.
+
+Each turns SUMO's states into a :class:`~roundabout_env.scene.Scene` (world frame):
+``feed`` is called with every SUMO step (the tracker needs them all), ``sense`` once per
+decision. ``truth``: SUMO's states; ``measured``: noisy positions and headings, speed
+from the last two measurements; ``predicted``: the prediction stack on noisy measurements.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from predictor.forecast import ForecastParams
+from predictor.roadmap import RoadMap
+from predictor.stack import PredictionStack
+from roundabout_env.config import RoundaboutConfig
+from roundabout_env.envs.traffic import EGO
+from roundabout_env.scene import Hypothesis, Scene
+from roundabout_env.sumo_adapter import VehicleStates
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Percept:
+    """A scene and the (N, 2, 2) covariance of its positions, m^2 (for the 95% ellipses)."""
+
+    scene: Scene
+    xy_cov: FloatArray
+
+
+class Perception:
+    """Base: ground truth of the cars within ``sensor_range`` of the ego (``truth``)."""
+
+    def __init__(self, cfg: RoundaboutConfig, road: RoadMap) -> None:
+        self.cfg = cfg
+        self.road = road
+        self.rng = np.random.default_rng(0)
+
+    def reset(self, rng: np.random.Generator, states: VehicleStates) -> None:
+        """Forget the last episode; measurement noise is drawn from ``rng`` from now on."""
+        self.rng = rng
+
+    def feed(self, states: VehicleStates) -> None:
+        """Take one SUMO step's states (only the tracker uses them)."""
+
+    def sense(self, states: VehicleStates) -> Percept:
+        """The scene at a decision step."""
+        idx = self._in_range(states)
+        s = states
+        x, y, h, v = (s.xy[idx, 0].copy(), s.xy[idx, 1].copy(), s.heading[idx].copy(),
+                      s.speed[idx].copy())  # fmt: skip
+        ids = tuple(s.ids[i] for i in idx)
+        merge = np.array([
+            float(self.road.lanes[s.lane[i]].policy == "merge") if s.lane[i] in self.road.lanes
+            else 0.0
+            for i in idx
+        ])  # fmt: skip
+        return self._constant_velocity(ids, x, y, h, v, np.zeros(len(idx)), merge)
+
+    def _in_range(self, s: VehicleStates) -> list[int]:
+        e = s.index(EGO)
+        ex, ey = s.xy[e, 0], s.xy[e, 1]
+        r = self.cfg.sensor_range
+        return [
+            i
+            for i, vid in enumerate(s.ids)
+            if vid != EGO and np.hypot(s.xy[i, 0] - ex, s.xy[i, 1] - ey) <= r
+        ]
+
+    def _constant_velocity(
+        self,
+        ids: tuple[str, ...],
+        x: FloatArray,
+        y: FloatArray,
+        h: FloatArray,
+        v: FloatArray,
+        std: FloatArray,
+        merge: FloatArray,
+    ) -> Percept:
+        dt = 0.1
+        times = dt * np.arange(1, round(self.cfg.horizon / dt) + 1)
+        cv = np.stack(
+            [x[:, None] + (v * np.cos(h))[:, None] * times,
+             y[:, None] + (v * np.sin(h))[:, None] * times], axis=-1,
+        )  # fmt: skip
+        hyps = tuple((("constant velocity", 1.0, cv[j]),) for j in range(len(ids)))
+        scene = _scene(ids, x, y, h, v, std, std, merge, times, hyps)
+        cov = np.zeros((len(ids), 2, 2))
+        cov[:, 0, 0] = cov[:, 1, 1] = std**2
+        return Percept(scene, cov)
+
+
+class MeasuredPerception(Perception):
+    """Noisy measurements at each decision; speed from the last two; merge 0.5 (unknown)."""
+
+    def reset(self, rng: np.random.Generator, states: VehicleStates) -> None:
+        """Forget the last measurements (a car's first has speed 0)."""
+        super().reset(rng, states)
+        self._last: dict[str, tuple[float, float]] = {}
+
+    def sense(self, states: VehicleStates) -> Percept:
+        """Measure the cars in range; std ``xy_std``, constant-velocity forecasts."""
+        cfg, s = self.cfg, states
+        idx = self._in_range(s)
+        ids = tuple(s.ids[i] for i in idx)
+        noise = self.rng.standard_normal((len(idx), 3)) * np.array(
+            [cfg.xy_std, cfg.xy_std, cfg.heading_std]
+        )
+        x, y = s.xy[idx, 0] + noise[:, 0], s.xy[idx, 1] + noise[:, 1]
+        h = s.heading[idx] + noise[:, 2]
+        v = np.zeros(len(idx))
+        for j, car in enumerate(ids):
+            prev = self._last.get(car)
+            if prev:
+                v[j] = math.hypot(x[j] - prev[0], y[j] - prev[1]) / cfg.decision_period
+        self._last = {car: (x[j], y[j]) for j, car in enumerate(ids)}
+        std = np.full(len(idx), cfg.xy_std)
+        return self._constant_velocity(ids, x, y, h, v, std, np.full(len(idx), 0.5))
+
+
+class PredictedPerception(Perception):
+    """The :class:`~predictor.stack.PredictionStack` fed noisy measurements every SUMO step."""
+
+    def __init__(self, cfg: RoundaboutConfig, road: RoadMap) -> None:
+        super().__init__(cfg, road)
+        # built once: its map tables and route cache are kept between episodes
+        self.stack = PredictionStack(
+            road, cfg.step_length, forecast_params=ForecastParams(horizon=cfg.horizon)
+        )
+        self._noise_std = np.array([cfg.xy_std, cfg.xy_std, cfg.heading_std])
+        self._fresh = True
+
+    def reset(self, rng: np.random.Generator, states: VehicleStates) -> None:
+        """Reset the stack (after the first episode) and feed it the first states."""
+        super().reset(rng, states)
+        if not self._fresh:
+            self.stack.reset()
+        self._fresh = False
+        self.feed(states)
+
+    def feed(self, states: VehicleStates) -> None:
+        """Measure the cars in range (noisy x, y, heading) and step the stack."""
+        e = states.index(EGO)
+        d = states.xy - states.xy[e]
+        in_range = np.hypot(d[:, 0], d[:, 1]) <= self.cfg.sensor_range
+        in_range[e] = False
+        near = np.flatnonzero(in_range)
+        noise = self.rng.standard_normal((len(near), 3)) * self._noise_std
+        z = np.column_stack([states.xy[near], states.heading[near]]) + noise
+        self.stack.step(states.time, [states.ids[i] for i in near], z)
+
+    def sense(self, states: VehicleStates) -> Percept:
+        """The stack's estimates, std, merge posterior and forecast hypotheses."""
+        stack = self.stack
+        est = stack.frame
+        assert est is not None and stack.forecaster is not None
+        hyps = stack.forecast(est)
+        fp = stack.forecaster.params
+        hypotheses = tuple(
+            tuple((hy.name, float(hy.probability), hy.mean) for hy in car) for car in hyps
+        )
+        scene = _scene(est.ids, est.x[:, 0], est.x[:, 1], est.x[:, 2], est.x[:, 3],
+                       np.sqrt(est.P[:, 0, 0]), np.sqrt(est.P[:, 1, 1]), est.merge_probability,
+                       fp.dt * np.arange(1, fp.steps + 1), hypotheses)  # fmt: skip
+        return Percept(scene, est.P[:, :2, :2].copy())
+
+
+PERCEPTIONS: dict[str, type[Perception]] = {
+    "truth": Perception,
+    "measured": MeasuredPerception,
+    "predicted": PredictedPerception,
+}
+
+
+def _scene(
+    ids: Sequence[str],
+    x: FloatArray,
+    y: FloatArray,
+    h: FloatArray,
+    v: FloatArray,
+    sx: FloatArray,
+    sy: FloatArray,
+    merge: FloatArray,
+    times: NDArray[Any],
+    hypotheses: tuple[tuple[Hypothesis, ...], ...],
+) -> Scene:
+    return Scene(
+        ids=tuple(ids),
+        xy=np.column_stack([x, y]).reshape(-1, 2),
+        heading=np.asarray(h, dtype=np.float64),
+        speed=np.asarray(v, dtype=np.float64),
+        std=np.column_stack([sx, sy]).reshape(-1, 2),
+        merge_probability=np.asarray(merge, dtype=np.float64),
+        times=np.asarray(times, dtype=np.float64),
+        hypotheses=hypotheses,
+    )

@@ -1,0 +1,201 @@
+"""Frames of the environment (``rgb_array`` arrays, or a ``human`` matplotlib window)."""
+
+from __future__ import annotations
+
+import io
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from predictor.roadmap import RoadMap
+from roundabout_env.envs.perception import Percept
+from roundabout_env.envs.route import EgoRoute
+from roundabout_env.envs.traffic import EGO
+from roundabout_env.envs.ttc import CAR_LENGTH, CAR_WIDTH
+from roundabout_env.sumo_adapter import VehicleStates
+
+#: Frame size (inches at DPI: 640 x 640 pixels), half the view's width (m), and how far
+#: from the view's centre the ego may be (m): the view stays on the ring while the ego is
+#: near it and follows the ego on its approach and exit.
+SIZE_IN, DPI = 8.0, 80
+HALF_VIEW = 50.0
+EGO_MARGIN = 38.0
+EGO_COLOUR, CAR_COLOUR, UNKNOWN_COLOUR = "#1f77b4", "#8c8c8c", "#9467bd"
+LABELLED = 3  # the ego's nearest cars whose hypotheses are labelled with their probability
+
+
+def view_centre(road: RoadMap, ego_xy: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    """The ring centre, pulled toward the ego until the ego is within ``EGO_MARGIN`` m."""
+    centre = np.asarray(road.centre, dtype=np.float64)
+    if ego_xy is None:
+        return centre
+    d = ego_xy - centre
+    gap = float(np.hypot(*d))
+    return centre if gap <= EGO_MARGIN else centre + d * (1.0 - EGO_MARGIN / gap)
+
+
+def box(xy: NDArray[np.float64], heading: float) -> NDArray[np.float64]:
+    """The corners (4, 2) of a car's CAR_LENGTH x CAR_WIDTH box, m."""
+    c, s = math.cos(heading), math.sin(heading)
+    hl, hw = CAR_LENGTH / 2.0, CAR_WIDTH / 2.0
+    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+    out: NDArray[np.float64] = xy + local @ np.array([[c, s], [-s, c]])
+    return out
+
+
+class Renderer:
+    """Draws lanes, SUMO's cars, the ego and its route, and what the ego perceives.
+
+    The title gives the scenario, the mode and the episode time (s since reset). The
+    perceived cars (``measured``, ``predicted``) are outlined at their estimates with
+    their 95% position ellipse; each car's forecast hypotheses are drawn with line width
+    and opacity growing with their probability, and those of the ego's nearest cars are
+    labelled with it. Colours: CHAMP's lane keep / merge (``predicted``), the lane's
+    ground truth (``truth``), unknown (``measured``).
+    """
+
+    def __init__(
+        self, road: RoadMap, scenario: str, mode: str, render_mode: str | None, fps: float
+    ) -> None:
+        self.road, self.scenario, self.mode = road, scenario, mode
+        self.render_mode, self.fps = render_mode, fps
+        self.window: Any = None  # the pyplot figure of render_mode "human"
+
+    def render(
+        self,
+        states: VehicleStates | None,
+        percept: Percept | None,
+        route: EgoRoute | None,
+        episode_time: float,
+    ) -> NDArray[np.uint8] | None:
+        """An (H, W, 3) uint8 frame (``rgb_array``), or draw the window (``human``)."""
+        if self.render_mode == "human":
+            import matplotlib.pyplot as plt
+
+            if self.window is None or not plt.fignum_exists(self.window.number):
+                self.window = plt.figure(figsize=(SIZE_IN, SIZE_IN), dpi=DPI)
+            self.window.clf()
+            self.draw(self.window, states, percept, route, episode_time)
+            plt.pause(1.0 / self.fps)
+            return None
+        from roundabout_env.plotting import new_figure
+
+        fig = new_figure(SIZE_IN, dpi=DPI)
+        self.draw(fig, states, percept, route, episode_time)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="rgba", dpi=fig.dpi)
+        width, height = fig.canvas.get_width_height()
+        rgba = np.frombuffer(buf.getvalue(), dtype=np.uint8).reshape(height, width, 4)
+        out: NDArray[np.uint8] = rgba[..., :3].copy()
+        return out
+
+    def close(self) -> None:
+        """Close the ``human`` window."""
+        if self.window is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self.window)
+            self.window = None
+
+    def colour(self, merge_probability: float) -> str:
+        """A perceived car's colour by its merge probability and the mode."""
+        from roundabout_env.plotting import POLICY_COLOURS
+
+        if self.mode == "measured":
+            return UNKNOWN_COLOUR
+        return POLICY_COLOURS["merge" if merge_probability > 0.5 else "lane_keep"]
+
+    def draw(
+        self,
+        fig: Any,
+        states: VehicleStates | None,
+        percept: Percept | None,
+        route: EgoRoute | None,
+        episode_time: float,
+    ) -> None:
+        """Draw one frame into the matplotlib figure ``fig``."""
+        from matplotlib.patches import Polygon
+
+        from roundabout_env.plotting import covariance_ellipse, draw_map
+
+        ax = fig.add_axes((0.0, 0.0, 1.0, 0.95))
+        ax.set_axis_off()
+        ego = None
+        if states is not None and EGO in states.ids:
+            ego = states.xy[states.index(EGO)]
+        cx, cy = view_centre(self.road, ego)
+        ax.set_xlim(cx - HALF_VIEW, cx + HALF_VIEW)
+        ax.set_ylim(cy - HALF_VIEW, cy + HALF_VIEW)
+        draw_map(ax, self.road, centrelines=False)
+        fig.suptitle(f"{self.scenario}, {self.mode} observations: t = {episode_time:.1f} s",
+                     y=0.985, fontsize=13)  # fmt: skip
+        if route is not None:
+            ax.plot(*route.xy.T, color=EGO_COLOUR, lw=1.0, ls="--", alpha=0.6, zorder=2)
+        if states is not None:
+            for i, vid in enumerate(states.ids):
+                corners = box(states.xy[i], float(states.heading[i]))
+                ego_car = vid == EGO
+                ax.add_patch(Polygon(corners, closed=True, zorder=5 if ego_car else 3,
+                                     color=EGO_COLOUR if ego_car else CAR_COLOUR))  # fmt: skip
+        if percept is not None:
+            self._perceived(ax, percept, ego, covariance_ellipse, Polygon)
+        self._scale_bar(ax)
+        self._legend(ax)
+
+    def _perceived(self, ax: Any, percept: Percept, ego: Any, ellipse: Any, polygon: Any) -> None:
+        scene = percept.scene
+        near = set()
+        if ego is not None and len(scene.ids):
+            near = set(np.argsort(np.hypot(*(scene.xy - ego).T))[:LABELLED].tolist())
+        for i in range(len(scene.ids)):
+            colour = self.colour(float(scene.merge_probability[i]))
+            if self.mode != "truth":
+                ax.add_patch(polygon(box(scene.xy[i], float(scene.heading[i])), closed=True,
+                                     fill=False, color=colour, lw=1.2, zorder=4))  # fmt: skip
+            if np.any(percept.xy_cov[i] > 0):
+                ax.add_patch(ellipse(scene.xy[i], percept.xy_cov[i], colour, lw=1.5))
+            for _name, p, mean in scene.hypotheses[i]:
+                path = np.vstack([scene.xy[i], mean])
+                ax.plot(*path.T, color=colour, alpha=0.25 + 0.75 * p, lw=0.5 + 3.0 * p, zorder=4)
+                if i in near and p >= 0.05:
+                    ax.text(*mean[-1], f"{p:.2f}", fontsize=8, color=colour, zorder=6,
+                            ha="center", va="bottom", clip_on=True,
+                            bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none",
+                                  "alpha": 0.7})  # fmt: skip
+
+    def _scale_bar(self, ax: Any) -> None:
+        x0, x1 = ax.get_xlim()
+        y0, y1 = ax.get_ylim()
+        bx, by = x1 - 0.04 * (x1 - x0) - 20.0, y0 + 0.04 * (y1 - y0)
+        ax.plot([bx, bx + 20.0], [by, by], color="k", lw=3, solid_capstyle="butt", zorder=7)
+        ax.text(bx + 10.0, by + 0.012 * (y1 - y0), "20 m", ha="center", va="bottom",
+                fontsize=10, zorder=7)  # fmt: skip
+
+    def _legend(self, ax: Any) -> None:
+        from matplotlib.lines import Line2D
+        from matplotlib.patches import Ellipse, Patch
+
+        from roundabout_env.plotting import POLICY_COLOURS
+
+        marks: list[Any] = [
+            Patch(color=EGO_COLOUR, label="ego (dashed: its route)"),
+            Patch(color=CAR_COLOUR, label="other cars (SUMO)"),
+        ]
+        if self.mode == "measured":
+            marks.append(Patch(fill=False, ec=UNKNOWN_COLOUR, label="measured (policy unknown)"))
+        else:
+            who = "CHAMP" if self.mode == "predicted" else "true lane"
+            for pol in ("lane_keep", "merge"):
+                marks.append(Patch(fill=False, ec=POLICY_COLOURS[pol], lw=1.2,
+                                   label=f"{who}: {pol.replace('_', ' ')}"))  # fmt: skip
+        if self.mode != "truth":
+            marks.append(Ellipse((0, 0), 1, 1, fill=False, ec="k", lw=1.5,
+                                 label="95% position ellipse"))  # fmt: skip
+        what = "constant velocity" if self.mode != "predicted" else "hypotheses"
+        marks.append(Line2D([], [], color="k", lw=3.0, alpha=0.9,
+                            label=f"forecast {what}: width, opacity ~ p"))  # fmt: skip
+        marks.append(Line2D([], [], ls="", marker="$0.7$", color="k", ms=14,
+                            label=f"p of the {LABELLED} nearest cars' hypotheses"))  # fmt: skip
+        ax.legend(handles=marks, loc="upper left", fontsize=9, framealpha=0.85)
