@@ -26,6 +26,22 @@ That table is the ground truth of the paper's two policies (eq. 42): a car is me
 while it is on a junction connection that joins an approach to the ring or the ring to
 an exit, and keeping its lane everywhere else.
 
+Arms come from the ring's junction nodes, not from angles: every ring node at which
+approach edges end or exit edges start is one arm, whose approaches and exits are those
+edges. An arm may be entry-only (no exit edges) or exit-only (no approach edges); a ring
+node that no arm edge touches (a node splitting a ring edge) is no arm. So a road whose
+approach and exit meet the ring at two different nodes is two arms.
+
+Arm numbering, the same rule on every map (SUMO nets and JSON geometry alike): an arm's
+``angle`` is the direction from the ring centre to its ring node (for JSON maps, the
+given arm angle), wrapped to [-pi, pi) by :func:`wrap_arm_angle`, and arms are numbered
+0, 1, ... by increasing angle, i.e. counter-clockwise starting from west (-pi). An arm
+within :data:`ARM_ANGLE_TOLERANCE` (0.5 degrees) of west on either side gets the angle
+-pi exactly, so a west arm is arm 0 whether its node lies numerically just above or just
+below the -x axis (coordinates in net files are rounded to 0.01 m and the centre is a
+circle fit). On a four-arm roundabout aligned with the axes: west 0, south 1, east 2,
+north 3.
+
 Coordinates are metres in the net's frame; angles are radians counter-clockwise from +x.
 """
 
@@ -56,6 +72,13 @@ Policy = Literal["lane_keep", "merge"]
 POLICIES: tuple[Policy, ...] = ("lane_keep", "merge")
 MERGE_KINDS: frozenset[str] = frozenset({"entry_connection", "exit_connection"})
 
+#: Arms within this angle (rad, 0.5 degrees) of west are given the angle -pi exactly (see
+#: :func:`wrap_arm_angle`). Net coordinates are rounded to 0.01 m and the ring centre is
+#: a least-squares fit, so a node meant to lie due west of the centre reads up to about
+#: 1e-3 rad off on a ring of 10 m; 0.5 degrees covers that on rings down to ~2 m radius
+#: and is far below the angle between two arms (their junctions need tens of degrees).
+ARM_ANGLE_TOLERANCE: float = math.radians(0.5)
+
 
 class RoadMapError(ValueError):
     """A map file is missing, malformed, or holds no usable roundabout."""
@@ -75,6 +98,9 @@ class Lane:
         arm: Index of the arm this lane belongs to (approach, exit and their junction
             connections), or None for ring and other lanes.
         speed: Speed limit, m/s (SUMO nets: the lane's ``speed``), or None if unknown.
+        node: The ring node (junction id) the lane is at: the node an approach lane ends
+            at, the node an exit lane starts at, the junction of a junction lane (entry,
+            exit or ring connection); None for ring lanes and other lanes.
     """
 
     id: str
@@ -85,6 +111,7 @@ class Lane:
     width: float
     arm: int | None = None
     speed: float | None = None
+    node: str | None = None
 
     @property
     def policy(self) -> Policy:
@@ -119,13 +146,19 @@ class Arm:
     """One arm of the roundabout (its approach and exit roads).
 
     Attributes:
-        index: Arm number, 0.. in counter-clockwise order of ``angle``.
-        angle: Direction from the ring centre to the arm, rad in (-pi, pi].
-        approach_edges: Edges that enter the ring from this arm (may be empty for an
-            exit-only arm).
-        exit_edges: Edges that leave the ring into this arm (may be empty).
-        entry_point: (2,) where the approach meets the ring junction, m.
-        exit_point: (2,) where the exit leaves the ring junction, m.
+        index: Arm number: 0, 1, ... by increasing ``angle`` (counter-clockwise from west;
+            see the module doc).
+        angle: Direction from the ring centre to the arm's ring node, rad in [-pi, pi)
+            (:func:`wrap_arm_angle`: an arm within :data:`ARM_ANGLE_TOLERANCE` of west has
+            -pi exactly).
+        approach_edges: Edges that enter the ring from this arm (empty for an exit-only
+            arm).
+        exit_edges: Edges that leave the ring into this arm (empty for an entry-only arm).
+        entry_point: (2,) where the approach meets the ring junction, m (the ring node's
+            position for an exit-only arm).
+        exit_point: (2,) where the exit leaves the ring junction, m (the ring node's
+            position for an entry-only arm).
+        node: Id of the ring node (junction) the arm meets the ring at.
     """
 
     index: int
@@ -134,6 +167,7 @@ class Arm:
     exit_edges: tuple[str, ...]
     entry_point: FloatArray
     exit_point: FloatArray
+    node: str = ""
 
 
 @dataclass(frozen=True)
@@ -148,11 +182,13 @@ class RoadMap:
         lane_width: Typical lane width, m (median over lanes).
         lanes: Lane id -> :class:`Lane`.
         connections: Every lane-to-lane link through a junction.
-        arms: The arms, counter-clockwise from the smallest angle in (-pi, pi].
+        arms: The arms, by increasing angle in [-pi, pi) (``arms[k].index == k``).
         ring_edges: Ring edge ids in driving order.
         successors: Normal edge id -> ids of the normal edges reachable through one
             junction (the routing graph).
         source: Where the map came from (file path or a description).
+        ring_nodes: Ids of the ring's junction nodes in driving order (those of no arm
+            included).
     """
 
     centre: FloatArray
@@ -165,6 +201,7 @@ class RoadMap:
     ring_edges: tuple[str, ...]
     successors: Mapping[str, tuple[str, ...]]
     source: str = ""
+    ring_nodes: tuple[str, ...] = ()
     _segments: tuple[FloatArray, FloatArray, NDArray[np.intp]] | None = field(
         default=None, repr=False, compare=False
     )
@@ -185,6 +222,28 @@ class RoadMap:
         """Index of the arm whose direction is closest to ``angle`` (rad)."""
         diffs = [abs(_wrap(angle - arm.angle)) for arm in self.arms]
         return int(np.argmin(diffs))
+
+    def arm_of_node(self, node: str | None) -> int | None:
+        """Index of the arm at ring node ``node``, or None (no arm there, or no node)."""
+        for arm in self.arms:
+            if node is not None and arm.node == node:
+                return arm.index
+        return None
+
+    def exit_arm_of_lane(self, lane_id: str) -> int | None:
+        """The arm whose exit branches off at the ring junction of lane ``lane_id``.
+
+        For a ring junction lane (``ring_connection`` or ``exit_connection``): the arm of
+        its junction node if that arm has an exit; None at a ring node without an exit
+        (an entry-only arm's, or one of no arm) and for every other lane.
+        """
+        lane = self.lane(lane_id)
+        if lane.kind not in ("exit_connection", "ring_connection"):
+            return None
+        arm = self.arm_of_node(lane.node)
+        if arm is None or not self.arms[arm].exit_edges:
+            return None
+        return arm
 
     def polar(self, xy: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Distance from the centre (m) and angle (rad) of points ``xy`` (N, 2)."""
@@ -347,6 +406,17 @@ def _wrap(angle: float) -> float:
     return math.pi if wrapped == -math.pi else wrapped
 
 
+def wrap_arm_angle(angle: float) -> float:
+    """An arm's angle (rad) in [-pi, pi), the key of the arm numbering.
+
+    Angles within :data:`ARM_ANGLE_TOLERANCE` of west (pi or -pi) become -pi exactly.
+    """
+    wrapped = math.atan2(math.sin(angle), math.cos(angle))  # [-pi, pi]
+    if math.pi - abs(wrapped) <= ARM_ANGLE_TOLERANCE:
+        return -math.pi
+    return wrapped
+
+
 def fit_circle(points: FloatArray) -> tuple[FloatArray, float]:
     """Least-squares (Kasa) circle through ``points`` (N, 2): centre (2,) m, radius m."""
     pts = np.asarray(points, dtype=np.float64)
@@ -358,47 +428,6 @@ def fit_circle(points: FloatArray) -> tuple[FloatArray, float]:
     centre = sol[:2]
     radius = math.sqrt(max(sol[2] + float(centre @ centre), 0.0))
     return centre, radius
-
-
-def _group_arms(
-    centre: FloatArray,
-    approach: Mapping[str, FloatArray],
-    exits: Mapping[str, FloatArray],
-    join_angle: float = math.radians(30.0),
-) -> list[tuple[float, list[str], list[str]]]:
-    """Cluster approach and exit edges into arms by their direction from the centre.
-
-    ``approach`` and ``exits`` map edge id -> the point where the edge meets the ring
-    junction. Edges within ``join_angle`` of each other (on the circle) share an arm.
-    """
-    items: list[tuple[float, str, bool]] = []
-    for eid, pt in approach.items():
-        items.append((math.atan2(pt[1] - centre[1], pt[0] - centre[0]), eid, True))
-    for eid, pt in exits.items():
-        items.append((math.atan2(pt[1] - centre[1], pt[0] - centre[0]), eid, False))
-    items.sort()
-    if not items:
-        return []
-    clusters: list[list[tuple[float, str, bool]]] = [[items[0]]]
-    for item in items[1:]:
-        if item[0] - clusters[-1][-1][0] <= join_angle:
-            clusters[-1].append(item)
-        else:
-            clusters.append([item])
-    if len(clusters) > 1 and items[0][0] + 2 * math.pi - clusters[-1][-1][0] <= join_angle:
-        clusters[0] = clusters.pop() + clusters[0]
-    arms = []
-    for cl in clusters:
-        ang = math.atan2(sum(math.sin(a) for a, _, _ in cl), sum(math.cos(a) for a, _, _ in cl))
-        arms.append(
-            (
-                _wrap(ang),
-                sorted(e for _, e, is_in in cl if is_in),
-                sorted(e for _, e, is_in in cl if not is_in),
-            )
-        )
-    arms.sort(key=lambda arm: arm[0])
-    return arms
 
 
 # ---------------------------------------------------------------------- loaders
@@ -418,8 +447,11 @@ def load_sumo_net(path: str | Path) -> RoadMap:
     """Build a :class:`RoadMap` from a SUMO network containing a roundabout.
 
     The ring is the net's first ``<roundabout>`` (netconvert writes one for every
-    roundabout it built or guessed). Raises :class:`RoadMapError` for a missing or
-    unreadable file and for a net without a roundabout.
+    roundabout it built or guessed): its edges, and as ring nodes the nodes it names
+    and those its edges join. Each ring node at which approach edges end or exit edges
+    start is one arm (see the module doc for the numbering). Raises
+    :class:`RoadMapError` for a missing or unreadable file, a net without a roundabout
+    and a roundabout with fewer than two arms.
     """
     p = Path(path)
     if not p.is_file():
@@ -450,6 +482,13 @@ def load_sumo_net(path: str | Path) -> RoadMap:
         ordered.append(nxt)
     if len(ordered) == len(ring_edge_ids):
         ring_edge_ids = ordered
+    ring_node_order: list[str] = []
+    for eid in ring_edge_ids:
+        for node in (net.getEdge(eid).getFromNode().getID(), net.getEdge(eid).getToNode().getID()):
+            if node not in ring_node_order:
+                ring_node_order.append(node)
+    ring_node_order += sorted(ring_nodes - set(ring_node_order))
+    ring_nodes |= set(ring_node_order)
 
     normal_edges = [e for e in net.getEdges(withInternal=False)]
     kinds: dict[str, LaneKind] = {}
@@ -473,8 +512,10 @@ def load_sumo_net(path: str | Path) -> RoadMap:
     # connections, following chains of internal lanes
     connections: list[Connection] = []
     internal_kind: dict[str, LaneKind] = {}
+    internal_node: dict[str, str] = {}  # junction lane -> its ring node
     successors: dict[str, set[str]] = {e.getID(): set() for e in normal_edges}
     for e in normal_edges:
+        at_node = e.getToNode().getID()
         for to_edge, conns in e.getOutgoing().items():
             if to_edge.getFunction() == "internal":
                 continue
@@ -502,32 +543,49 @@ def load_sumo_net(path: str | Path) -> RoadMap:
                     vid = nxt_via
                 for v in via:
                     internal_kind.setdefault(v, ckind)
+                    if at_node in ring_nodes:
+                        internal_node.setdefault(v, at_node)
                 connections.append(
                     Connection(c.getFromLane().getID(), c.getToLane().getID(), tuple(via), ckind)
                 )
 
-    # arms from the points where approaches end and exits start
-    approach_pts = {
-        e.getID(): np.array(e.getLanes()[0].getShape()[-1], dtype=np.float64)
-        for e in normal_edges
-        if kinds[e.getID()] == "approach"
-    }
-    exit_pts = {
-        e.getID(): np.array(e.getLanes()[0].getShape()[0], dtype=np.float64)
-        for e in normal_edges
-        if kinds[e.getID()] == "exit"
-    }
-    grouped = _group_arms(centre, approach_pts, exit_pts)
-    if len(grouped) < 2:
+    # arms from the ring nodes: the approaches that end at a node and the exits that start
+    approach_at: dict[str, list[str]] = {}
+    exit_at: dict[str, list[str]] = {}
+    node_of_edge: dict[str, str] = {}
+    for e in normal_edges:
+        if kinds[e.getID()] == "approach":
+            node_of_edge[e.getID()] = e.getToNode().getID()
+            approach_at.setdefault(e.getToNode().getID(), []).append(e.getID())
+        elif kinds[e.getID()] == "exit":
+            node_of_edge[e.getID()] = e.getFromNode().getID()
+            exit_at.setdefault(e.getFromNode().getID(), []).append(e.getID())
+    arm_nodes = []
+    for node in ring_node_order:
+        if node in approach_at or node in exit_at:
+            x, y = net.getNode(node).getCoord()[:2]
+            arm_nodes.append((wrap_arm_angle(math.atan2(y - centre[1], x - centre[0])), node))
+    arm_nodes.sort()
+    if len(arm_nodes) < 2:
         raise RoadMapError(f"{p}: the roundabout has fewer than two arms")
     arm_of_edge: dict[str, int] = {}
     arms: list[Arm] = []
-    for i, (ang, ins, outs) in enumerate(grouped):
+    for i, (ang, node) in enumerate(arm_nodes):
+        ins, outs = sorted(approach_at.get(node, [])), sorted(exit_at.get(node, []))
         for eid in (*ins, *outs):
             arm_of_edge[eid] = i
-        entry = np.mean([approach_pts[e] for e in ins], axis=0) if ins else centre.copy()
-        exit_ = np.mean([exit_pts[e] for e in outs], axis=0) if outs else centre.copy()
-        arms.append(Arm(i, ang, tuple(ins), tuple(outs), entry, exit_))
+        node_xy = np.array(net.getNode(node).getCoord()[:2], dtype=np.float64)
+        entry = (
+            np.mean([net.getEdge(e).getLanes()[0].getShape()[-1] for e in ins], axis=0)
+            if ins
+            else node_xy.copy()
+        )
+        exit_ = (
+            np.mean([net.getEdge(e).getLanes()[0].getShape()[0] for e in outs], axis=0)
+            if outs
+            else node_xy.copy()
+        )
+        arms.append(Arm(i, ang, tuple(ins), tuple(outs), entry, exit_, node))
 
     lanes: dict[str, Lane] = {}
     for e in normal_edges:
@@ -541,6 +599,7 @@ def load_sumo_net(path: str | Path) -> RoadMap:
                 float(ln.getWidth()),
                 arm_of_edge.get(e.getID()),
                 float(ln.getSpeed()),
+                node_of_edge.get(e.getID()),
             )
     conn_arm: dict[str, int | None] = {}
     for c in connections:
@@ -564,6 +623,7 @@ def load_sumo_net(path: str | Path) -> RoadMap:
                 float(ln.getWidth()),
                 conn_arm.get(lid),
                 float(ln.getSpeed()),
+                internal_node.get(lid),
             )
 
     radii = _ring_lane_radii(centre, [lanes[lid] for lid in lanes if lanes[lid].kind == "ring"])
@@ -579,6 +639,7 @@ def load_sumo_net(path: str | Path) -> RoadMap:
         ring_edges=tuple(ring_edge_ids),
         successors={k: tuple(sorted(v)) for k, v in successors.items()},
         source=str(p),
+        ring_nodes=tuple(ring_node_order),
     )
 
 
@@ -619,9 +680,10 @@ def load_json_map(path: str | Path) -> RoadMap:
 
     (the last four optional). ``ring_radius`` is the radius of the ring carriageway's
     centre (m); arm angles are the directions from the centre to each arm (degrees CCW
-    from +x); traffic drives on the right (counter-clockwise ring). Lane centrelines
-    are synthesised: straight arms, circular ring lanes and smooth (cubic Hermite)
-    entry and exit connections.
+    from +x; the arms are numbered by them as on SUMO nets: increasing angle in
+    [-180, 180), 180 read as -180); traffic drives on the right (counter-clockwise
+    ring). Lane centrelines are synthesised: straight arms, circular ring lanes and
+    smooth (cubic Hermite) entry and exit connections.
     """
     p = Path(path)
     try:
@@ -708,14 +770,19 @@ def synthesize_map(
     junction_radius: float = 4.0,
     source: str = "synthetic",
 ) -> RoadMap:
-    """Build a right-hand-traffic roundabout map from its geometry (m, rad)."""
+    """Build a right-hand-traffic roundabout map from its geometry (m, rad).
+
+    Arm ``k`` (numbered by :func:`wrap_arm_angle` of ``arm_angles``, as on SUMO nets)
+    has the approach ``a<k>_in``, the exit ``a<k>_out`` and the ring node ``r<k>``; the
+    ring edge ``ring<k>`` runs from arm ``k``'s junction to the next arm's.
+    """
     if not ring_radius > 0 or not lane_width > 0 or not approach_length > 0 or junction_radius < 0:
         raise RoadMapError("ring_radius, lane_width and approach_length must be positive")
     if ring_lanes < 1 or arm_lanes < 1:
         raise RoadMapError("ring_lanes and arm_lanes must be at least 1")
     if ring_radius <= ring_lanes * lane_width / 2:
         raise RoadMapError("ring_radius must exceed half the ring carriageway's width")
-    angs = sorted(_wrap(a) for a in arm_angles)
+    angs = sorted(wrap_arm_angle(a) for a in arm_angles)
     if len(angs) < 2:
         raise RoadMapError("a roundabout needs at least two arms")
     gaps = np.diff([*angs, angs[0] + 2 * math.pi])
@@ -740,13 +807,15 @@ def synthesize_map(
             start = centre + (near + approach_length) * u + off * t
             end = centre + near * u + off * t
             lanes[f"{ein}_{i}"] = Lane(
-                f"{ein}_{i}", ein, i, "approach", np.array([start, end]), lane_width, k
-            )
+                f"{ein}_{i}", ein, i, "approach", np.array([start, end]), lane_width, k,
+                node=f"r{k}",
+            )  # fmt: skip
             ex0 = centre + near * u - off * t
             ex1 = centre + (near + approach_length) * u - off * t
             lanes[f"{eout}_{i}"] = Lane(
-                f"{eout}_{i}", eout, i, "exit", np.array([ex0, ex1]), lane_width, k
-            )
+                f"{eout}_{i}", eout, i, "exit", np.array([ex0, ex1]), lane_width, k,
+                node=f"r{k}",
+            )  # fmt: skip
             rl = min(i, ring_lanes - 1)
             r = radii[rl]
             a_in = phi + half
@@ -761,6 +830,7 @@ def synthesize_map(
                 _hermite(end, -u, p_in, t_in),
                 lane_width,
                 k,
+                node=f"r{k}",
             )
             connections.append(
                 Connection(f"{ein}_{i}", f"ring{k}_{rl}", (vid,), "entry_connection")
@@ -777,6 +847,7 @@ def synthesize_map(
                 _hermite(p_out, t_out, ex0, u),
                 lane_width,
                 k,
+                node=f"r{k}",
             )
             prev = (k - 1) % n
             connections.append(
@@ -793,6 +864,7 @@ def synthesize_map(
                 (eout,),
                 centre + near * u + 0.5 * arm_lanes * lane_width * t,
                 centre + near * u - 0.5 * arm_lanes * lane_width * t,
+                f"r{k}",
             )
         )
     for k, phi in enumerate(angs):
@@ -810,6 +882,7 @@ def synthesize_map(
                 "ring_connection",
                 _arc(centre, r, nxt - half, nxt + half),
                 lane_width,
+                node=f"r{(k + 1) % n}",
             )
             connections.append(Connection(lid, f"ring{(k + 1) % n}_{i}", (vid,), "ring_connection"))
     return RoadMap(
@@ -823,6 +896,7 @@ def synthesize_map(
         ring_edges=tuple(f"ring{k}" for k in range(n)),
         successors={k: tuple(sorted(v)) for k, v in successors.items()},
         source=source,
+        ring_nodes=tuple(f"r{k}" for k in range(n)),
     )
 
 

@@ -18,6 +18,15 @@ the commit before the batched stack (``PredictionStack``) replaced the per-car l
 here uses the per-car API (``Tracker``, ``OnlineChamp``, ``Forecaster``) on purpose: it
 is the reference. Rerun it only to record an intended change of answers, and say so.
 
+One edit since: when the arms came to be numbered from the ring nodes, counter-clockwise
+from west (issue 12), the two-lane net's arms were renumbered (old k is new (k + 1) mod
+4; paper and three-arm kept theirs). Its arm numbers in the file were mapped the same
+way: ``ctx_entry``, the ``exit k`` names of ``fc_name`` and ``cli_fc_name``, and each
+car's forecast rows re-ordered as the forecaster lists ties (exit arms by number), so
+``fc_*`` and ``ctx_*`` rows moved together. Every value is still the old code's, and the
+measurements are those of the recording made with the old two-lane route files (whose
+flows were named and ordered by the old numbers; a new recording would differ).
+
 Usage::
 
     python scripts/make_stack_reference.py [--out tests/data/stack_reference.npz]

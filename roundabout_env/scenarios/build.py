@@ -7,13 +7,22 @@ arm). Traffic drives on the right, so the ring circulates counter-clockwise.
 
 For each scenario this module writes, into ``roundabout_env/scenarios/<name>/``:
 
-- ``<name>.nod.xml``: one node where each arm meets the ring, one at each arm's end;
-- ``<name>.edg.xml``: approach ``a<k>_in`` and exit ``a<k>_out`` of arm ``k``, ring
-  edges ``ring<k>`` as circular arcs, and an explicit ``<roundabout>`` element;
+- ``<name>.nod.xml``: one node ``r<k>`` where arm ``k`` meets the ring, one ``o<k>`` at
+  each arm's end, and a ring node ``x<j>`` at each of ``ring_nodes`` (no arm there);
+- ``<name>.edg.xml``: approach ``a<k>_in`` and exit ``a<k>_out`` of arm ``k`` (only one
+  of them for an entry-only or exit-only arm, see ``arm_kinds``), ring edges ``ring<m>``
+  as circular arcs between consecutive ring nodes, and an explicit ``<roundabout>``
+  element;
 - ``<name>.net.xml``: the network built by the ``netconvert`` of the ``eclipse-sumo``
   wheel (shipped, and checked against a rebuild by the tests);
 - ``<name>.<density>.rou.xml``: vehicle types with driver imperfection and one Poisson
   flow per origin-destination pair (every entry to every exit but its own).
+
+Here ``k`` counts the arms counter-clockwise from the smallest angle in [0, 360) degrees:
+these are names in the files only. The arm numbers of the map, routes and environment
+(``r_<o>_<d>``, ``ego_route``) follow :mod:`predictor.roadmap`'s rule (counter-clockwise
+from west), so ``a0_in`` (the arm at 0 degrees) is arm 2 of a four-arm roundabout aligned
+with the axes.
 
 The route generator (:func:`write_routes`) derives origins, destinations and paths from
 the network's topology with sumolib, so it also works for a user's own roundabout net.
@@ -101,6 +110,10 @@ class RoundaboutSpec:
         lane_width: Lane width, m.
         junction_radius: netconvert's turning radius at the ring nodes, m.
         vtypes: Traffic mix.
+        arm_kinds: Per entry of ``arm_angles``: ``"both"`` (approach and exit),
+            ``"entry"`` (approach only) or ``"exit"`` (exit only); empty: all ``"both"``.
+        ring_nodes: Angles of extra ring nodes without an arm, degrees CCW from +x (each
+            splits the ring edge it lies on).
     """
 
     name: str
@@ -115,6 +128,8 @@ class RoundaboutSpec:
     lane_width: float = 3.5
     junction_radius: float = 4.0
     vtypes: tuple[VehicleType, ...] = field(default=DEFAULT_VTYPES)
+    arm_kinds: tuple[str, ...] = ()
+    ring_nodes: tuple[float, ...] = ()
 
 
 SPECS: dict[str, RoundaboutSpec] = {
@@ -165,23 +180,39 @@ def write_plain_xml(spec: RoundaboutSpec, out_dir: Path) -> tuple[Path, Path]:
     """Write the nodes and edges files of ``spec`` into ``out_dir``; return their paths."""
     if len(spec.arm_angles) < 2:
         raise ValueError(f"scenario {spec.name!r}: a roundabout needs at least two arms")
-    angles = sorted(a % 360.0 for a in spec.arm_angles)
-    if len(set(angles)) != len(angles):
-        raise ValueError(f"scenario {spec.name!r}: two arms share an angle: {spec.arm_angles}")
+    kinds = spec.arm_kinds or ("both",) * len(spec.arm_angles)
+    if len(kinds) != len(spec.arm_angles) or not set(kinds) <= {"both", "entry", "exit"}:
+        raise ValueError(
+            f"scenario {spec.name!r}: arm_kinds must give 'both', 'entry' or 'exit' for each "
+            f"arm angle, got {spec.arm_kinds}"
+        )
+    by_angle = sorted(zip((a % 360.0 for a in spec.arm_angles), kinds, strict=True))
+    angles = [a for a, _ in by_angle]
+    extra = sorted(a % 360.0 for a in spec.ring_nodes)
+    if len(set(angles) | set(extra)) != len(angles) + len(extra):
+        raise ValueError(
+            f"scenario {spec.name!r}: two arms or ring nodes share an angle: "
+            f"{spec.arm_angles} {spec.ring_nodes}"
+        )
     nodes = ET.Element("nodes")
     edges = ET.Element("edges")
     r, far = spec.radius, spec.radius + spec.approach_length
-    for k, deg in enumerate(angles):
+
+    def ring_node(node_id: str, deg: float) -> None:
         phi = math.radians(deg)
         ET.SubElement(
             nodes,
             "node",
-            id=f"r{k}",
+            id=node_id,
             x=_fmt(r * math.cos(phi)),
             y=_fmt(r * math.sin(phi)),
             type="priority",
             radius=_fmt(spec.junction_radius),
         )
+
+    for k, deg in enumerate(angles):
+        phi = math.radians(deg)
+        ring_node(f"r{k}", deg)
         ET.SubElement(
             nodes,
             "node",
@@ -190,19 +221,27 @@ def write_plain_xml(spec: RoundaboutSpec, out_dir: Path) -> tuple[Path, Path]:
             y=_fmt(far * math.sin(phi)),
             type="dead_end",
         )
-    for k in range(len(angles)):
+    for j, deg in enumerate(extra):
+        ring_node(f"x{j}", deg)
+    for k, (_, kind) in enumerate(by_angle):
         arm = {
             "numLanes": str(spec.arm_lanes),
             "speed": _fmt(spec.arm_speed),
             "width": _fmt(spec.lane_width),
             "priority": "1",
         }
-        ET.SubElement(edges, "edge", {"id": f"a{k}_in", "from": f"o{k}", "to": f"r{k}", **arm})
-        ET.SubElement(edges, "edge", {"id": f"a{k}_out", "from": f"r{k}", "to": f"o{k}", **arm})
-    for k, deg in enumerate(angles):
-        nxt = (k + 1) % len(angles)
+        if kind != "exit":
+            ET.SubElement(edges, "edge", {"id": f"a{k}_in", "from": f"o{k}", "to": f"r{k}", **arm})
+        if kind != "entry":
+            ET.SubElement(edges, "edge", {"id": f"a{k}_out", "from": f"r{k}", "to": f"o{k}", **arm})
+    ring_order = sorted(
+        [(deg, f"r{k}") for k, deg in enumerate(angles)]
+        + [(deg, f"x{j}") for j, deg in enumerate(extra)]
+    )
+    for m, (deg, node) in enumerate(ring_order):
+        nxt = (m + 1) % len(ring_order)
         start = math.radians(deg)
-        end = math.radians(angles[nxt])
+        end = math.radians(ring_order[nxt][0])
         if end <= start:
             end += 2.0 * math.pi
         steps = max(4, math.ceil(math.degrees(end - start) / 3.0))
@@ -215,9 +254,9 @@ def write_plain_xml(spec: RoundaboutSpec, out_dir: Path) -> tuple[Path, Path]:
             edges,
             "edge",
             {
-                "id": f"ring{k}",
-                "from": f"r{k}",
-                "to": f"r{nxt}",
+                "id": f"ring{m}",
+                "from": node,
+                "to": ring_order[nxt][1],
                 "numLanes": str(spec.ring_lanes),
                 "speed": _fmt(spec.ring_speed),
                 "width": _fmt(spec.lane_width),
@@ -238,8 +277,8 @@ def write_plain_xml(spec: RoundaboutSpec, out_dir: Path) -> tuple[Path, Path]:
     ET.SubElement(
         edges,
         "roundabout",
-        nodes=" ".join(f"r{k}" for k in range(len(angles))),
-        edges=" ".join(f"ring{k}" for k in range(len(angles))),
+        nodes=" ".join(node for _, node in ring_order),
+        edges=" ".join(f"ring{m}" for m in range(len(ring_order))),
     )
     nod_path = out_dir / f"{spec.name}.nod.xml"
     edg_path = out_dir / f"{spec.name}.edg.xml"
