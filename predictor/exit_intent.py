@@ -75,19 +75,38 @@ def exits_passed(kinds: Sequence[str]) -> int:
     """Exits a car has passed on the ring, from the kinds of the lanes it was on, in order.
 
     Each stretch on a ``ring_connection`` lane is a ring junction the car drove through
-    without leaving.
+    without leaving. Right only where every ring junction has an exit (the shipped
+    maps); :func:`exits_passed_on` counts by the map's junctions.
     """
     return sum(1 for a, b in itertools.pairwise(kinds) if b == "ring_connection" and a != b)
 
 
+def exits_passed_on(road: RoadMap, lane_ids: Sequence[str]) -> int:
+    """Exits a car has passed on the ring, from the lanes it was on, in order.
+
+    Each stretch on the ``ring_connection`` lanes of a ring junction that has an exit
+    (:meth:`~predictor.roadmap.RoadMap.exit_arm_of_lane`) is an exit passed; ring nodes
+    without an exit (an entry-only arm's, or of no arm) are not counted.
+    """
+    count, prev = 0, None
+    for lid in lane_ids:
+        lane = road.lane(lid)
+        here = lane.node if lane.kind == "ring_connection" else None
+        if here is not None and here != prev and road.exit_arm_of_lane(lid) is not None:
+            count += 1
+        prev = here
+    return count
+
+
 def junction_arm(road: RoadMap, lane_id: str) -> tuple[int | None, str]:
-    """Arm of a ring junction lane (by its nearest arm) and the lane's kind."""
+    """Exit arm of a ring junction lane and the lane's kind.
+
+    The arm is the one whose exit branches off at the lane's junction node
+    (:meth:`~predictor.roadmap.RoadMap.exit_arm_of_lane`): None for lanes that are no
+    ring junction lanes and at ring nodes without an exit.
+    """
     lane = road.lane(lane_id)
-    if lane.kind not in ("exit_connection", "ring_connection"):
-        return None, lane.kind
-    mid = lane.shape[len(lane.shape) // 2]
-    angle = math.atan2(mid[1] - road.centre[1], mid[0] - road.centre[0])
-    return road.arm_of_angle(angle), lane.kind
+    return road.exit_arm_of_lane(lane_id), lane.kind
 
 
 def exit_samples(
@@ -112,7 +131,7 @@ def exit_samples(
         raise ValueError("exit_samples needs lane ids (the lane_id column) to find the junctions")
     dt = tracks.time_step()
     back = max(1, round(horizon / dt))
-    n_arms = len(road.arms)
+    has_exit = [bool(a.exit_edges) for a in road.arms]
     ring_speed = float(
         np.median(state[[road.lane(str(lid)).kind == "ring" for lid in lane_ids], 3])
     )
@@ -142,6 +161,10 @@ def exit_samples(
             r = float(np.hypot(*(state[d_row, :2] - road.centre)))
             lane_r = road.ring_lane_radii[0]
             feats = np.array([accel, state[d_row, 3] / max(ring_speed, 0.1), r - lane_r])
+            # the prior's arm count: the arms a car can leave by, plus its own entry arm
+            # (which geometric_prior leaves out); equal to len(road.arms) when every arm
+            # has an exit
+            n_arms = sum(has_exit) + (entry_arm is not None and not has_exit[entry_arm])
             prior = geometric_prior(n_arms, entry_arm, arm, passed)
             out.append(ExitSample(tid, int(d_row), arm, prior, feats, kind == "exit_connection"))
             if kind == "ring_connection":

@@ -16,10 +16,11 @@ keeps, for every car:
   all cars, shared by CHAMP and the forecaster), the arm it entered from (the first
   approach or entry lane it was matched to) and the exits it has passed on the ring, the
   inputs of the exit prior of :func:`predictor.exit_intent.geometric_prior`. Exits passed
-  counts the ring junctions the car stayed on the ring at: a junction counts once the car
-  is matched to its ring junction lane, or to a ring lane after it, and not while it is
-  matched to that junction's exit, and a junction is left behind only when the car is
-  matched to another one (its own entry junction never counts). The estimates' lane
+  counts the ring junctions with an exit that the car stayed on the ring at: a junction
+  counts once the car is matched to its ring junction lane, or to a ring lane after it,
+  and not while it is matched to that junction's exit, and a junction is left behind
+  only when the car is matched to another one (its own entry junction never counts, nor
+  ring nodes without an exit: an entry-only arm's, or a node of no arm). The estimates' lane
   matches flicker where lanes overlap, at the fork of an exit and where an entry merges
   into the ring; counting every change of the matched lane's kind (the rule that suits
   ground-truth labels) put 2118 of 5202 ring samples one to three exits ahead on the
@@ -545,7 +546,8 @@ def _junction(road: RoadMap, lane: Lane) -> int:
     """The ring junction a lane belongs to, by its arm (-1 for lanes of no junction).
 
     Approach and entry lanes belong to their arm's junction; a ring junction lane to the
-    arm nearest to its middle (the arm whose exit branches off there).
+    arm whose exit branches off at its junction node (-1 at a ring node without an exit:
+    an entry-only arm's, or a node of no arm, which the context does not count).
     """
     if lane.kind in ("approach", "entry_connection"):
         return -1 if lane.arm is None else lane.arm
@@ -585,8 +587,9 @@ def _context_kernel(
         if (junction[s] < 0 or at_entry[s]) and (kind == _APPROACH or kind == _ENTRY_CONNECTION):
             junction[s] = jn
             at_entry[s] = True
-        # at another ring junction: the last one's exit was passed (unless it was the entry)
-        if kind == _RING_CONNECTION and jn != junction[s]:
+        # at another ring junction with an exit: the last one's exit was passed (unless it
+        # was the entry); ring junctions without an exit (jn < 0) change nothing
+        if kind == _RING_CONNECTION and jn >= 0 and jn != junction[s]:
             if junction[s] >= 0 and not at_entry[s]:
                 before[s] += 1
             junction[s] = jn
