@@ -150,7 +150,9 @@ class Arm:
             see the module doc).
         angle: Direction from the ring centre to the arm's ring node, rad in [-pi, pi)
             (:func:`wrap_arm_angle`: an arm within :data:`ARM_ANGLE_TOLERANCE` of west has
-            -pi exactly).
+            -pi exactly). On SUMO nets the centre here is that of the circle through the
+            ring nodes (``centre`` when there are fewer than three), which nets built
+            from a drawn ring put exactly where it was drawn.
         approach_edges: Edges that enter the ring from this arm (empty for an exit-only
             arm).
         exit_edges: Edges that leave the ring into this arm (empty for an entry-only arm).
@@ -507,7 +509,18 @@ def load_sumo_net(path: str | Path) -> RoadMap:
         [pt for eid in ring_edge_ids for ln in net.getEdge(eid).getLanes() for pt in ln.getShape()],
         dtype=np.float64,
     )
-    centre, _ = fit_circle(ring_points)
+    centre, fit_radius = fit_circle(ring_points)
+    # the arms' angles are taken from the circle through the ring nodes: the lane fit's
+    # centre is biased by where netconvert cuts the ring lanes at the junctions (0.09 m,
+    # 0.4 degrees, on a two-lane ring of 12 m), the nodes lie on the ring as drawn
+    node_xy = {
+        n: np.array(net.getNode(n).getCoord()[:2], dtype=np.float64) for n in ring_node_order
+    }
+    hub = centre
+    if len(node_xy) >= 3:
+        node_centre, _ = fit_circle(np.array(list(node_xy.values())))
+        if float(np.hypot(*(node_centre - centre))) < 0.25 * fit_radius:
+            hub = node_centre
 
     # connections, following chains of internal lanes
     connections: list[Connection] = []
@@ -563,8 +576,8 @@ def load_sumo_net(path: str | Path) -> RoadMap:
     arm_nodes = []
     for node in ring_node_order:
         if node in approach_at or node in exit_at:
-            x, y = net.getNode(node).getCoord()[:2]
-            arm_nodes.append((wrap_arm_angle(math.atan2(y - centre[1], x - centre[0])), node))
+            d = node_xy[node] - hub
+            arm_nodes.append((wrap_arm_angle(math.atan2(d[1], d[0])), node))
     arm_nodes.sort()
     if len(arm_nodes) < 2:
         raise RoadMapError(f"{p}: the roundabout has fewer than two arms")
@@ -574,16 +587,15 @@ def load_sumo_net(path: str | Path) -> RoadMap:
         ins, outs = sorted(approach_at.get(node, [])), sorted(exit_at.get(node, []))
         for eid in (*ins, *outs):
             arm_of_edge[eid] = i
-        node_xy = np.array(net.getNode(node).getCoord()[:2], dtype=np.float64)
         entry = (
             np.mean([net.getEdge(e).getLanes()[0].getShape()[-1] for e in ins], axis=0)
             if ins
-            else node_xy.copy()
+            else node_xy[node].copy()
         )
         exit_ = (
             np.mean([net.getEdge(e).getLanes()[0].getShape()[0] for e in outs], axis=0)
             if outs
-            else node_xy.copy()
+            else node_xy[node].copy()
         )
         arms.append(Arm(i, ang, tuple(ins), tuple(outs), entry, exit_, node))
 
