@@ -11,14 +11,17 @@ green for lane keep and red for merge, as the paper's Figures 2 and 5.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
+from matplotlib.legend_handler import HandlerPatch
 from matplotlib.lines import Line2D
-from matplotlib.patches import Ellipse
+from matplotlib.patches import Ellipse, Patch
 from numpy.typing import NDArray
 
 from predictor.roadmap import RoadMap
@@ -60,19 +63,35 @@ def new_figure(width: float, height: float | None = None, dpi: int = 110) -> Fig
     return fig
 
 
-def frame_roundabout(ax: Axes, road: RoadMap, span: float, *, centrelines: bool = True) -> None:
-    """Frame ``ax`` on the roundabout, ``span`` metres around its centre, and draw the map.
+def frame_roundabout(
+    ax: Axes,
+    road: RoadMap,
+    span: float,
+    *,
+    centrelines: bool = True,
+    centre: FloatArray | None = None,
+) -> None:
+    """Frame ``ax`` on ``span`` metres around ``centre`` (the ring's) and draw the map.
 
-    The figure's layout is settled before the map is drawn, since lane widths are drawn to
-    scale from the axis size.
+    Labels the axes "x [m]" and "y [m]", then settles the figure's layout before the map is
+    drawn, since lane widths are drawn to scale from the axis size: set the titles of the
+    figure's axes before calling this, so the layout leaves room for them.
     """
-    ax.set_xlim(road.centre[0] - span, road.centre[0] + span)
-    ax.set_ylim(road.centre[1] - span, road.centre[1] + span)
+    cx, cy = road.centre if centre is None else centre
+    ax.set_xlim(cx - span, cx + span)
+    ax.set_ylim(cy - span, cy + span)
     ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
     fig = ax.get_figure()
     if isinstance(fig, Figure):
         fig.tight_layout()
     draw_map(ax, road, centrelines=centrelines)
+
+
+def ring_centre_handle() -> Line2D:
+    """The legend entry of the ``+`` that :func:`draw_map` puts at the ring's centre."""
+    return Line2D([], [], ls="", marker="+", color="#7f7f7f", ms=7, label="ring centre")
 
 
 def covariance_ellipse(
@@ -86,6 +105,36 @@ def covariance_ellipse(
     return Ellipse(
         centre, float(size[1]), float(size[0]), angle=angle, fill=False, color=colour, lw=lw
     )
+
+
+class _HandlerEllipse(HandlerPatch):
+    """Draws an :class:`~matplotlib.patches.Ellipse` legend handle as an ellipse, not a box."""
+
+    def create_artists(
+        self,
+        legend: Any,
+        orig_handle: Any,
+        xdescent: float,
+        ydescent: float,
+        width: float,
+        height: float,
+        fontsize: float,
+        trans: Any,
+    ) -> list[Artist]:
+        e = Ellipse((0.5 * width - xdescent, 0.5 * height - ydescent), 0.9 * width,
+                    1.3 * height)  # fmt: skip
+        self.update_prop(e, orig_handle, legend)
+        e.set_transform(trans)
+        return [e]
+
+
+#: ``handler_map`` for legends with :func:`ellipse_handle` entries.
+ELLIPSE_LEGEND = {Ellipse: _HandlerEllipse()}
+
+
+def ellipse_handle(label: str, colour: str = "0.3", *, lw: float = 1.2, ls: str = "-") -> Patch:
+    """A legend entry drawn as an ellipse outline (pass ``handler_map=ELLIPSE_LEGEND``)."""
+    return Ellipse((0, 0), 1, 1, fill=False, color=colour, lw=lw, ls=ls, label=label)
 
 
 def draw_tracks(ax: Axes, tracks: Tracks, *, lw: float = 1.2, alpha: float = 0.8) -> None:
@@ -108,26 +157,27 @@ def tracks_figure(tracks: Tracks, road: RoadMap, *, title: str = "") -> Figure:
     """A figure of ``road`` with ``tracks`` coloured by policy, zoomed on the roundabout."""
     fig = new_figure(7.5)
     ax = fig.add_subplot()
+    if title:
+        ax.set_title(title)
     frame_roundabout(ax, road, road.ring_radius * 3.2 + 20.0)
     draw_tracks(ax, tracks, lw=0.8, alpha=0.6)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
     handles = [
         Line2D([], [], color=c, lw=2, label=p.replace("_", " ")) for p, c in POLICY_COLOURS.items()
     ]
-    handles.append(Line2D([], [], ls="", marker="+", color="0.5", ms=6, label="ring centre"))
-    ax.legend(handles=handles, loc="upper right")
-    if title:
-        ax.set_title(title)
-    fig.tight_layout()
+    handles.append(ring_centre_handle())
+    ax.legend(handles=handles, loc="upper right", title="tracks by policy")
     return fig
 
 
 def save_figure(fig: Figure, path: str | Path) -> None:
-    """Save ``fig`` to ``path`` atomically (no partial file on error)."""
+    """Save ``fig`` to ``path`` atomically (no partial file on error).
+
+    The saved area is the figure's drawn extent (``bbox_inches="tight"``): a label or
+    title the layout left outside the figure is kept rather than clipped.
+    """
     p = Path(path)
     fmt = p.suffix.lstrip(".").lower() or "png"
     if fmt not in fig.canvas.get_supported_filetypes():
         raise ValueError(f"cannot write a picture as {p.name!r}: unknown format {fmt!r}")
     with atomic_output(p, mode="wb") as handle:
-        fig.savefig(handle, format=fmt)
+        fig.savefig(handle, format=fmt, bbox_inches="tight", pad_inches=0.08)

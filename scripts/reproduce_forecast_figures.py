@@ -21,7 +21,15 @@ from matplotlib import cm
 from predictor.roadmap import load_sumo_net
 from predictor.stack import PredictionStack
 from predictor.tracks import noisify
-from roundabout_env.plotting import covariance_ellipse, frame_roundabout, new_figure, save_figure
+from roundabout_env.plotting import (
+    ELLIPSE_LEGEND,
+    covariance_ellipse,
+    ellipse_handle,
+    frame_roundabout,
+    new_figure,
+    ring_centre_handle,
+    save_figure,
+)
 from roundabout_env.recorder import complete_passages, record
 from roundabout_env.scenarios import get_scenario
 
@@ -60,26 +68,38 @@ def main() -> None:
                     forecasts[row] = stack.forecast(f, np.array([i]))[0]
     for row, (name, title) in views.items():
         hyps = forecasts[row]
+        past = slice(max(0, row - 40), row + 1)
+        fut = slice(row + 1, row + 31)
         fig = new_figure(6.5)
         ax = fig.add_subplot()
-        frame_roundabout(ax, road, 2.4 * road.ring_radius + 10.0, centrelines=False)
-        past = slice(max(0, row - 40), row + 1)
-        ax.plot(noisy.x[past], noisy.y[past], ".", ms=2, color="#7fa7d9", label="measured past")
+        ax.set_title(f"{title}: 3 s forecast of car {tid}")
+        # the view: the car's last 4 s, its true future and every hypothesis with its ellipses
+        pts = [np.column_stack([noisy.x[past], noisy.y[past]]),
+               np.column_stack([truth.x[fut], truth.y[fut]])]  # fmt: skip
+        for h in hyps:
+            half = np.sqrt(np.maximum(np.linalg.eigvalsh(h.cov), 0.0) * 5.991).max(axis=1)
+            pts += [h.mean - half[:, None], h.mean + half[:, None]]
+        lo, hi = np.vstack(pts).min(axis=0), np.vstack(pts).max(axis=0)
+        span = max(float(np.max(hi - lo)) / 2 + 6.0, 20.0)
+        frame_roundabout(ax, road, span, centrelines=False, centre=(lo + hi) / 2)
+        ax.plot(noisy.x[past], noisy.y[past], ".", ms=3, color="#7fa7d9",
+                label="measurements (last 4 s)")  # fmt: skip
         ax.plot(est[past, 0], est[past, 1], color="#1f77b4", lw=1.5, label="UKF estimate")
-        fut = slice(row + 1, row + 31)
         ax.plot(truth.x[fut], truth.y[fut], "--", color="#2ca02c", lw=2.0, zorder=5,
                 label="true future (3 s)")  # fmt: skip
         for h in hyps:
             colour = cm.plasma(0.85 * (1.0 - h.probability))
-            ax.plot(h.mean[:, 0], h.mean[:, 1], color=colour, lw=1.0 + 3.0 * h.probability,
-                    label=f"{h.name}: p = {h.probability:.2f}")  # fmt: skip
+            label = f"forecast {h.name.replace('_', ' ')}: p = {h.probability:.2f}"
+            ax.plot(*h.mean.T, color=colour, lw=1.0 + 3.0 * h.probability, label=label)
             for j in range(4, len(h.mean), 5):
-                ax.add_patch(covariance_ellipse(h.mean[j], h.cov[j], colour, lw=0.6))
-        ax.set_title(title)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.legend(loc="lower left", fontsize=7)
-        fig.tight_layout()
+                ax.add_patch(covariance_ellipse(h.mean[j], h.cov[j], colour, lw=0.8))
+        handles, _ = ax.get_legend_handles_labels()
+        handles.append(ellipse_handle("95% position ellipses of each hypothesis, every 0.5 s"))
+        if np.all(np.abs(road.centre - (lo + hi) / 2) < span):  # the ring's centre is in view
+            handles.append(ring_centre_handle())
+        # below the map, where it hides nothing
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2,
+                  fontsize=8, handler_map=ELLIPSE_LEGEND)  # fmt: skip
         save_figure(fig, out / name)
         print(
             f"{title}: "

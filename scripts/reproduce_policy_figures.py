@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from predictor.champ import segment_track
 from predictor.estimation import run_filter
@@ -28,22 +29,35 @@ from predictor.policies import ESTIMATE_RESIDUALS, RAW_RESIDUALS, PolicyParams
 from predictor.roadmap import RoadMap, load_sumo_net
 from predictor.segmentation import merge_runs
 from predictor.tracks import noisify
-from roundabout_env.plotting import POLICY_COLOURS, frame_roundabout, new_figure, save_figure
+from roundabout_env.plotting import (
+    POLICY_COLOURS,
+    frame_roundabout,
+    new_figure,
+    ring_centre_handle,
+    save_figure,
+)
 from roundabout_env.recorder import complete_passages, record
 from roundabout_env.scenarios import get_scenario
 
 
 def panel(fig: Figure, pos: int, road: RoadMap, xy, heading, speed, params, title: str) -> str:  # type: ignore[no-untyped-def]
     ax = fig.add_subplot(pos)
-    frame_roundabout(ax, road, 2.2 * road.ring_radius + 8.0, centrelines=False)
     segs = merge_runs(segment_track(xy, heading, speed, 0.1, road, None, params)[0])
+    seq = " -> ".join(s.policy.replace("lane_keep", "keep") for s in segs)
+    ax.set_title(f"{title}\n{seq}", fontsize=8)
+    ax.tick_params(labelsize=7)
+    frame_roundabout(ax, road, 2.2 * road.ring_radius + 8.0, centrelines=False)
     for seg in segs:
         rows = slice(seg.start, seg.end + 2)
         ax.plot(xy[rows, 0], xy[rows, 1], color=POLICY_COLOURS[seg.policy], lw=2.0)
         ax.plot(*xy[seg.start], "k.", ms=6)
-    seq = " -> ".join(s.policy.replace("lane_keep", "keep") for s in segs)
-    ax.set_title(f"{title}\n{seq}", fontsize=8)
-    ax.tick_params(labelsize=7)
+    handles = [
+        Line2D([], [], color=POLICY_COLOURS["lane_keep"], lw=2, label="CHAMP segment: lane keep"),
+        Line2D([], [], color=POLICY_COLOURS["merge"], lw=2, label="CHAMP segment: merge"),
+        Line2D([], [], ls="", marker=".", color="k", ms=6, label="segment start"),
+        ring_centre_handle(),
+    ]
+    ax.legend(handles=handles, loc="upper left", fontsize=7)
     return seq
 
 

@@ -41,7 +41,7 @@ from predictor.metrics import nees_interval, position_errors, position_nees, sum
 from predictor.roadmap import load_sumo_net
 from predictor.tracker import PAPER_UKF, FilterParams
 from predictor.tracks import Tracks, noisify, perturb_process
-from roundabout_env.plotting import frame_roundabout, new_figure, save_figure
+from roundabout_env.plotting import frame_roundabout, new_figure, ring_centre_handle, save_figure
 from roundabout_env.recorder import complete_passages, record
 from roundabout_env.scenarios import get_scenario
 
@@ -140,29 +140,30 @@ def _col(tracks: Tracks, name: str) -> np.ndarray:
 def _figures(clean, truth, noisy, est, rows, road, out: Path) -> None:  # type: ignore[no-untyped-def]
     fig = new_figure(7.0)
     ax = fig.add_subplot()
+    ax.set_title("Figure 3: tracking one vehicle through the roundabout")
     # the roundabout and the ends of its arms
     frame_roundabout(ax, road, 2.4 * road.ring_radius + 10.0, centrelines=False)
     ax.plot(noisy.x[rows], noisy.y[rows], ".", ms=2, color="#1f77b4", label="noisy measurement")
     ax.plot(truth.x[rows], truth.y[rows], color="#2ca02c", lw=1.5, label="ground truth")
     ax.plot(est.x[rows, 0], est.x[rows, 1], color="#d62728", lw=1.2, label="UKF (IMM) estimate")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title("Figure 3: tracking one vehicle through the roundabout")
-    ax.legend(loc="best")
+    handles, _ = ax.get_legend_handles_labels()
+    ax.legend(handles=[*handles, ring_centre_handle()], loc="upper right")
     save_figure(fig, out / "figure3_trajectory.png")
 
     fig = new_figure(8.0, 6.0)
     t = truth.time[rows] - truth.time[rows][0]
-    ax1, ax2 = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
-    ax1.plot(t, truth.speed[rows], color="#2ca02c", label="SUMO (truth)")
-    ax1.plot(t, est.x[rows, 3], color="#d62728", label="UKF estimate")
+    ax1 = fig.add_subplot(2, 1, 1)
+    ax2 = fig.add_subplot(2, 1, 2, sharex=ax1)
+    ax1.plot(t, truth.speed[rows], color="#2ca02c", label="ground truth (SUMO, process noise)")
+    ax1.plot(t, est.x[rows, 3], color="#d62728", label="UKF (IMM) estimate")
     ax1.set_ylabel("speed [m/s]")
-    ax1.legend(loc="best")
-    ax2.plot(t, truth.yaw_rate[rows], color="#2ca02c", label="truth")
-    ax2.plot(t, est.x[rows, 4], color="#d62728", label="UKF estimate")
+    ax1.legend(loc="best", fontsize=8)
+    ax2.plot(t, truth.yaw_rate[rows], color="#2ca02c", label="ground truth (SUMO, process noise)")
+    ax2.plot(t, est.x[rows, 4], color="#d62728", label="UKF (IMM) estimate")
     ax2.set_ylabel("yaw rate [rad/s]")
-    ax2.set_xlabel("time since the first measurement [s]")
-    ax1.set_title("Figure 4: estimated speed and yaw rate")
+    ax2.set_xlabel("time since the vehicle's first measurement [s]")
+    ax2.legend(loc="best", fontsize=8)
+    ax1.set_title("Figure 4: estimated speed and yaw rate of the vehicle of Figure 3")
     fig.tight_layout()
     save_figure(fig, out / "figure4_speed_yaw_rate.png")
     _ = clean
