@@ -16,12 +16,14 @@ from roundabout_env.envs.traffic import EGO
 from roundabout_env.envs.ttc import CAR_LENGTH, CAR_WIDTH
 from roundabout_env.sumo_adapter import VehicleStates
 
-#: Frame size (inches at DPI: 640 x 640 pixels), half the view's width (m), and how far
+#: Map size (inches at DPI: 640 x 640 pixels), half the view's width (m), and how far
 #: from the view's centre the ego may be (m): the view stays on the ring while the ego is
 #: near it and follows the ego on its approach and exit.
 SIZE_IN, DPI = 8.0, 80
 HALF_VIEW = 50.0
 EGO_MARGIN = 38.0
+#: Inches above the map (title) and below it (legend): frames are 640 x 760 pixels.
+TITLE_IN, LEGEND_IN = 0.45, 1.15
 EGO_COLOUR, CAR_COLOUR, UNKNOWN_COLOUR = "#1f77b4", "#8c8c8c", "#9467bd"
 LABELLED = 3  # the ego's nearest cars whose hypotheses are labelled with their probability
 
@@ -48,18 +50,26 @@ def box(xy: NDArray[np.float64], heading: float) -> NDArray[np.float64]:
 class Renderer:
     """Draws lanes, SUMO's cars, the ego and its route, and what the ego perceives.
 
-    The title gives the scenario, the mode and the episode time (s since reset). The
-    perceived cars (``measured``, ``predicted``) are outlined at their estimates with
-    their 95% position ellipse; each car's forecast hypotheses are drawn with line width
+    The title gives the scenario, the mode and the episode time (s since reset); the view,
+    84 m wide, shows the ring while the ego is near it and follows the ego elsewhere. The
+    perceived cars (``measured``, ``predicted``) are marked at their estimates with their
+    95% position ellipse; each car's forecast hypotheses are drawn with line width
     and opacity growing with their probability, and those of the ego's nearest cars are
     labelled with it. Colours: CHAMP's lane keep / merge (``predicted``), the lane's
     ground truth (``truth``), unknown (``measured``).
     """
 
     def __init__(
-        self, road: RoadMap, scenario: str, mode: str, render_mode: str | None, fps: float
+        self,
+        road: RoadMap,
+        scenario: str,
+        mode: str,
+        render_mode: str | None,
+        fps: float,
+        sensor_range: float,
     ) -> None:
         self.road, self.scenario, self.mode = road, scenario, mode
+        self.sensor_range = sensor_range
         self.render_mode, self.fps = render_mode, fps
         self.window: Any = None  # the pyplot figure of render_mode "human"
 
@@ -75,14 +85,14 @@ class Renderer:
             import matplotlib.pyplot as plt
 
             if self.window is None or not plt.fignum_exists(self.window.number):
-                self.window = plt.figure(figsize=(SIZE_IN, SIZE_IN), dpi=DPI)
+                self.window = plt.figure(figsize=(SIZE_IN, SIZE_IN + TITLE_IN + LEGEND_IN), dpi=DPI)
             self.window.clf()
             self.draw(self.window, states, percept, route, episode_time)
             plt.pause(1.0 / self.fps)
             return None
         from roundabout_env.plotting import new_figure
 
-        fig = new_figure(SIZE_IN, dpi=DPI)
+        fig = new_figure(SIZE_IN, SIZE_IN + TITLE_IN + LEGEND_IN, dpi=DPI)
         self.draw(fig, states, percept, route, episode_time)
         buf = io.BytesIO()
         fig.savefig(buf, format="rgba", dpi=fig.dpi)
@@ -116,11 +126,12 @@ class Renderer:
         episode_time: float,
     ) -> None:
         """Draw one frame into the matplotlib figure ``fig``."""
-        from matplotlib.patches import Polygon
+        from matplotlib.patches import Circle, Polygon
 
-        from roundabout_env.plotting import covariance_ellipse, draw_map
+        from roundabout_env.plotting import draw_map
 
-        ax = fig.add_axes((0.0, 0.0, 1.0, 0.95))
+        height = SIZE_IN + TITLE_IN + LEGEND_IN
+        ax = fig.add_axes((0.0, LEGEND_IN / height, 1.0, SIZE_IN / height))
         ax.set_axis_off()
         ego = None
         if states is not None and EGO in states.ids:
@@ -129,41 +140,59 @@ class Renderer:
         ax.set_xlim(cx - HALF_VIEW, cx + HALF_VIEW)
         ax.set_ylim(cy - HALF_VIEW, cy + HALF_VIEW)
         draw_map(ax, self.road, centrelines=False)
-        fig.suptitle(f"{self.scenario}, {self.mode} observations: t = {episode_time:.1f} s",
-                     y=0.985, fontsize=13)  # fmt: skip
+        fig.suptitle(f"{self.scenario}, {self.mode} observations: episode t = {episode_time:.1f} s",
+                     y=1.0 - 0.08 / height, va="top", fontsize=13)  # fmt: skip
         if route is not None:
             ax.plot(*route.xy.T, color=EGO_COLOUR, lw=1.0, ls="--", alpha=0.6, zorder=2)
+        if ego is not None:
+            ax.add_patch(Circle(tuple(ego), self.sensor_range, fill=False, ls=":", lw=1.0,
+                                color=EGO_COLOUR, alpha=0.7, zorder=2))  # fmt: skip
         if states is not None:
             for i, vid in enumerate(states.ids):
-                corners = box(states.xy[i], float(states.heading[i]))
-                ego_car = vid == EGO
-                ax.add_patch(Polygon(corners, closed=True, zorder=5 if ego_car else 3,
-                                     color=EGO_COLOUR if ego_car else CAR_COLOUR))  # fmt: skip
+                mine = vid == EGO
+                ax.add_patch(Polygon(box(states.xy[i], float(states.heading[i])), closed=True,
+                                     zorder=5 if mine else 3, alpha=1.0 if mine else 0.75,
+                                     color=EGO_COLOUR if mine else CAR_COLOUR))  # fmt: skip
         if percept is not None:
-            self._perceived(ax, percept, ego, covariance_ellipse, Polygon)
+            self._perceived(ax, percept, ego)
         self._scale_bar(ax)
-        self._legend(ax)
+        self._legend(fig)
 
-    def _perceived(self, ax: Any, percept: Percept, ego: Any, ellipse: Any, polygon: Any) -> None:
+    def _perceived(self, ax: Any, percept: Percept, ego: Any) -> None:
+        from roundabout_env.plotting import covariance_ellipse
+
         scene = percept.scene
-        near = set()
+        placed: list[tuple[float, float, float]] = []  # label centre x, y and half width, m
+        near: set[int] = set()
         if ego is not None and len(scene.ids):
             near = set(np.argsort(np.hypot(*(scene.xy - ego).T))[:LABELLED].tolist())
         for i in range(len(scene.ids)):
             colour = self.colour(float(scene.merge_probability[i]))
-            if self.mode != "truth":
-                ax.add_patch(polygon(box(scene.xy[i], float(scene.heading[i])), closed=True,
-                                     fill=False, color=colour, lw=1.2, zorder=4))  # fmt: skip
-            if np.any(percept.xy_cov[i] > 0):
-                ax.add_patch(ellipse(scene.xy[i], percept.xy_cov[i], colour, lw=1.5))
+            if self.mode != "truth":  # the estimate and its 95% ellipse
+                ax.plot(*scene.xy[i], ".", color=colour, ms=4, zorder=6)
+                ax.add_patch(covariance_ellipse(scene.xy[i], percept.xy_cov[i], colour, lw=1.6))
+                ax.patches[-1].set_zorder(6)
+            labels: list[tuple[NDArray[np.float64], list[float]]] = []
             for _name, p, mean in scene.hypotheses[i]:
                 path = np.vstack([scene.xy[i], mean])
                 ax.plot(*path.T, color=colour, alpha=0.25 + 0.75 * p, lw=0.5 + 3.0 * p, zorder=4)
-                if i in near and p >= 0.05:
-                    ax.text(*mean[-1], f"{p:.2f}", fontsize=8, color=colour, zorder=6,
-                            ha="center", va="bottom", clip_on=True,
+                for end, ps in labels:  # hypotheses ending together share one label
+                    if np.hypot(*(end - mean[-1])) < 4.0:
+                        ps.append(p)
+                        break
+                else:
+                    labels.append((mean[-1], [p]))
+            if i in near and len(scene.hypotheses[i]) > 1:
+                for end, ps in labels:
+                    text = " / ".join(f"{p:.2f}" for p in ps)
+                    x, y, half = float(end[0]), float(end[1]), 0.45 * len(text) + 0.5
+                    while any(abs(x - u) < half + h and abs(y - v) < 2.6 for u, v, h in placed):
+                        y += 2.6  # stack labels that would overlap
+                    placed.append((x, y, half))
+                    ax.text(x, y, text, fontsize=8, color=colour,
+                            ha="center", va="bottom", clip_on=True, zorder=7,
                             bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none",
-                                  "alpha": 0.7})  # fmt: skip
+                                  "alpha": 0.75})  # fmt: skip
 
     def _scale_bar(self, ax: Any) -> None:
         x0, x1 = ax.get_xlim()
@@ -173,29 +202,39 @@ class Renderer:
         ax.text(bx + 10.0, by + 0.012 * (y1 - y0), "20 m", ha="center", va="bottom",
                 fontsize=10, zorder=7)  # fmt: skip
 
-    def _legend(self, ax: Any) -> None:
+    def _legend(self, fig: Any) -> None:
+        from matplotlib.legend_handler import HandlerPatch
         from matplotlib.lines import Line2D
         from matplotlib.patches import Ellipse, Patch
 
         from roundabout_env.plotting import POLICY_COLOURS
 
+        def ellipse_artist(**kw: Any) -> Ellipse:  # a legend mark drawn as an ellipse
+            w, h = kw["width"], kw["height"]
+            return Ellipse((0.5 * w - kw["xdescent"], 0.5 * h - kw["ydescent"]), 0.8 * w, 1.4 * h)
+
         marks: list[Any] = [
-            Patch(color=EGO_COLOUR, label="ego (dashed: its route)"),
-            Patch(color=CAR_COLOUR, label="other cars (SUMO)"),
+            Patch(color=EGO_COLOUR, label="ego; dashed: its route, dotted: sensor range"),
+            Patch(color=CAR_COLOUR, alpha=0.75, label="other cars (SUMO's truth)"),
+            Line2D([], [], ls="", marker="+", color="#7f7f7f", ms=8, label="ring centre"),
         ]
         if self.mode == "measured":
-            marks.append(Patch(fill=False, ec=UNKNOWN_COLOUR, label="measured (policy unknown)"))
+            marks.append(Line2D([], [], color=UNKNOWN_COLOUR, lw=2.0,
+                                label="measured (policy unknown)"))  # fmt: skip
         else:
-            who = "CHAMP" if self.mode == "predicted" else "true lane"
+            who = "CHAMP" if self.mode == "predicted" else "true lane policy"
             for pol in ("lane_keep", "merge"):
-                marks.append(Patch(fill=False, ec=POLICY_COLOURS[pol], lw=1.2,
-                                   label=f"{who}: {pol.replace('_', ' ')}"))  # fmt: skip
+                marks.append(Line2D([], [], color=POLICY_COLOURS[pol], lw=2.0,
+                                    label=f"{who}: {pol.replace('_', ' ')}"))  # fmt: skip
         if self.mode != "truth":
-            marks.append(Ellipse((0, 0), 1, 1, fill=False, ec="k", lw=1.5,
-                                 label="95% position ellipse"))  # fmt: skip
-        what = "constant velocity" if self.mode != "predicted" else "hypotheses"
-        marks.append(Line2D([], [], color="k", lw=3.0, alpha=0.9,
-                            label=f"forecast {what}: width, opacity ~ p"))  # fmt: skip
-        marks.append(Line2D([], [], ls="", marker="$0.7$", color="k", ms=14,
-                            label=f"p of the {LABELLED} nearest cars' hypotheses"))  # fmt: skip
-        ax.legend(handles=marks, loc="upper left", fontsize=9, framealpha=0.85)
+            marks.append(Ellipse((0, 0), 1, 1, fill=False, ec="k", lw=1.6,
+                                 label="estimate (dot), its 95% position ellipse"))  # fmt: skip
+        what = "hypotheses: width, opacity ~ probability"
+        if self.mode != "predicted":
+            what = "(constant velocity, 3 s)"
+        marks.append(Line2D([], [], color="k", lw=3.0, alpha=0.9, label=f"forecast {what}"))
+        if self.mode == "predicted":
+            label = f"probabilities, {LABELLED} nearest cars (at forecast end)"
+            marks.append(Line2D([], [], ls="", marker="$0.7$", color="k", ms=14, label=label))
+        fig.legend(handles=marks, loc="lower center", ncol=2, fontsize=8.5, frameon=False,
+                  handler_map={Ellipse: HandlerPatch(patch_func=ellipse_artist)})  # fmt: skip

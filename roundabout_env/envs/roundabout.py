@@ -137,8 +137,10 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self.observation_space = self._encoder.space
         self.action_space = self._actions.space
         self._perception = PERCEPTIONS[cfg.obs_mode](cfg, self.road)
-        self._renderer = Renderer(self.road, cfg.scenario, cfg.obs_mode, render_mode,
-                                  self.metadata["render_fps"])  # fmt: skip
+        fps = self.metadata["render_fps"]
+        self._renderer = Renderer(
+            self.road, cfg.scenario, cfg.obs_mode, render_mode, fps, cfg.sensor_range
+        )
         self._sim: SumoSimulation | None = None
         self._closed = False
         #: The last states with the ego on the road and what was perceived of them: what
