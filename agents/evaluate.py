@@ -19,12 +19,15 @@ import multiprocessing as mp
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
 from agents.scripted import AGENTS, DEFAULT_OBS_MODE, ScriptedAgent
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 #: Reported instead of "no car closing in" for the minimum TTC of an episode, s.
 TTC_CAP = 5.0
@@ -311,26 +314,70 @@ def write_json(doc: dict[str, Any], path: Path) -> None:
         handle.write(json.dumps(clean(doc), indent=1, default=str) + "\n")
 
 
-def plot(doc: dict[str, Any], path: Path) -> None:
-    """Bar chart of the comparison: success, collision rate, time to exit, with 95% CIs."""
-    from roundabout_env.plotting import new_figure, save_figure
+#: Bar colours of the observation modes in :func:`plot_figure`.
+MODE_COLOURS = {"truth": "#4c72b0", "measured": "#dd8452", "predicted": "#55a868"}
+
+
+def plot_figure(doc: dict[str, Any]) -> Figure:
+    """The comparison as a figure: success, collisions, time to exit, min TTC, 95% CIs.
+
+    One panel per quantity, horizontal bars, the agents down the shared y axis (a model
+    by its run's folder name), coloured by observation mode.
+    """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from roundabout_env.plotting import new_figure
 
     names = list(doc["agents"])
     panels = [
-        ("success_rate", "success %", 100),
-        ("collision_rate", "collision %", 100),
-        ("mean_time_to_exit", "time to exit, s", 1),
-        ("mean_min_ttc", "min TTC, s", 1),
+        ("success_rate", "success [%]", 100),
+        ("collision_rate", "collision [%]", 100),
+        ("mean_time_to_exit", "time to exit [s]\n(successful episodes)", 1),
+        ("mean_min_ttc", f"min time to collision [s]\n(capped at {TTC_CAP:g} s)", 1),
     ]
-    fig = new_figure(11.0, 3.2)
-    for k, (key, label, scale) in enumerate(panels):
-        ax = fig.add_subplot(1, len(panels), k + 1)
-        vals = np.array([doc["agents"][n][key] * scale for n in names], dtype=float)
-        cis = np.array([doc["agents"][n][f"{key}_ci95"] for n in names], dtype=float) * scale
-        err = np.abs(np.vstack([vals - cis[:, 0], cis[:, 1] - vals]))
-        ax.bar(range(len(names)), vals, yerr=np.nan_to_num(err), capsize=3, color="#4c72b0")
-        labels = [Path(n).name if "/" in n else n for n in names]  # a model: its run's name
-        ax.set_xticks(range(len(names)), labels, rotation=30, ha="right", fontsize=8)
-        ax.set_title(label, fontsize=9)
-    fig.tight_layout()
-    save_figure(fig, path)
+    modes = [doc["agents"][n].get("obs_mode", "") for n in names]
+    colours = [MODE_COLOURS.get(m, "#8c8c8c") for m in modes]
+    labels = [Path(n).name if "/" in n else n for n in names]  # a model: its run's name
+    fig = new_figure(12.0, 1.9 + 0.32 * len(names))
+    y = np.arange(len(names))
+    axes = fig.subplots(1, len(panels), sharey=True)
+    for ax, (key, title, scale) in zip(np.atleast_1d(axes), panels, strict=True):
+        vals = np.array([_num(doc["agents"][n][key]) * scale for n in names])
+        cis = np.array([[_num(v) for v in doc["agents"][n][f"{key}_ci95"]] for n in names])
+        cis = cis.reshape(len(names), 2) * scale
+        err = np.nan_to_num(np.abs(np.vstack([vals - cis[:, 0], cis[:, 1] - vals])))
+        ax.barh(y, np.nan_to_num(vals), xerr=err, capsize=3, color=colours, height=0.7,
+                error_kw={"lw": 1.0})  # fmt: skip
+        for yi in y[np.isnan(vals)]:  # no value (no successful episode): say so
+            ax.text(0, yi, " n/a", va="center", fontsize=8, color="0.3")
+        ax.set_title(title, fontsize=9)
+        ax.tick_params(labelsize=8)
+        ax.grid(axis="x", lw=0.4, color="0.85")
+        ax.set_axisbelow(True)
+    first = np.atleast_1d(axes)[0]
+    first.set_yticks(y, labels)
+    first.invert_yaxis()  # the first agent on top, as in the table
+    handles = [Patch(color=MODE_COLOURS[m], label=f"obs mode: {m}") for m in MODE_COLOURS
+               if m in modes]  # fmt: skip
+    handles.append(Line2D([], [], color="k", lw=1.0, marker="|", ms=8, label="95% interval"))
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8,
+               frameon=False)  # fmt: skip
+    episodes = sorted({int(d["episodes"]) for d in doc["agents"].values()})
+    n_ep = "/".join(str(e) for e in episodes)
+    fig.suptitle(f"Agents on the same seeds ({n_ep} episodes each): mean with 95% interval",
+                 fontsize=10)  # fmt: skip
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    return fig
+
+
+def _num(x: Any) -> float:
+    """A JSON number, NaN for null (what :func:`write_json` writes for NaN)."""
+    return math.nan if x is None else float(x)
+
+
+def plot(doc: dict[str, Any], path: Path) -> None:
+    """Write :func:`plot_figure` of ``doc`` to ``path`` (PNG, SVG, PDF)."""
+    from roundabout_env.plotting import save_figure
+
+    save_figure(plot_figure(doc), path)
