@@ -324,6 +324,7 @@ def plot_figure(doc: dict[str, Any]) -> Figure:
     One panel per quantity, horizontal bars, the agents down the shared y axis (a model
     by its run's folder name), coloured by observation mode.
     """
+    from matplotlib.artist import Artist
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -358,8 +359,8 @@ def plot_figure(doc: dict[str, Any]) -> Figure:
     first = np.atleast_1d(axes)[0]
     first.set_yticks(y, labels)
     first.invert_yaxis()  # the first agent on top, as in the table
-    handles = [Patch(color=MODE_COLOURS[m], label=f"obs mode: {m}") for m in MODE_COLOURS
-               if m in modes]  # fmt: skip
+    handles: list[Artist] = [Patch(color=MODE_COLOURS[m], label=f"obs mode: {m}")
+                             for m in MODE_COLOURS if m in modes]  # fmt: skip
     handles.append(Line2D([], [], color="k", lw=1.0, marker="|", ms=8, label="95% interval"))
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8,
                frameon=False)  # fmt: skip
