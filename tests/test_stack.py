@@ -15,6 +15,7 @@ from predictor.segmentation import segment_tracks
 from predictor.stack import PredictionStack, StackError
 from predictor.tracks import Tracks
 from roundabout_env.scenarios import get_scenario
+from roundabout_env.scenarios.build import RoundaboutSpec, build_net
 
 REFERENCE = Path(__file__).parent / "data" / "stack_reference.npz"
 SCENARIOS = ("paper", "two-lane", "three-arm")
@@ -345,3 +346,77 @@ def test_reset_forgets_every_car_and_gives_a_fresh_stacks_answers(reference: dic
         np.testing.assert_array_equal(a.frame.x, b.frame.x)
         np.testing.assert_array_equal(a.frame.posterior, b.frame.posterior)
         np.testing.assert_array_equal(a.frame.exits_passed, b.frame.exits_passed)
+
+
+# ------------------------------------ exits passed on rings with junctions without exit
+ODD_RINGS = {
+    # ring nodes of no arm between east and north, and between west and south
+    "extra-nodes": RoundaboutSpec("extra-nodes", "test", radius=25.0,
+                                  arm_angles=(0.0, 90.0, 180.0, 270.0),
+                                  ring_nodes=(45.0, 225.0), approach_length=40.0),
+    # north (arm 3) entry only, south (arm 1) exit only
+    "one-way-arms": RoundaboutSpec("one-way-arms", "test", radius=25.0,
+                                   arm_angles=(0.0, 90.0, 180.0, 270.0),
+                                   arm_kinds=("both", "entry", "both", "exit"),
+                                   approach_length=40.0),
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def odd_rings(tmp_path_factory: pytest.TempPathFactory) -> dict[str, RoadMap]:
+    return {
+        name: load_sumo_net(build_net(spec, tmp_path_factory.mktemp(name)))
+        for name, spec in ODD_RINGS.items()
+    }
+
+
+def _exits_between(road: RoadMap, entry: int, exit_: int) -> int:
+    """Arms with an exit strictly between ``entry`` and ``exit_``, counter-clockwise."""
+    n = len(road.arms)
+    return sum(bool(road.arms[(entry + j) % n].exit_edges) for j in range(1, (exit_ - entry) % n))
+
+
+@pytest.mark.parametrize("name", list(ODD_RINGS))
+def test_context_counts_only_ring_junctions_with_an_exit(
+    odd_rings: dict[str, RoadMap], name: str
+) -> None:
+    """A ring node of no arm, or of an entry-only arm, is driven through but no exit passed.
+
+    Neither is the entry junction nor the exit taken: on every route the count ends at the
+    number of arms with an exit strictly between entry and exit.
+    """
+    from predictor.exit_intent import exits_passed_on
+
+    road = odd_rings[name]
+    assert {a.index for a in road.arms if not a.exit_edges} == (
+        {3} if name == "one-way-arms" else set()
+    )
+    no_exit_nodes = {lane.node for lane in road.lanes.values() if lane.kind == "ring_connection"
+                     and road.exit_arm_of_lane(lane.id) is None}  # fmt: skip
+    assert len(no_exit_nodes) == (2 if name == "extra-nodes" else 1)
+    crossed = set()
+    for entry, exit_ in sorted(road.od_routes()):
+        track = _route_track(road, entry, exit_)
+        crossed |= {road.lane(str(v)).node for v in track.lane_id} & no_exit_nodes
+        want = _exits_between(road, entry, exit_)
+        assert exits_passed_on(road, [str(v) for v in track.lane_id]) == want
+        stack = PredictionStack(road, 0.1, filtered=False)
+        passed = [int(step.frame.exits_passed[0]) for step in stack.frames(track)]
+        assert passed[-1] == want, (entry, exit_, passed[-1])
+        assert passed[0] == 0 and np.all(np.diff(passed) >= 0)
+    assert crossed == no_exit_nodes  # the routes do drive through them
+
+
+def test_exit_samples_skip_junctions_without_an_exit_and_count_only_real_destinations(
+    odd_rings: dict[str, RoadMap],
+) -> None:
+    """From east (arm 2) to south (arm 1): past north (entry only), then west, then south."""
+    from predictor.exit_intent import exit_samples
+
+    road = odd_rings["one-way-arms"]
+    track = _route_track(road, 2, 1)
+    state = np.column_stack([track.x, track.y, track.heading, track.speed, np.zeros(len(track))])
+    samples = exit_samples(track, road, state)
+    assert [(s.arm, s.left) for s in samples] == [(0, False), (1, True)]
+    # from east the car can leave by west or south: 1/2 at west, then certain at south
+    assert [s.prior for s in samples] == pytest.approx([0.5, 1.0])

@@ -244,6 +244,12 @@ def write_plain_xml(spec: RoundaboutSpec, out_dir: Path) -> tuple[Path, Path]:
         end = math.radians(ring_order[nxt][0])
         if end <= start:
             end += 2.0 * math.pi
+        # the ring edges stop short of a node of no arm by its junction radius, so that
+        # netconvert gives it a junction to drive through (two edges meeting end to end
+        # would make a junction lane of length zero)
+        trim = spec.junction_radius / r
+        start += trim if node.startswith("x") else 0.0
+        end -= trim if ring_order[nxt][1].startswith("x") else 0.0
         steps = max(4, math.ceil(math.degrees(end - start) / 3.0))
         shape = " ".join(
             f"{_fmt(r * math.cos(start + (end - start) * i / steps))},"
