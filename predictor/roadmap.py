@@ -33,11 +33,12 @@ node that no arm edge touches (a node splitting a ring edge) is no arm. So a roa
 approach and exit meet the ring at two different nodes is two arms.
 
 Arm numbering, the same rule on every map (SUMO nets and JSON geometry alike): an arm's
-``angle`` is the direction from the ring centre to its ring node (for JSON maps, the
-given arm angle), wrapped to [-pi, pi) by :func:`wrap_arm_angle`, and arms are numbered
-0, 1, ... by increasing angle, i.e. counter-clockwise starting from west (-pi). An arm
-within :data:`ARM_ANGLE_TOLERANCE` (0.5 degrees) of west on either side gets the angle
--pi exactly, so a west arm is arm 0 whether its node lies numerically just above or just
+``angle`` is the direction from the ring centre to its ring node (on SUMO nets the
+centre of the circle through the ring nodes; for JSON maps, the given arm angle),
+wrapped to [-pi, pi) by :func:`wrap_arm_angle`, and arms are numbered 0, 1, ... by
+increasing angle, i.e. counter-clockwise starting from west (-pi). An arm within
+:data:`ARM_ANGLE_TOLERANCE` (0.5 degrees) of west on either side gets the angle -pi
+exactly, so a west arm is arm 0 whether its node lies numerically just above or just
 below the -x axis (coordinates in net files are rounded to 0.01 m and the centre is a
 circle fit). On a four-arm roundabout aligned with the axes: west 0, south 1, east 2,
 north 3.
