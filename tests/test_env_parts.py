@@ -1,0 +1,191 @@
+"""Unit tests of the environment's parts, against values worked out by hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from roundabout_env.config import RewardWeights, RoundaboutConfig
+from roundabout_env.envs.actions import ActionDecoder
+from roundabout_env.envs.observation import NEIGHBOUR_FEATURES, ObservationEncoder
+from roundabout_env.envs.perception import MeasuredPerception, Perception
+from roundabout_env.envs.rewards import SUCCESS_DISTANCE, reached_exit, reward_terms, terminated
+from roundabout_env.envs.ttc import time_to_collision
+from roundabout_env.scene import Scene
+from roundabout_env.sumo_adapter import VehicleStates
+
+# ----------------------------------------------------------------------------- TTC
+
+
+def test_ttc_head_on_is_when_the_front_bumpers_meet() -> None:
+    # centres 50 m apart closing at 10 + 10 m/s; boxes touch at 5 m apart: (50 - 5) / 20
+    ttc = time_to_collision([0, 0], 0.0, 10.0, [[50, 0]], [math.pi], [10.0])
+    assert ttc == pytest.approx(2.25)
+    # 1 m to the side the 1.8 m wide boxes still overlap; 2 m to the side they pass
+    assert time_to_collision([0, 0], 0.0, 10.0, [[50, 1.0]], [math.pi], [10.0]) == pytest.approx(
+        2.25
+    )
+    assert time_to_collision([0, 0], 0.0, 10.0, [[50, 2.0]], [math.pi], [10.0]) == math.inf
+
+
+def test_ttc_is_the_soonest_car_and_respects_the_horizon() -> None:
+    # a car 30 m ahead standing (ego at 10 m/s: (30 - 5) / 10 = 2.5 s), one 15 m ahead
+    # at 5 m/s ((15 - 5) / 5 = 2 s): the sooner one
+    xy, heading, speed = [[30, 0], [15, 0]], [0.0, 0.0], [0.0, 5.0]
+    assert time_to_collision([0, 0], 0.0, 10.0, xy, heading, speed) == pytest.approx(2.0)
+    # 80 m ahead, standing: 7.5 s, beyond the default 5 s, within a 10 s horizon
+    assert time_to_collision([0, 0], 0.0, 10.0, [[80, 0]], [0.0], [0.0]) == math.inf
+    far = time_to_collision([0, 0], 0.0, 10.0, [[80, 0]], [0.0], [0.0], horizon=10.0)
+    assert far == pytest.approx(7.5)
+    assert time_to_collision([0, 0], 0.0, 10.0, np.zeros((0, 2)), [], []) == math.inf
+
+
+def test_ttc_in_a_rotated_frame_is_the_same() -> None:
+    # the head-on case turned by 60 degrees about (3, -4)
+    a = math.radians(60.0)
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    ego, other = rot @ [0.0, 0.0] + [3, -4], rot @ [50.0, 0.5] + [3, -4]
+    ttc = time_to_collision(ego, a, 10.0, [other], [a + math.pi], [10.0])
+    assert ttc == pytest.approx(2.25)
+
+
+# ------------------------------------------------------------------------ encoder
+
+
+def _scene() -> Scene:
+    times = 0.1 * np.arange(1, 31)  # 3 s at 0.1 s
+    a_mean = np.array([10.0, 25.0]) + times[:, None] * [0.0, 4.0]  # A drives north at 4 m/s
+    b_mean = np.array([0.0, 5.0]) + times[:, None] * [0.0, 0.0]
+    return Scene(
+        ids=("A", "B"),
+        xy=np.array([[10.0, 25.0], [0.0, 5.0]]),
+        heading=np.array([math.pi / 2, math.pi]),
+        speed=np.array([4.0, 0.0]),
+        std=np.array([[0.3, 0.4], [0.5, 0.6]]),
+        merge_probability=np.array([0.2, 0.9]),
+        times=times,
+        hypotheses=((("a", 0.7, a_mean), ("other", 0.3, a_mean * 0)), (("b", 1.0, b_mean),)),
+    )
+
+
+def test_encoder_rows_are_the_nearest_cars_in_the_ego_frame() -> None:
+    # the ego at (10, 5) heading north: x ahead is +y of the world, y left is -x
+    enc = ObservationEncoder(neighbours=3, horizon=3.0, obs_format="box")
+    ego_features = np.array([7.0, 50.0, 90.0, 0.0, 2.0])
+    obs = enc.encode(ego_features, np.array([10.0, 5.0]), math.pi / 2, _scene())
+    assert obs.shape == (5 + 3 * NEIGHBOUR_FEATURES,) and obs.dtype == np.float32
+    np.testing.assert_array_equal(obs[:5], ego_features)
+    rows = obs[5:].reshape(3, NEIGHBOUR_FEATURES)
+    # B (10 m away, to the left, facing west = left of the ego) comes first
+    b_row = [1, 0, 10, 0, 1, 0.0, 0.5, 0.6, 0.9, 0, 10, 0, 10, 0, 10]
+    # A: 20 m ahead, same heading, 4 m/s; its most likely hypothesis 4, 8, 12 m further on
+    a_row = [1, 20, 0, 1, 0, 4.0, 0.3, 0.4, 0.2, 24, 0, 28, 0, 32, 0]
+    np.testing.assert_allclose(rows[0], b_row, atol=1e-5)
+    np.testing.assert_allclose(rows[1], a_row, atol=1e-5)
+    np.testing.assert_array_equal(rows[2], 0.0)  # padding
+    assert enc.space.contains(obs)
+
+
+def test_encoder_keeps_k_clips_and_gives_dicts() -> None:
+    enc = ObservationEncoder(neighbours=1, horizon=3.0, obs_format="dict")
+    obs = enc.encode(np.array([5.0, 5000.0, -5000.0, 1.0, 0.0]), np.array([10.0, 5.0]),
+                     math.pi / 2, _scene())  # fmt: skip
+    assert set(obs) == {"ego", "neighbours"} and obs["neighbours"].shape == (1, 15)
+    np.testing.assert_array_equal(obs["ego"], [5.0, 1000.0, -1000.0, 1.0, 0.0])
+    assert obs["neighbours"][0, 2] == pytest.approx(10.0)  # B, the nearest, only
+    assert enc.space.contains(obs)
+
+
+# ------------------------------------------------------------------------ actions
+
+
+def test_action_decoder_maps_actions_to_accelerations() -> None:
+    d = ActionDecoder("discrete", max_accel=2.5, max_decel=6.0)
+    assert [d.acceleration(a) for a in range(4)] == [-6.0, -3.0, 0.0, 2.5]
+    assert d.acceleration(np.array(3)) == 2.5 and d.space.n == 4  # type: ignore[attr-defined]
+    for bad in (4, -1, 1.5, True, "brake"):
+        with pytest.raises(ValueError, match="action must be an int"):
+            d.acceleration(bad)
+    c = ActionDecoder("continuous", max_accel=2.5, max_decel=6.0)
+    assert c.acceleration(np.array([1.0])) == 2.5 and c.acceleration([-0.5]) == -3.0
+    assert c.acceleration(np.array([0.0], np.float32)) == 0.0
+    for bad in (np.array([1.5]), np.array([np.nan]), np.zeros(2)):
+        with pytest.raises(ValueError, match="action"):
+            c.acceleration(bad)
+
+
+# ------------------------------------------------------------------------ rewards
+
+
+def test_reward_terms_by_hand() -> None:
+    w = RewardWeights(progress=0.01, success=1.0, collision=-5.0, time=-0.02,
+                      harsh_braking=-0.2, harsh_decel=4.0)  # fmt: skip
+    t = reward_terms(w, driven=6.0, success=False, collided=True, period=0.5, accel=-6.0)
+    assert t == pytest.approx({"progress": 0.06, "success": 0.0, "collision": -5.0,
+                               "time": -0.01, "harsh_braking": -0.1})  # fmt: skip
+    t = reward_terms(w, driven=3.0, success=True, collided=False, period=0.5, accel=-3.0)
+    assert t == pytest.approx({"progress": 0.03, "success": 1.0, "collision": 0.0,
+                               "time": -0.01, "harsh_braking": 0.0})  # fmt: skip
+
+
+def test_default_weights_penalise_a_collision_and_reward_success() -> None:
+    w = RewardWeights()
+    assert w.collision == -5.0 and w.success == 1.0  # the documented defaults
+
+
+def test_success_is_20_m_into_the_exit_and_never_with_a_collision() -> None:
+    assert SUCCESS_DISTANCE == 20.0
+    assert not reached_exit(False, False, progress=119.9, to_exit=100.0)
+    assert reached_exit(False, False, progress=120.0, to_exit=100.0)
+    assert not reached_exit(False, True, progress=150.0, to_exit=100.0)
+    assert reached_exit(True, False, progress=10.0, to_exit=100.0)  # SUMO took it off
+    assert terminated(True, False) and terminated(False, True) and not terminated(False, False)
+
+
+# --------------------------------------------------------------------- perception
+
+
+def _states(t: float, xy: list, heading: list, speed: list) -> VehicleStates:
+    n = len(xy)
+    return VehicleStates(
+        time=t, ids=("ego", *(f"c{i}" for i in range(n - 1))), xy=np.array(xy, float),
+        heading=np.array(heading, float), speed=np.array(speed, float),
+        lane=("nowhere",) * n, length=np.full(n, 5.0), lane_position=np.zeros(n),
+    )  # fmt: skip
+
+
+def test_measured_speed_is_the_distance_between_measurements_over_the_period() -> None:
+    from predictor.roadmap import load_sumo_net
+    from roundabout_env.scenarios import get_scenario
+
+    cfg = RoundaboutConfig(obs_mode="measured", xy_std=0.0, heading_std=0.0)
+    road = load_sumo_net(get_scenario("paper").net_file)
+    p = MeasuredPerception(cfg, road)
+    s0 = _states(0.0, [[0, 0], [20, 0], [0, 70]], [0, 0, 0], [5, 8, 8])  # c1 out of range
+    p.reset(np.random.default_rng(0), s0)
+    first = p.sense(s0).scene
+    assert first.ids == ("c0",) and first.speed[0] == 0.0  # no earlier measurement
+    s1 = _states(0.5, [[2.5, 0], [24, 3], [4, 70]], [0, 0, 0], [5, 8, 8])
+    scene = p.sense(s1).scene
+    # moved (4, 3) m, 5 m, in the decision period 0.5 s: 10 m/s
+    assert scene.speed[0] == pytest.approx(5.0 / cfg.decision_period) == pytest.approx(10.0)
+    np.testing.assert_allclose(scene.std, [[0.0, 0.0]])  # xy_std 0 here
+    assert scene.merge_probability[0] == 0.5
+
+
+def test_truth_perception_sees_the_cars_in_range_as_they_are() -> None:
+    from predictor.roadmap import load_sumo_net
+    from roundabout_env.scenarios import get_scenario
+
+    cfg = RoundaboutConfig(sensor_range=50.0)
+    p = Perception(cfg, load_sumo_net(get_scenario("paper").net_file))
+    s = _states(3.0, [[0, 0], [30, 40], [30, 41]], [0, 1.0, 0], [5, 2, 8])
+    p.reset(np.random.default_rng(0), s)
+    scene = p.sense(s).scene
+    assert scene.ids == ("c0",)  # 50 m away counts, 50.6 m does not
+    assert scene.speed[0] == 2.0 and scene.heading[0] == 1.0
+    ((_, prob, mean),) = scene.hypotheses[0]
+    assert prob == 1.0
+    np.testing.assert_allclose(mean[-1], [30 + 6 * math.cos(1.0), 40 + 6 * math.sin(1.0)])
