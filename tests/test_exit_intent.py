@@ -6,6 +6,8 @@ from predictor.roadmap import load_sumo_net
 from roundabout_env.recorder import record
 from roundabout_env.scenarios import get_scenario
 
+from .test_champ import _map
+
 
 def test_geometric_prior_without_u_turns() -> None:
     assert geometric_prior(4, 0, 1, passed=0) == pytest.approx(1 / 3)
@@ -68,3 +70,134 @@ def test_exits_passed_counts_each_ring_junction_once() -> None:
     assert exits_passed(kinds) == 2
     assert exits_passed(kinds[:4]) == 1
     assert exits_passed([]) == 0
+
+
+def _ring_track(
+    tid: str, lanes: list[tuple[str, int]], speed: np.ndarray, radius: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Rows of one car, 0.1 s apart, on ``lanes`` (id, rows) of ``tests.test_champ._map()``.
+
+    ``speed`` and ``radius`` (distance from the ring's centre) are per row; the car sits
+    at 0.05 rad more per row round the centre (50, -20).
+    """
+    lane_ids = [lid for lid, count in lanes for _ in range(count)]
+    n = len(lane_ids)
+    assert len(speed) == n and len(radius) == n
+    angle = 0.05 * np.arange(n)
+    return {
+        "track_id": np.full(n, tid),
+        "time": 0.1 * np.arange(n),
+        "x": 50.0 + radius * np.cos(angle),
+        "y": -20.0 + radius * np.sin(angle),
+        "heading": angle + np.pi / 2,
+        "speed": np.asarray(speed, dtype=np.float64),
+        "yaw_rate": np.zeros(n),
+        "lane_id": np.array(lane_ids),
+    }
+
+
+def _table(*cars: dict[str, np.ndarray]):  # type: ignore[no-untyped-def]
+    from predictor.tracks import Tracks
+
+    cols = {k: np.concatenate([c[k] for c in cars]) for k in cars[0]}
+    tracks = Tracks(**cols)
+    state = np.column_stack([tracks.x, tracks.y, tracks.heading, tracks.speed, tracks.yaw_rate])
+    return tracks, state
+
+
+# from arm 1 round the ring, through arm 2's junction, out at arm 3 (75 rows)
+LEAVER_LANES = [("a1_in_0", 5), (":r1_entry_0", 3), ("ring1_0", 22), (":r2_ring_0", 10),
+                ("ring2_0", 20), (":r3_exit_0", 10), ("a3_out_0", 5)]  # fmt: skip
+# from arm 0 through arm 1's and arm 2's junctions (the track ends in the second; 67 rows)
+STAYER_LANES = [("a0_in_0", 5), (":r0_entry_0", 3), ("ring0_0", 22), (":r1_ring_0", 10),
+                ("ring1_0", 22), (":r2_ring_0", 5)]  # fmt: skip
+
+
+def _leaver_speed() -> np.ndarray:
+    i = np.arange(75, dtype=np.float64)
+    v = np.full(75, 8.0)  # rows 0..10
+    v[11:21] = 8.0 + 0.05 * (i[11:21] - 10)  # 8.05 .. 8.5
+    v[21:41] = 8.5
+    v[41:51] = 8.5 - 0.1 * (i[41:51] - 40)  # 8.4 .. 7.5
+    v[51:] = 7.5
+    return v
+
+
+def test_exit_samples_features_by_hand() -> None:
+    """Two cars built by hand; every sample's features worked out from the rows.
+
+    Junction reached at row 30 (arm 2's ring connection) and row 60 (arm 3's exit) of the
+    leaver: decision rows 1 s = 10 rows earlier, 20 and 50, acceleration over the second
+    before (rows 10 -> 20 and 40 -> 50). Typical ring speed: the median over the rows on
+    ``ring`` lanes of both cars: the stayer's 44 ring rows are all at 8 m/s, the
+    leaver's 42 have 14 below 8 m/s (rows 46..59) and 4 at 8 m/s (rows 8..10 and 45):
+    of 86 values the 43rd and 44th (sorted) are 8.0 -> median 8 (the mean would be 8.03).
+    """
+    road = _map()
+    assert road.ring_lane_radii[0] == pytest.approx(25.0)
+    r_leave = np.full(75, 25.0)
+    r_leave[20], r_leave[50] = 25.4, 26.1  # drifting outwards before each decision...
+    leaver = _ring_track("leaver", LEAVER_LANES, _leaver_speed(), r_leave)
+    stayer = _ring_track("stayer", STAYER_LANES, np.full(67, 8.0), np.full(67, 25.0))
+    tracks, state = _table(leaver, stayer)
+    samples = exit_samples(tracks, road, state)
+    got = [(s.track_id, s.row, s.arm, s.left) for s in samples]
+    assert got == [
+        ("leaver", 20, 2, False),  # through arm 2's junction
+        ("leaver", 50, 3, True),  # out at arm 3: the last sample of this car
+        ("stayer", 75 + 20, 1, False),  # its junctions at its rows 30 and 62
+        ("stayer", 75 + 52, 2, False),
+    ]
+    # geometric prior 1 / (4 arms - 1 - exits passed): entered at 1, passed 0 then 1;
+    # entered at 0, passed 0 then 1
+    assert [s.prior for s in samples] == pytest.approx([1 / 3, 1 / 2, 1 / 3, 1 / 2])
+    expected = [
+        # acceleration v(20) - v(10) = 8.5 - 8.0; speed 8.5 / 8; lateral 25.4 - 25
+        [0.5, 8.5 / 8.0, 0.4],
+        # v(50) - v(40) = 7.5 - 8.5; 7.5 / 8; 26.1 - 25
+        [-1.0, 7.5 / 8.0, 1.1],
+        # constant speed on the lane's circle
+        [0.0, 1.0, 0.0],
+        [0.0, 1.0, 0.0],
+    ]
+    np.testing.assert_allclose([s.features for s in samples], expected, atol=1e-9)
+
+
+def test_a_model_trained_on_exit_samples_separates_leaving_from_staying() -> None:
+    """Leavers slow down and drift out in the 2 s before the junction; stayers don't."""
+    road = _map()
+    rng = np.random.default_rng(1)
+    n = 44  # rows: approach 5, entry 3, ring1_0 22, then arm 2's junction 9, 5 more
+    lanes = {
+        True: [("a1_in_0", 5), (":r1_entry_0", 3), ("ring1_0", 22), (":r2_exit_0", 9),
+               ("a2_out_0", 5)],
+        False: [("a1_in_0", 5), (":r1_entry_0", 3), ("ring1_0", 22), (":r2_ring_0", 9),
+                ("ring2_0", 5)],
+    }  # fmt: skip
+    cars = []
+    for k in range(12):
+        leave = k % 2 == 0
+        i = np.arange(n, dtype=np.float64)
+        ramp = np.clip((i - 10) / 20, 0.0, 1.0)  # 0 until row 10, 1 from the junction on
+        v = 8.0 + rng.normal(0, 0.05, n)
+        r = 25.0 + rng.normal(0, 0.05, n)
+        if leave:
+            v -= rng.uniform(1.0, 2.0) * ramp
+            r += rng.uniform(0.5, 1.0) * ramp
+        cars.append(_ring_track(f"car{k}", lanes[leave], v, r))
+    tracks, state = _table(*cars)
+    samples = exit_samples(tracks, road, state)
+    assert [s.left for s in samples] == [k % 2 == 0 for k in range(12)]
+    assert all(s.prior == pytest.approx(1 / 3) for s in samples)  # entered at 1, none passed
+    leavers = np.array([s.features for s in samples if s.left])
+    stayers = np.array([s.features for s in samples if not s.left])
+    # the leavers' decision rows (20) have slowed down and moved out, the stayers' not
+    assert np.all(leavers[:, 0] < -0.3) and np.all(np.abs(stayers[:, 0]) < 0.3)
+    assert np.all(leavers[:, 2] > 0.2) and np.all(np.abs(stayers[:, 2]) < 0.2)
+    model = ExitIntentModel().fit(samples)
+    p = model.predict_proba(samples, use_prior=False)
+    left = np.array([s.left for s in samples])
+    assert np.all(p[left] > 0.9) and np.all(p[~left] < 0.1)
+    # with the prior of 1/3 the evidence still decides
+    p = model.predict_proba(samples)
+    assert np.all(p[left] > 0.5) and np.all(p[~left] < 0.5)

@@ -203,3 +203,147 @@ def test_bad_match() -> None:
         fc.forecast(np.zeros((2, 5)), np.repeat(COV, 2, axis=0), match=(np.zeros(1), np.zeros(1)))
     with pytest.raises(ValueError, match="negative"):
         fc.forecast(np.zeros((1, 5)), COV, match=(np.array([-1]), np.zeros(1)))
+
+
+def _ring_state(road, angle: float) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """A car on the ring lane at ``angle`` (rad about the centre), driving round it at 7 m/s."""
+    r = road.ring_lane_radii[0]
+    xy = road.centre + r * np.array([math.cos(angle), math.sin(angle)])
+    return _state(xy, angle + math.pi / 2, 7.0, 7.0 / r)
+
+
+def test_ring_hypotheses_follow_the_entry_arm_and_the_exits_passed() -> None:
+    """The documented rule, by hand: no U-turns, 1 / (n_arms - 1 - passed) otherwise.
+
+    ``_map()``'s arms sorted by angle: 0 at -1.58 rad, 1 at 0, 2 at 1.6, 3 at 3.1. A car
+    at 0.8 rad going round (counter-clockwise) meets arm 2's exit next, 10 m ahead (no
+    CHAMP evidence given). A car from arm 1 has passed no exit there, from arm 0 one
+    (arm 1's), from arm 3 two (0 and 1), and from arm 2 it is back at its own arm.
+    """
+    road = _map()
+    n_arms = 4
+    cases = [
+        # (entry arm, exits passed) -> P(leave at arm 2)
+        (CarContext(entry_arm=1, exits_passed=0), 1 / (n_arms - 1 - 0)),  # 1/3
+        (CarContext(entry_arm=0, exits_passed=1), 1 / (n_arms - 1 - 1)),  # 1/2
+        (CarContext(entry_arm=3, exits_passed=2), 1 / (n_arms - 1 - 2)),  # 1: last one
+        (CarContext(entry_arm=2, exits_passed=3), 0.0),  # its own arm: no U-turn
+        (CarContext(entry_arm=2, exits_passed=0), 0.0),  # its own arm, whatever passed
+        (CarContext(), 1 / (n_arms - 1)),  # entry unknown: 1/3, exits passed unused
+        (CarContext(exits_passed=2), 1 / (n_arms - 1)),  # ditto
+    ]
+    fc = Forecaster(road)
+    st = _ring_state(road, 0.8)
+    # all cars in one batch (each must get its own context) and one at a time
+    batch = fc.forecast(
+        np.repeat(st, len(cases), axis=0),
+        np.repeat(COV, len(cases), axis=0),
+        [ctx for ctx, _ in cases],
+    )
+    for (ctx, p_leave), hyps in zip(cases, batch, strict=True):
+        for got in (hyps, fc.forecast(st, COV, [ctx])[0]):
+            expected = {"exit 2": p_leave, "stay": 1.0 - p_leave}
+            # a hypothesis of probability 0 is not listed at all
+            expected = {k: v for k, v in expected.items() if v > 0}
+            assert {h.name: h.probability for h in got} == pytest.approx(expected), ctx
+            assert [h.exit_arm for h in got if h.name != "stay"] == [2] * (p_leave > 0)
+            assert [h.probability for h in got] == sorted(expected.values(), reverse=True)
+        # routes() lists the same before normalisation (which changes nothing here)
+        routes = fc.routes(st[0, :2], float(st[0, 2]), ctx)
+        assert {name: p for name, _, p, _ in routes} == pytest.approx(expected), ctx
+
+
+def test_an_approach_uses_the_entry_arm_from_the_context() -> None:
+    road = _map()
+    xy, heading, _ = drive(road, 0, 2)
+    st = _state(xy[40], float(heading[40]), 7.0)  # on arm 0's approach
+    fc = Forecaster(road)
+    # unknown entry: the approach's own arm (0) is left out, the other three get 1/3 each
+    for ctx in (CarContext(), CarContext(entry_arm=0, exits_passed=2)):
+        hyps = fc.forecast(st, COV, [ctx])[0]
+        assert {h.exit_arm: h.probability for h in hyps} == pytest.approx(
+            {1: 1 / 3, 2: 1 / 3, 3: 1 / 3}
+        )
+    # an entry arm given is the one left out (here the context's arm 2, not the lane's)
+    hyps = fc.forecast(st, COV, [CarContext(entry_arm=2)])[0]
+    assert {h.exit_arm: h.probability for h in hyps} == pytest.approx(
+        {0: 1 / 3, 1: 1 / 3, 3: 1 / 3}
+    )
+
+
+def _straight_approach() -> tuple[np.ndarray, float]:
+    """A car on ``_map()``'s arm-1 approach (y = -18.25, driving towards -x), 65 m out."""
+    road = _map()
+    lane = road.lane("a1_in_0")
+    assert np.allclose(lane.shape[:, 1], -18.25) and lane.shape[0, 0] > lane.shape[-1, 0]
+    return np.array([150.0, -18.25]), math.pi
+
+
+def test_forecast_spread_adds_the_state_uncertainty_by_hand() -> None:
+    """A straight lane at constant speed: x(t) = x0 - v t, so var x(t) = P_xx + t^2 P_vv.
+
+    Plus the future-acceleration term (accel_std t^2 / 2)^2 along the lane and
+    lateral_std^2 min(t, 1) across it (the class docstring). The symmetric sigma points
+    (x -+ 2 sqrt(P_xx), v -+ 2 sqrt(P_vv), weight 1/8 each, n = 4 policy dimensions)
+    give the linear model's variance exactly: 2 (1/8) (2 sqrt(P_xx))^2 = P_xx, and
+    2 (1/8) (2 t sqrt(P_vv))^2 = t^2 P_vv.
+    """
+    road = _map()
+    xy, heading = _straight_approach()
+    prm = ForecastParams()
+    fc = Forecaster(road, prm)
+    t = prm.dt * np.arange(1, prm.steps + 1)  # 0.1 .. 3.0 s
+    along = (0.5 * prm.accel_std * t**2) ** 2  # at 3 s: (0.5 * 1 * 9)^2 = 20.25
+    across = prm.lateral_std**2 * np.minimum(t, 1.0)  # at 3 s: 0.09
+    covs = {}
+    for p_xx, p_vv in [(0.0, 0.0), (0.2, 0.5), (0.8, 2.0)]:
+        cov = np.zeros((1, 5, 5))
+        cov[0, 0, 0], cov[0, 3, 3] = p_xx, p_vv  # no lateral, heading or yaw-rate spread
+        hyps = fc.forecast(_state(xy, heading, 7.0), cov)[0]
+        assert sorted(h.exit_arm for h in hyps) == [0, 2, 3]  # every exit but its own
+        for h in hyps:  # 65 m before the ring, all three follow the same lane
+            np.testing.assert_allclose(h.mean[:, 0], xy[0] - 7.0 * t, atol=1e-6)
+            np.testing.assert_allclose(h.mean[:, 1], xy[1], atol=1e-6)
+            np.testing.assert_allclose(h.cov[:, 0, 0], p_xx + t**2 * p_vv + along, atol=1e-6)
+            np.testing.assert_allclose(h.cov[:, 1, 1], across, atol=1e-6)
+            np.testing.assert_allclose(h.cov[:, 0, 1], 0.0, atol=1e-6)
+            np.testing.assert_allclose(h.cov[:, 1, 0], 0.0, atol=1e-6)
+        covs[p_xx, p_vv] = hyps[0].cov
+    # at 3 s: 20.25; 0.2 + 9 * 0.5 + 20.25 = 24.95; 0.8 + 9 * 2 + 20.25 = 39.05
+    assert [c[-1, 0, 0] for c in covs.values()] == pytest.approx([20.25, 24.95, 39.05])
+    assert covs[0.0, 0.0][-1, 0, 0] < covs[0.2, 0.5][-1, 0, 0] < covs[0.8, 2.0][-1, 0, 0]
+
+
+def test_constant_velocity_spread_by_hand() -> None:
+    """The cv baseline, heading 0: the heading's sigma points are exact too.
+
+    n = 5 dimensions, 11 points, the centre of weight 0 and the others 1/10; the heading
+    points th -+ sqrt(5 P_thth) end at y = -+ v t sin(sqrt(5 P_thth)), so
+    var y = 2 (1/10) (v t sin(sqrt(5 P_thth)))^2 and their x falls short by
+    v t (1 - cos(sqrt(5 P_thth))), which moves the mean and adds to var x.
+    """
+    p_xx, p_yy, p_th, p_vv = 0.3, 0.1, 1e-4, 0.4
+    cov = np.diag([p_xx, p_yy, p_th, p_vv, 0.0])[None]
+    v = 7.0
+    prm = ForecastParams()
+    hyp = Forecaster(_map(), prm, model="cv").forecast(_state(np.zeros(2), 0.0, v), cov)[0][0]
+    t = prm.dt * np.arange(1, prm.steps + 1)
+    a = math.sqrt(5 * p_th)  # 0.0223607 rad
+    short = v * t * (1 - math.cos(a))  # the two heading points' x, behind v t
+    mean_x = v * t - 2 * short / 10
+    # var x: 2/10 (sqrt(5 P_xx))^2 = P_xx; 2/10 (t sqrt(5 P_vv))^2 = t^2 P_vv; and the
+    # heading points at -short against the 8 others at 0 (each about the mean)
+    dev = np.array([-short + 2 * short / 10, 2 * short / 10])  # heading pts, the rest
+    var_heading_x = 2 / 10 * dev[0] ** 2 + 8 / 10 * dev[1] ** 2
+    np.testing.assert_allclose(hyp.mean[:, 0], mean_x, atol=1e-9)
+    np.testing.assert_allclose(hyp.mean[:, 1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(
+        hyp.cov[:, 0, 0],
+        p_xx + t**2 * p_vv + var_heading_x + (0.5 * prm.accel_std * t**2) ** 2,
+        atol=1e-9,
+    )
+    # at 3 s: 0.1 + 0.2 (21 sin 0.0223607)^2 + 0.09 = 0.1 + 0.2 * 0.220463 + 0.09
+    var_y = p_yy + 2 / 10 * (v * t * math.sin(a)) ** 2 + prm.lateral_std**2 * np.minimum(t, 1)
+    assert var_y[-1] == pytest.approx(0.2340926, abs=1e-6)
+    np.testing.assert_allclose(hyp.cov[:, 1, 1], var_y, atol=1e-9)
+    np.testing.assert_allclose(hyp.cov[:, 0, 1], 0.0, atol=1e-9)
