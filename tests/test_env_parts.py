@@ -189,3 +189,106 @@ def test_truth_perception_sees_the_cars_in_range_as_they_are() -> None:
     ((_, prob, mean),) = scene.hypotheses[0]
     assert prob == 1.0
     np.testing.assert_allclose(mean[-1], [30 + 6 * math.cos(1.0), 40 + 6 * math.sin(1.0)])
+
+
+# -------------------------------------------------------------------------- route
+
+
+def _paper_road():  # type: ignore[no-untyped-def]
+    from predictor.roadmap import load_sumo_net
+    from roundabout_env.scenarios import get_scenario
+
+    return load_sumo_net(get_scenario("paper").net_file)
+
+
+def test_ego_route_of_three_quarters_round_passes_two_exits() -> None:
+    from roundabout_env.envs.route import EgoRoute
+
+    road = _paper_road()
+    edges = road.od_routes()[(0, 3)]
+    route = EgoRoute.build(road, (0, 3), edges, ego_start=100.0)
+    approach = road.lanes[f"{edges[0]}_0"]
+    assert approach.length > 100.0 and route.to_ring == pytest.approx(100.0)
+    assert route.start == pytest.approx(approach.length - 100.0)
+    np.testing.assert_allclose(route.xy[0], approach.shape[0])
+    np.testing.assert_allclose(route.xy[-1], road.lanes[f"{edges[-1]}_0"].shape[-1])
+    # arms counter-clockwise, traffic counter-clockwise: 0 -> 3 passes exits 1 and 2
+    assert route.exits_left(0.0) == 2.0 and len(route.exit_marks) == 2
+    assert route.exits_left(route.exit_marks[0] + 0.1) == 1.0
+    assert route.exits_left(route.to_exit) == 0.0
+    assert route.to_ring < route.exit_marks[0] < route.exit_marks[1] < route.to_exit
+    # the centreline's length from the start to the exit lane is the route distance
+    seg = np.hypot(*np.diff(route.xy, axis=0).T)
+    exit_start = road.lanes[f"{edges[-1]}_0"].shape[0]
+    at = int(np.argmin(np.hypot(*(route.xy - exit_start).T)))
+    assert seg[:at].sum() - route.start == pytest.approx(route.to_exit, abs=2.0)
+    r = np.hypot(*(route.entry_point - road.centre))
+    assert r == pytest.approx(road.ring_radius, abs=1.0)
+    one = EgoRoute.build(road, (0, 1), road.od_routes()[(0, 1)], ego_start=100.0)
+    assert one.exits_left(0.0) == 0.0
+
+
+def test_ego_features_flag_the_ring() -> None:
+    from roundabout_env.envs.route import EgoRoute
+
+    road = _paper_road()
+    edges = road.od_routes()[(0, 3)]
+    route = EgoRoute.build(road, (0, 3), edges, ego_start=100.0)
+    ring_lane = next(v for v in route.lanes if road.lanes[v].kind == "ring")
+    f = route.ego_features(road, 7.0, ring_lane, progress=110.0)
+    np.testing.assert_allclose(f, [7.0, -10.0, route.to_exit - 110.0, 1.0, 2.0])
+    assert route.ego_features(road, 7.0, route.lanes[0], progress=0.0)[3] == 0.0
+
+
+# ----------------------------------------------------------------------- renderer
+
+
+def test_renderer_titles_the_episode_time_and_draws_95_percent_ellipses() -> None:
+    from matplotlib.patches import Ellipse
+
+    from roundabout_env.envs.perception import Percept
+    from roundabout_env.envs.render import Renderer
+    from roundabout_env.plotting import new_figure
+
+    road = _paper_road()
+    r = Renderer(road, "paper", "predicted", "rgb_array", 2, sensor_range=60.0)
+    scene = _scene()
+    scene = Scene(**{**vars(scene), "xy": scene.xy + road.centre})
+    cov = np.array([np.diag([0.25, 0.25]), np.diag([0.04, 0.09])])
+    states = _states(61.7, [np.add(road.centre, [0, -30]).tolist(), [0, 0]], [0, 0], [5, 0])
+    fig = new_figure(8.0, 9.6, dpi=80)
+    r.draw(fig, states, Percept(scene, cov), None, episode_time=1.5)
+    assert fig._suptitle.get_text() == "paper, predicted observations: episode t = 1.5 s"
+    ax = fig.axes[0]
+    sizes = sorted(p.width for p in ax.patches if type(p) is Ellipse)  # not Circle
+    # 95% of a 2-D Gaussian: semi-axes sqrt(5.991) std; the major axes of std 0.3 and 0.5 m
+    assert sizes == pytest.approx([2 * math.sqrt(5.991) * 0.3, 2 * math.sqrt(5.991) * 0.5],
+                                  rel=1e-3)  # fmt: skip
+    texts = {t.get_text() for t in ax.texts}
+    # A's two hypotheses are labelled with their probabilities, B's one is not
+    assert {"0.70", "0.30", "20 m"} <= texts and "1.00" not in texts
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    for word in ("ego", "other cars", "lane keep", "merge", "95%", "probability", "ring"):
+        assert any(word in label for label in labels), word
+
+
+@pytest.mark.parametrize("env_id", ["Roundabout-v0", "RoundaboutTwoLane-v0",
+                                    "RoundaboutThreeArm-v0"])  # fmt: skip
+def test_first_frame_shows_the_ego(env_id: str) -> None:
+    import gymnasium as gym
+
+    import roundabout_env  # noqa: F401
+    from roundabout_env.envs.render import EGO_COLOUR, HALF_VIEW, view_centre
+
+    env = gym.make(env_id, render_mode="rgb_array", warmup=5.0)
+    try:
+        for seed in range(3):
+            _, info = env.reset(seed=seed)
+            centre = view_centre(env.unwrapped.road, info["ego"].xy)
+            assert np.all(np.abs(info["ego"].xy - centre) < HALF_VIEW - 5.0)
+        frame = env.render()
+        assert frame.shape == (768, 640, 3)
+        blue = np.array([int(EGO_COLOUR[i : i + 2], 16) for i in (1, 3, 5)])
+        assert (np.abs(frame.astype(int) - blue).sum(axis=2) < 10).sum() > 100  # its box
+    finally:
+        env.close()
