@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from predictor.tracks import noisify, write_tracks
 from roundabout_env.recorder import record
@@ -37,3 +38,86 @@ def test_readme_environment_example_runs() -> None:
                          text=True, check=False)  # fmt: skip
     assert res.returncode == 0, res.stderr
     assert "'progress'" in res.stdout
+
+
+# ------------------------------------------------------------- the README's command lines
+#: The set-up lines of the README: the prerequisite (run below, without its pip set-up)
+#: and the test suite itself (this test is part of it).
+SETUP_LINES = ("bash scripts/demo.sh", "bash scripts/test.sh")
+
+
+def readme_commands(text: str) -> list[str]:
+    """Every command line of the ```bash blocks (continuations joined), set-up lines left out."""
+    lines: list[str] = []
+    for block in re.findall(r"```bash\n(.*?)```", text, re.S):
+        pending = ""
+        for raw in block.splitlines():
+            if raw.rstrip().endswith("\\"):
+                pending += raw.rstrip()[:-1] + " "
+                continue
+            line = (pending + raw).strip()
+            pending = ""
+            if line and not line.startswith("#") and not line.startswith(SETUP_LINES):
+                lines.append(line)
+    return lines
+
+
+def test_readme_commands_are_real_command_lines() -> None:
+    lines = readme_commands((ROOT / "README.md").read_text())
+    assert len(lines) >= 10 and lines[0] == "source .venv/bin/activate"
+    for line in lines:
+        command = line.split(" #")[0]
+        # placeholders that cannot run as written: [--x ...], a|b alternatives, "..."
+        assert not re.search(r"\[|\.\.\.|\|| N\b|NAME", command), line
+        assert "out/" in command or not re.search(r"--(out|json|plot)\b", command), line
+
+
+def _demo_steps(root: Path) -> str:
+    """scripts/demo.sh after its set-up line: the demo and the recordings it writes."""
+    text = (root / "scripts" / "demo.sh").read_text()
+    _, sep, steps = text.partition("bash scripts/setup_env.sh\n")
+    assert sep, "scripts/demo.sh no longer runs scripts/setup_env.sh; update this test"
+    return "set -euo pipefail\n" + steps
+
+
+@pytest.mark.slow  # 250 s on this 2-core machine under load (4-5 min): run with --runslow
+def test_readme_command_lines_run_as_written_in_a_fresh_clone(tmp_path: Path) -> None:
+    """Each README command, from a copy of the tracked files, after the demo, venv active.
+
+    The copy is of the working tree's tracked files (what a clone of it would hold once
+    committed): its numba cache is cold, so the demo compiles the kernels (about 40 s).
+    """
+    import os
+    import shutil
+    import time
+
+    start = time.perf_counter()
+    clone = tmp_path / "clone"
+    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True,
+                             check=True).stdout.decode().split("\0")  # fmt: skip
+    for name in filter(None, tracked):
+        src = ROOT / name
+        if src.is_file():  # a tracked file deleted in the working tree is left out
+            (clone / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, clone / name)
+    venv = ROOT / ".venv"
+    (clone / ".venv").symlink_to(venv)  # the set-up's venv, not a new one
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONHOME", "VIRTUAL_ENV")}
+    # `source .venv/bin/activate`, and the clone's code ahead of the editable install's
+    env.update(VIRTUAL_ENV=str(venv), PATH=f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}",
+               PYTHONPATH=str(clone), MPLBACKEND="Agg")  # fmt: skip
+    demo = subprocess.run(["bash", "-c", _demo_steps(clone)], cwd=clone, env=env,
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    assert demo.returncode == 0, f"the demo failed:\n{demo.stderr[-3000:]}"
+    assert (clone / "out" / "noisy.csv").is_file()
+    failures, took = [], []
+    for line in readme_commands((clone / "README.md").read_text()):
+        t0 = time.perf_counter()
+        res = subprocess.run(["bash", "-c", line], cwd=clone, env=env, capture_output=True,
+                             text=True, check=False)  # fmt: skip
+        took.append(f"{time.perf_counter() - t0:6.1f} s  {line[:90]}")
+        if res.returncode != 0:
+            failures.append(f"exit {res.returncode}: {line}\n{res.stderr[-1500:]}")
+    print(f"demo + {len(took)} README commands: {time.perf_counter() - start:.0f} s")
+    print("\n".join(took))
+    assert not failures, "README command lines that fail as written:\n\n" + "\n\n".join(failures)
