@@ -151,22 +151,27 @@ def exit_samples(
             if arm == prev_arm:
                 continue
             prev_arm = arm
-            if pos < back + round(1.0 / dt):
-                continue  # not enough history before the junction
-            d_row = idx[pos - back]
-            if road.lane(str(lane_ids[d_row])).kind not in ("ring", "ring_connection"):
-                continue  # it was not on the ring at the decision time
-            before = idx[pos - back - round(1.0 / dt)]
-            accel = (state[d_row, 3] - state[before, 3]) / 1.0
-            r = float(np.hypot(*(state[d_row, :2] - road.centre)))
-            lane_r = road.ring_lane_radii[0]
-            feats = np.array([accel, state[d_row, 3] / max(ring_speed, 0.1), r - lane_r])
-            # the prior's arm count: the arms a car can leave by, plus its own entry arm
-            # (which geometric_prior leaves out); equal to len(road.arms) when every arm
-            # has an exit
-            n_arms = sum(has_exit) + (entry_arm is not None and not has_exit[entry_arm])
-            prior = geometric_prior(n_arms, entry_arm, arm, passed)
-            out.append(ExitSample(tid, int(d_row), arm, prior, feats, kind == "exit_connection"))
+            gap = round(1.0 / dt)
+            d_row = idx[pos - back] if pos >= back + gap else None
+            # a sample needs the history before the decision time and the car on the ring
+            # then; the junction counts as passed (below) either way
+            if d_row is not None and road.lane(str(lane_ids[d_row])).kind in (
+                "ring",
+                "ring_connection",
+            ):
+                before = idx[pos - back - gap]
+                accel = (state[d_row, 3] - state[before, 3]) / (gap * dt)
+                r = float(np.hypot(*(state[d_row, :2] - road.centre)))
+                lane_r = road.ring_lane_radii[0]
+                feats = np.array([accel, state[d_row, 3] / max(ring_speed, 0.1), r - lane_r])
+                # the prior's arm count: the arms a car can leave by, plus its own entry
+                # arm (which geometric_prior leaves out); equal to len(road.arms) when
+                # every arm has an exit
+                n_arms = sum(has_exit) + (entry_arm is not None and not has_exit[entry_arm])
+                prior = geometric_prior(n_arms, entry_arm, arm, passed)
+                out.append(
+                    ExitSample(tid, int(d_row), arm, prior, feats, kind == "exit_connection")
+                )
             if kind == "ring_connection":
                 passed += 1
             else:

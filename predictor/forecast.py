@@ -231,7 +231,7 @@ class Forecaster:
         self._chain_off = np.array(offsets, dtype=np.intp)
         self._chain_len = np.array(lengths, dtype=np.float64)
         self._dests = np.array([a.index for a in road.arms if a.exit_edges], dtype=np.intp)
-        self._n_arms = len(road.arms)
+        self._has_exit = np.array([bool(a.exit_edges) for a in road.arms], dtype=np.bool_)
         cols = max([a.index for a in road.arms] + [int(self._lane_arm.max(initial=-1))]) + 2
         # route of (lane, column): column 0 is "no exit arm" (stay on the ring, or keep a
         # lane without an arm), column a + 1 leaves by arm a; -1 until prepared
@@ -316,7 +316,7 @@ class Forecaster:
         _, code, arm, col, prob = _hypotheses(
             lanes, np.array([s]), entry, passed, merge, self._kind, self._lane_arm,
             self._next_exit, self._lane_len, self._chain_off, self._chain_len,
-            self._chain_found, self._dests, self._n_arms, self.params.merge_evidence_reach,
+            self._chain_found, self._dests, self._has_exit, self.params.merge_evidence_reach,
         )  # fmt: skip
         result = []
         for c, a, q, p in zip(
@@ -512,7 +512,7 @@ class Forecaster:
         offsets, code, arm, prob, mean, cov = _forecast_policy(
             states, covs, lanes, along, entry, passed, merge, self._kind, self._lane_arm,
             self._next_exit, self._lane_len, self._chain_off, self._chain_len,
-            self._chain_found, self._dests, self._n_arms, prm.merge_evidence_reach,
+            self._chain_found, self._dests, self._has_exit, prm.merge_evidence_reach,
             self._route_of, self._rstart, self._rlen, self._flat, self._wm, self._wc,
             self._var_along, self._var_across, self._sim, prm.steps,
         )  # fmt: skip
@@ -633,7 +633,7 @@ def _hypotheses(
     chain_len: FloatArray,
     chain_found: BoolArray,
     dests: IntArray,
-    n_arms: int,
+    has_exit: BoolArray,
     reach: float,
 ) -> tuple[IntArray, IntArray, IntArray, IntArray, FloatArray]:
     """Every car's route hypotheses and their probabilities (before normalisation).
@@ -652,7 +652,7 @@ def _hypotheses(
         chain_len: Lengths (m) of the lanes after each lane up to its next exit.
         chain_found: (L,) whether that chain reaches an exit.
         dests: Arms with an exit, in arm order.
-        n_arms: Number of arms.
+        has_exit: (A,) whether each arm has an exit.
         reach: ``ForecastParams.merge_evidence_reach``, m.
 
     Returns:
@@ -693,6 +693,11 @@ def _hypotheses(
                     for c in range(chain_off[lane], chain_off[lane + 1]):
                         dist += chain_len[c]
                     near = _max(dist, 0.0) <= reach
+                # the prior's arm count: the arms a car can leave by, plus its own entry
+                # arm if that has no exit (geometric_prior leaves the entry arm out)
+                n_arms = dests.shape[0]
+                if entry[i] != _NONE and not has_exit[entry[i]]:
+                    n_arms += 1
                 p = _exit_probability(n_arms, entry[i], nxt, passed[i], merge[i], near)
                 if p > 0:
                     code[r], arm[r], col[r], prob[r] = nxt, nxt, nxt + 1, p
@@ -914,7 +919,7 @@ def _forecast_policy(
     chain_len: FloatArray,
     chain_found: BoolArray,
     dests: IntArray,
-    n_arms: int,
+    has_exit: BoolArray,
     reach: float,
     route_of: IntArray,
     rstart: IntArray,
@@ -948,7 +953,7 @@ def _forecast_policy(
     sig = _sigma_points(states, covs, 4)
     offsets, code_raw, arm_raw, col_raw, prob_raw = _hypotheses(
         lanes, along, entry, passed, merge, kind, lane_arm, next_exit, lane_len, chain_off,
-        chain_len, chain_found, dests, n_arms, reach,
+        chain_len, chain_found, dests, has_exit, reach,
     )  # fmt: skip
     order, prob = _rank(offsets, prob_raw)
     n_hyp = order.shape[0]

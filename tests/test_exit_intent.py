@@ -201,3 +201,29 @@ def test_a_model_trained_on_exit_samples_separates_leaving_from_staying() -> Non
     # with the prior of 1/3 the evidence still decides
     p = model.predict_proba(samples)
     assert np.all(p[left] > 0.5) and np.all(p[~left] < 0.5)
+
+
+def test_a_junction_passed_without_a_sample_still_counts_as_passed() -> None:
+    """From arm 0, only 0.5 s on the ring before arm 1's junction: too little history for a
+    sample there, but the car has passed that exit, so at arm 2 its prior is
+    1 / (4 - 1 - 1) = 1/2, not the 1/3 of a car that passed none."""
+    lanes = [("a0_in_0", 5), (":r0_entry_0", 3), ("ring0_0", 5), (":r1_ring_0", 10),
+             ("ring1_0", 22), (":r2_ring_0", 5)]  # fmt: skip
+    n = sum(count for _, count in lanes)
+    tracks, state = _table(_ring_track("c", lanes, np.full(n, 8.0), np.full(n, 25.0)))
+    samples = exit_samples(tracks, _map(), state)
+    assert [(s.arm, s.left) for s in samples] == [(2, False)]
+    assert samples[0].prior == pytest.approx(0.5)
+
+
+def test_exit_sample_acceleration_is_over_the_whole_gap() -> None:
+    """At dt = 0.3 s the speed change is taken round(1 / 0.3) = 3 rows = 0.9 s before the
+    decision row: a car gaining 0.3 m/s per row accelerates at 0.3 / 0.3 = 1 m/s^2."""
+    lanes = [("a1_in_0", 2), (":r1_entry_0", 1), ("ring1_0", 8), (":r2_ring_0", 4)]
+    n = sum(count for _, count in lanes)
+    car = _ring_track("c", lanes, 8.0 + 0.3 * np.arange(n), np.full(n, 25.0))
+    car["time"] = 0.3 * np.arange(n)
+    tracks, state = _table(car)
+    samples = exit_samples(tracks, _map(), state)
+    assert len(samples) == 1
+    assert samples[0].features[0] == pytest.approx(1.0)

@@ -420,3 +420,33 @@ def test_exit_samples_skip_junctions_without_an_exit_and_count_only_real_destina
     assert [(s.arm, s.left) for s in samples] == [(0, False), (1, True)]
     # from east the car can leave by west or south: 1/2 at west, then certain at south
     assert [s.prior for s in samples] == pytest.approx([0.5, 1.0])
+
+
+def test_forecast_exit_prior_counts_only_arms_with_an_exit(odd_rings: dict[str, RoadMap]) -> None:
+    """West 0 and east 2 both ways, south 1 exit only, north 3 entry only.
+
+    Going round from the east, a car can leave at west or south: at the west exit with no
+    exit passed, 1/2 (not the 1/3 of four arms); at south after west, 1 (its last exit).
+    From the north (no exit there to leave out) it can leave at any of the three exits:
+    1/3 at the west, 1/2 at the south.
+    """
+    from predictor.forecast import CarContext, Forecaster
+
+    road = odd_rings["one-way-arms"]
+    r = road.ring_lane_radii[0]
+    fc = Forecaster(road)
+    cov = np.diag([0.04, 0.04, 0.003, 0.1, 0.003])
+    cases = [
+        # (angle round the centre, entry arm, exits passed, the next exit, P(leave there))
+        (math.radians(150.0), 2, 0, 0, 1 / 2),
+        (math.radians(-120.0), 2, 1, 1, 1.0),
+        (math.radians(150.0), 3, 0, 0, 1 / 3),
+        (math.radians(-120.0), 3, 1, 1, 1 / 2),
+    ]
+    for angle, entry, passed, nxt, p_leave in cases:
+        xy = road.centre + r * np.array([math.cos(angle), math.sin(angle)])
+        state = np.array([[xy[0], xy[1], angle + math.pi / 2, 7.0, 7.0 / r]])
+        (hyps,) = fc.forecast(state, cov[None], [CarContext(entry, passed)])
+        got = {h.name: h.probability for h in hyps}
+        want = {f"exit {nxt}": p_leave, "stay": 1.0 - p_leave}
+        assert got == pytest.approx({k: v for k, v in want.items() if v > 0}), (entry, passed)
