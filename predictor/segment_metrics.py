@@ -5,7 +5,8 @@ union (intersection over union >= 0.5); each true segment matches at most one fo
 Precision, recall and F1 count matched segments. The change-point timing error is the
 absolute difference of the start and of the end sample of each matched pair, in seconds.
 Online, a true merge is recognised at the first sample from its start on where the
-online policy says merge; the delay is that sample's time minus the true start.
+online policy says merge, up to 2 s after the true segment's last sample; the delay is
+that sample's time minus the true start. A merge with no such sample is missed online.
 """
 
 from __future__ import annotations
@@ -108,5 +109,5 @@ class SegmentScore:
             f"{self.found_segments} found); change-point timing error median {med:.2f} s; "
             f"online agreement {self.online_agree / max(self.online_rows, 1):.3f}; "
             f"merge recognised online after {delay:.2f} s on average "
-            f"({self.missed_online} not within 2 s)"
+            f"({self.missed_online} not by 2 s after the merge)"
         )

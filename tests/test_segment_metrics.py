@@ -63,7 +63,7 @@ def test_segment_score_by_hand() -> None:
     assert sc.summary() == (
         "merge segments: F1 0.571 (precision 0.500, recall 0.667; 2/3 true, 4 found); "
         "change-point timing error median 0.25 s; online agreement 0.650; "
-        "merge recognised online after 1.25 s on average (1 not within 2 s)"
+        "merge recognised online after 1.25 s on average (1 not by 2 s after the merge)"
     )
 
 
