@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from predictor.roadmap import RoadMap
+from roundabout_env.envs.legend import CAR_COLOUR, EGO_COLOUR, LABELLED, UNKNOWN_COLOUR, legend
 from roundabout_env.envs.perception import Percept
 from roundabout_env.envs.route import EgoRoute
 from roundabout_env.envs.traffic import EGO
@@ -24,8 +25,6 @@ HALF_VIEW = 50.0
 EGO_MARGIN = 38.0
 #: Inches above the map (title) and below it (legend): frames are 640 x 760 pixels.
 TITLE_IN, LEGEND_IN = 0.45, 1.15
-EGO_COLOUR, CAR_COLOUR, UNKNOWN_COLOUR = "#1f77b4", "#8c8c8c", "#9467bd"
-LABELLED = 3  # the ego's nearest cars whose hypotheses are labelled with their probability
 
 
 def view_centre(road: RoadMap, ego_xy: NDArray[np.float64] | None) -> NDArray[np.float64]:
@@ -156,7 +155,7 @@ class Renderer:
         if percept is not None:
             self._perceived(ax, percept, ego)
         self._scale_bar(ax)
-        self._legend(fig)
+        legend(fig, self.mode)
 
     def _perceived(self, ax: Any, percept: Percept, ego: Any) -> None:
         from roundabout_env.plotting import covariance_ellipse
@@ -201,40 +200,3 @@ class Renderer:
         ax.plot([bx, bx + 20.0], [by, by], color="k", lw=3, solid_capstyle="butt", zorder=7)
         ax.text(bx + 10.0, by + 0.012 * (y1 - y0), "20 m", ha="center", va="bottom",
                 fontsize=10, zorder=7)  # fmt: skip
-
-    def _legend(self, fig: Any) -> None:
-        from matplotlib.legend_handler import HandlerPatch
-        from matplotlib.lines import Line2D
-        from matplotlib.patches import Ellipse, Patch
-
-        from roundabout_env.plotting import POLICY_COLOURS
-
-        def ellipse_artist(**kw: Any) -> Ellipse:  # a legend mark drawn as an ellipse
-            w, h = kw["width"], kw["height"]
-            return Ellipse((0.5 * w - kw["xdescent"], 0.5 * h - kw["ydescent"]), 0.8 * w, 1.4 * h)
-
-        marks: list[Any] = [
-            Patch(color=EGO_COLOUR, label="ego; dashed: its route, dotted: sensor range"),
-            Patch(color=CAR_COLOUR, alpha=0.75, label="other cars (SUMO's truth)"),
-            Line2D([], [], ls="", marker="+", color="#7f7f7f", ms=8, label="ring centre"),
-        ]
-        if self.mode == "measured":
-            marks.append(Line2D([], [], color=UNKNOWN_COLOUR, lw=2.0,
-                                label="measured (policy unknown)"))  # fmt: skip
-        else:
-            who = "CHAMP" if self.mode == "predicted" else "true lane policy"
-            for pol in ("lane_keep", "merge"):
-                marks.append(Line2D([], [], color=POLICY_COLOURS[pol], lw=2.0,
-                                    label=f"{who}: {pol.replace('_', ' ')}"))  # fmt: skip
-        if self.mode != "truth":
-            marks.append(Ellipse((0, 0), 1, 1, fill=False, ec="k", lw=1.6,
-                                 label="estimate (dot), its 95% position ellipse"))  # fmt: skip
-        what = "hypotheses: width, opacity ~ probability"
-        if self.mode != "predicted":
-            what = "(constant velocity, 3 s)"
-        marks.append(Line2D([], [], color="k", lw=3.0, alpha=0.9, label=f"forecast {what}"))
-        if self.mode == "predicted":
-            label = f"probabilities, {LABELLED} nearest cars (at forecast end)"
-            marks.append(Line2D([], [], ls="", marker="$0.7$", color="k", ms=14, label=label))
-        fig.legend(handles=marks, loc="lower center", ncol=2, fontsize=8.5, frameon=False,
-                  handler_map={Ellipse: HandlerPatch(patch_func=ellipse_artist)})  # fmt: skip
