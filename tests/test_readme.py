@@ -80,7 +80,7 @@ def _demo_steps(root: Path) -> str:
     return "set -euo pipefail\n" + steps
 
 
-@pytest.mark.slow  # 250 s on this 2-core machine under load (4-5 min): run with --runslow
+# about 110 s on this 2-core machine (the demo and a cold numba cache included)
 def test_readme_command_lines_run_as_written_in_a_fresh_clone(tmp_path: Path) -> None:
     """Each README command, from a copy of the tracked files, after the demo, venv active.
 
