@@ -115,7 +115,11 @@ class RoundaboutEnv(gym.Env[Any, Any]):
       rgb_array and human rendering, ``info`` with the scene, the ego's route and a
       ground-truth TTC. Later in v0: ego feature 4 counts the exits still to pass (it
       stayed at its start value), and ``predicted`` forecasts use each car's entry arm and
-      exits passed.
+      exits passed. Then: arms are numbered by one rule on every net (counter-clockwise
+      from west, ``docs/conventions.md``), so on ``RoundaboutTwoLane-v0`` an
+      ``ego_route`` names other directions than before (its old arm k is now k + 1 mod 4);
+      ``rgb_array`` frames are 640 x 768 with the episode time, a legend and a view that
+      follows the ego.
 
     The parts are in the modules of :mod:`roundabout_env.envs`.
     """
