@@ -112,9 +112,10 @@ class GapParams:
     Set by hand (a 1 s time gap, a car length and a margin of clearance) and checked with
     ``roundabout evaluate`` rather than searched. On ``Roundabout-v0`` (200 seeds) the
     ``predicted``-mode agent had 99.0% success and no collision. On
-    ``RoundaboutThreeArm-v0`` and ``RoundaboutTwoLane-v0`` (100 seeds each) it had 100% and
-    no collision. The two-decision confirmation (``DrivingParams.confirm``) removed the two
-    two-lane collisions, where a one-step forecast error had let the ego in.
+    ``RoundaboutThreeArm-v0`` (100 seeds) it had 100% and no collision, on
+    ``RoundaboutTwoLane-v0`` (100 seeds) 99%, no collision and one timeout. The
+    two-decision confirmation (``DrivingParams.confirm``) removed the two two-lane
+    collisions, where a one-step forecast error had let the ego in.
 
     Attributes:
         min_probability: Hypotheses at least this probable are respected.
@@ -193,7 +194,7 @@ class ScriptedAgent:
             # it commits to a "go" once it could no longer stop comfortably before the line
             # a "go" counts once it has held for `confirm` decisions in a row: one step's
             # forecast can be wrong (a ring car map-matched onto an exit for one step let
-            # the ego in on the two-lane ring, seeds 51 and 85)
+            # the ego in twice in 100 two-lane episodes)
             self._clear = self._clear + 1 if self.may_enter(route, ego, scene) else 0
             if self._clear >= self.driving.confirm:
                 self._committed = to_yield < self.commit_distance(ego.speed)
