@@ -1,4 +1,4 @@
-"""The README's library example runs as written (on a short recording)."""
+"""The README runs as written: its Python examples, and every command line of its bash blocks."""
 
 import re
 import subprocess
@@ -6,7 +6,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from predictor.tracks import noisify, write_tracks
 from roundabout_env.recorder import record
