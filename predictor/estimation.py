@@ -81,7 +81,7 @@ def run_filter(
     # per track, the filtered history of every tick (with predict-only ticks), for smoothing
     history: dict[str, list[tuple[int, int, FloatArray, FloatArray, FloatArray]]] = {}
     prior = np.array(params.mode_prior)
-    for step in stack.frames(tracks, progress=progress):
+    for step in stack.frames(tracks, progress=progress, every_row=True):
         f = step.frame
         k = round((f.time - t0) / dt)
         for tid, b in f.births.items():
@@ -110,7 +110,8 @@ def run_filter(
     missing = np.flatnonzero(~np.all(np.isfinite(out_x), axis=1))
     if missing.size:  # cannot happen for valid tables; a clear message if it does
         i = int(missing[0])
-        raise RuntimeError(f"no estimate for track {tracks.track_id[i]!r} at t={tracks.time[i]} s")
+        tid = str(tracks.track_id[i])
+        raise RuntimeError(f"no estimate for track {tid!r} at t={tracks.time[i]} s")
     return TrackEstimates(out_x, out_p, causal)
 
 

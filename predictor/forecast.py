@@ -1160,7 +1160,7 @@ def forecast_table(
         pos[idx] = np.arange(len(idx))
         order[tid] = len(order)
     per_track: list[list[tuple[str, float, Hypothesis]]] = [[] for _ in order]
-    for st in stack.frames(tracks, progress=progress):
+    for st in stack.frames(tracks, progress=progress, every_row=True):
         rows = st.car_rows
         p = np.where(rows >= 0, pos[rows], -1)
         sel = np.flatnonzero((p >= first) & ((p - first) % step == 0))

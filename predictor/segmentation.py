@@ -108,7 +108,7 @@ def segment_tracks(
     online_policy = np.full(n, "", dtype=object)
     online_prob = np.zeros(n)
     names = np.array(POLICY_NAMES, dtype=object)
-    for step in stack.frames(table, progress=progress):
+    for step in stack.frames(table, progress=progress, every_row=True):
         f = step.frame
         for tid, b in f.births.items():
             rows = step.birth_rows[tid]
@@ -130,7 +130,7 @@ def segment_tracks(
     if missing.size:
         i = int(missing[0])
         raise SegmentationError(
-            f"track {tracks.track_id[i]!r} has no estimate at t={tracks.time[i]} s (a gap "
+            f"track {str(tracks.track_id[i])!r} has no estimate at t={tracks.time[i]} s (a gap "
             "before its filter could start); it cannot be segmented"
         )
     extra: dict[str, NDArray[np.generic]] = dict(tracks.extra)

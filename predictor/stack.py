@@ -45,6 +45,7 @@ Without a tracker (``filtered=False``) the frames carry states directly
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -454,6 +455,7 @@ class PredictionStack:
         tracks: Tracks,
         *,
         progress: Callable[[int, int], None] | None = None,
+        every_row: bool = False,
     ) -> Iterator[TableStep]:
         """Run the stack over a trajectory table, one frame per time step, causally.
 
@@ -462,8 +464,14 @@ class PredictionStack:
         car's estimates never outlive its data, and its CHAMP segmentation comes back in
         that step's ``ended``. ``progress(done, total)`` is called after each frame.
 
+        A row the tracker cannot estimate (a gap in the first ``init_samples`` rows of a
+        track, or of its restart after it was dropped) just has no estimate; with
+        ``every_row`` (for outputs that need one per row) that is an error, found before
+        any work.
+
         Raises:
-            StackError: the table's time step differs from the stack's ``dt``.
+            StackError: the table's time step differs from the stack's ``dt``; with
+                ``every_row``, a row would get no estimate.
         """
         n = len(tracks)
         if n == 0:
@@ -484,6 +492,19 @@ class PredictionStack:
         for tid, idx in tracks.groups():
             ticks_of[tid] = (tick[idx], idx)
             ending.setdefault(int(tick[idx[-1]]), []).append(tid)
+        if every_row and self.tracker is not None:
+            params = self.tracker.params
+            drop_after = math.floor(params.max_missed / dt + 1e-9) + 1
+            for tid, (ticks, idx) in ticks_of.items():
+                lost = _first_unestimated(ticks, params.init_samples, drop_after)
+                if lost >= 0:
+                    raise StackError(
+                        f"track {str(tid)!r} has a gap within {params.init_samples} rows of "
+                        f"its start (or of its restart after a gap of more than "
+                        f"{params.max_missed:g} s): the tracker starts a track from "
+                        f"{params.init_samples} consecutive rows {dt:g} s apart, so its row "
+                        f"at t={float(tracks.time[idx[lost]]):g} s would get no estimate"
+                    )
         states = _table_states(tracks) if self.tracker is None else None
         sample_rows: dict[str, list[int]] = {}  # per car: the table row of each CHAMP sample
         for k in range(total):
@@ -624,3 +645,25 @@ def _table_states(tracks: Tracks) -> FloatArray:
                 speed[idx] = np.concatenate([[step[0]], step])
     yaw = tracks.yaw_rate if tracks.yaw_rate is not None else np.zeros(len(tracks))
     return np.column_stack([tracks.x, tracks.y, tracks.heading, speed, yaw])
+
+
+def _first_unestimated(ticks: NDArray[np.int64], init: int, drop_after: int) -> int:
+    """Position of a track's first row the tracker gives no estimate, or -1 if none.
+
+    ``ticks`` are the track's row times in steps. The tracker buffers a new track until
+    ``init`` consecutive rows have come (a gap starts the buffer again; those rows are
+    estimated by the replay), then predicts through gaps; a gap of ``drop_after`` or more
+    unmeasured steps drops the track, and its next rows start a new buffer.
+    """
+    run_start, active = 0, False
+    for pos in range(1, len(ticks) + 1):
+        if pos < len(ticks) and ticks[pos] == ticks[pos - 1] + 1:
+            continue
+        # rows run_start .. pos - 1 are one run of consecutive steps
+        if not active and pos - run_start < init:
+            return run_start
+        active = True
+        if pos < len(ticks) and ticks[pos] - ticks[pos - 1] - 1 >= drop_after:
+            active = False  # dropped during the gap
+        run_start = pos
+    return -1

@@ -394,3 +394,21 @@ def test_demo_mp4_without_ffmpeg_fails_before_any_work(tmp_path: Path) -> None:
     res = run("demo", "--seconds", "5", "--out", str(pic), "--episode", str(tmp_path / "e.png"))
     _one_error_line(res, "e.png", "unknown episode format")
     assert not pic.exists()
+
+
+@pytest.mark.parametrize(
+    "command", ["estimate", "estimate --smooth", "segment", "segment --causal", "forecast"]
+)
+def test_a_gap_before_a_track_could_start_is_one_line(tmp_path: Path, command: str) -> None:
+    """Track 1 misses t = 0.3 s: its first three rows can never be estimated (the tracker
+    starts a track from 8 consecutive rows), so the commands say so instead of failing late."""
+    times = [0.0, 0.1, 0.2, *np.round(np.arange(0.4, 2.0, 0.1), 1)]
+    bad = tmp_path / "gap.csv"
+    bad.write_text("track_id,time,x,y,heading\n"
+                   + "".join(f"1,{t:.1f},{8 * t:.2f},0,0\n" for t in times))  # fmt: skip
+    out = tmp_path / "out.csv"
+    name, *flags = command.split()
+    net = ["--map", str(get_scenario("paper").net_file)] if name != "estimate" else []
+    res = run(name, str(bad), "--out", str(out), *net, *flags)
+    _one_error_line(res, "gap.csv", "track '1' has a gap", "t=0 s")
+    assert not out.exists()

@@ -450,3 +450,58 @@ def test_forecast_exit_prior_counts_only_arms_with_an_exit(odd_rings: dict[str, 
         got = {h.name: h.probability for h in hyps}
         want = {f"exit {nxt}": p_leave, "stay": 1.0 - p_leave}
         assert got == pytest.approx({k: v for k, v in want.items() if v > 0}), (entry, passed)
+
+
+# ------------------------------------------------ rows the tracker cannot give an estimate
+GAP_PATTERNS = {
+    # the car's row times in steps of 0.1 s -> the first row without an estimate (-1: none)
+    "no gap": (list(range(30)), -1),
+    "a gap in the first 8 rows": ([0, 1, 2, 5, 6, 7, 8, 9, 10, 11, 12, 13], 0),
+    "a short gap once started": ([*range(10), *range(15, 30)], -1),
+    "8 rows, a gap, then 3 rows": ([*range(8), 12, 13, 14], -1),
+    "dropped after 1.1 s, restarts cleanly": ([*range(10), *range(21, 35)], -1),
+    "dropped, restarts with a gap": ([*range(10), 21, 22, 23, 25, *range(26, 40)], 10),
+    "1.0 s unmeasured keeps it": ([*range(10), 20, 21], -1),
+    "too short to start at all": ([0, 1, 2, 3, 4], 0),
+}
+
+
+def _tracker_estimated(ticks: list[int]) -> list[bool]:
+    """Which rows the real tracker estimates: run it tick by tick on a straight car."""
+    from predictor.tracker import Tracker
+
+    tracker = Tracker(dt=0.1)
+    seen: set[int] = set()
+    for k in range(ticks[0], ticks[-1] + 1):
+        measured = k in ticks
+        z = np.array([[8.0 * 0.1 * k, 0.0, 0.0]]) if measured else np.zeros((0, 3))
+        est = tracker.step(0.1 * k, ["car"] if measured else [], z)
+        if "car" in est.ids and measured:
+            seen.add(k)
+        if "car" in tracker.backfill:
+            seen |= {round(t / 0.1) for t in tracker.backfill.pop("car")[0]}
+    return [k in seen for k in ticks]
+
+
+@pytest.mark.parametrize("name", list(GAP_PATTERNS))
+def test_rows_without_an_estimate_are_found_before_any_work(name: str) -> None:
+    """The check frames() makes up front agrees with what the tracker really does."""
+    from predictor.stack import _first_unestimated
+
+    ticks, want = GAP_PATTERNS[name]
+    estimated = _tracker_estimated(ticks)
+    assert (estimated.index(False) if not all(estimated) else -1) == want  # the tracker
+    assert _first_unestimated(np.array(ticks, dtype=np.int64), 8, 11) == want  # the check
+    n = len(ticks)
+    x = 0.8 * np.array(ticks, dtype=float)
+    tracks = Tracks(track_id=np.full(n, "car"), time=0.1 * np.array(ticks), x=x, y=np.zeros(n),
+                    heading=np.zeros(n))  # fmt: skip
+    frames = PredictionStack(None, 0.1).frames(tracks, every_row=True)
+    if want < 0:
+        assert sum(1 for _ in frames) == ticks[-1] - ticks[0] + 1
+    else:
+        t = 0.1 * ticks[want]
+        with pytest.raises(StackError, match=rf"track 'car' has a gap .* row at t={t:g} s"):
+            next(iter(frames))
+    # without every_row such a row just has no estimate
+    assert sum(1 for _ in PredictionStack(None, 0.1).frames(tracks)) == ticks[-1] - ticks[0] + 1
