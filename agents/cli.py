@@ -14,7 +14,7 @@ import argparse
 import dataclasses
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
@@ -60,6 +60,9 @@ def user_error_types() -> tuple[type[BaseException], ...]:
 
 class _Parser(argparse.ArgumentParser):
     """argparse, but errors are one line (no usage dump) and exit status 2."""
+
+    #: The sub-command parsers by name (set by :func:`build_parser`).
+    commands: Mapping[str, argparse.ArgumentParser]
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -560,10 +563,15 @@ def cmd_map(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------- parser
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> _Parser:
     """The argument parser of every sub-command."""
-    parser = _Parser(prog="roundabout", description=__doc__.splitlines()[0])
+    parser = _Parser(
+        prog="roundabout",
+        description="Record SUMO roundabout traffic; estimate, segment and forecast every car "
+        "in trajectory files; train and evaluate ego agents. The contract: docs/cli.md.",
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser.commands = sub.choices
 
     p = sub.add_parser("record", help="record SUMO ground-truth tracks to CSV")
     p.add_argument("--scenario", help="shipped scenario name (default: paper)")
@@ -574,7 +582,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output CSV")
     p.add_argument("--density", default="medium", help="light | medium | dense (default medium)")
     p.add_argument("--step", type=_positive_float, default=0.1, help="SUMO step, s (default 0.1)")
-    p.add_argument("--backend", choices=["libsumo", "traci"], default="libsumo")
+    p.add_argument(
+        "--backend", choices=["libsumo", "traci"], default="libsumo",
+        help="SUMO in this process (libsumo, default) or over a socket (traci)",
+    )  # fmt: skip
     p.add_argument("--plot", help="also write a picture of the tracks (PNG, SVG, PDF)")
     p.set_defaults(func=cmd_record)
 
@@ -582,7 +593,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("input", help="trajectory CSV")
     p.add_argument("--xy-std", type=_non_negative_float, default=0.5, help="position std, m")
     p.add_argument("--heading-std", type=_non_negative_float, default=0.5, help="heading std, rad")
-    p.add_argument("--seed", type=_seed, required=True)
+    p.add_argument("--seed", type=_seed, required=True, help="noise seed (same seed, same CSV)")
     p.add_argument("--out", required=True, help="output CSV")
     p.set_defaults(func=cmd_noisify)
 
@@ -616,15 +627,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--horizon", type=_positive_float, default=3.0, help="s ahead (<= 5)")
     p.add_argument("--every", type=_positive_float, default=1.0, help="s between forecasts")
     p.add_argument("--out", required=True, help="track_id,t0,hypothesis,probability,time,x,y")
-    p.add_argument("--model", choices=["policy", "ctrv", "cv"], default="policy")
+    p.add_argument(
+        "--model", choices=["policy", "ctrv", "cv"], default="policy",
+        help="policy: route hypotheses along the map (default); ctrv or cv: one extrapolation",
+    )  # fmt: skip
     p.add_argument("--no-filter", action="store_true", help="input holds estimates already")
     p.add_argument("--spread", action="store_true", help="add std_x, std_y, cov_xy columns")
     p.set_defaults(func=cmd_forecast)
 
     p = sub.add_parser("demo", help="traffic through tracker, CHAMP and forecasts; a picture")
     p.add_argument("--scenario", default="paper", help="shipped scenario (default paper)")
-    p.add_argument("--seconds", type=_positive_float, default=120.0, help="simulated time, s")
-    p.add_argument("--seed", type=_seed, default=1)
+    p.add_argument(
+        "--seconds", type=_positive_float, default=120.0, help="simulated time, s (default 120)"
+    )
+    p.add_argument("--seed", type=_seed, default=1, help="traffic and noise seed (default 1)")
     p.add_argument("--out", default="out/demo.png", help="picture file (default out/demo.png)")
     p.add_argument(
         "--episode",
@@ -635,11 +651,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("train", help="train a stable-baselines3 agent (needs the rl extra)")
-    p.add_argument("--algo", choices=["ppo", "sac", "dqn"], default="ppo")
-    p.add_argument("--obs-mode", choices=["truth", "measured", "predicted"], default="predicted")
-    p.add_argument("--timesteps", type=_int_at_least(1), default=100_000)
+    p.add_argument("--algo", choices=["ppo", "sac", "dqn"], default="ppo", help="(default ppo)")
+    p.add_argument(
+        "--obs-mode", choices=["truth", "measured", "predicted"], default="predicted",
+        help="what the agent observes (default predicted)",
+    )  # fmt: skip
+    p.add_argument(
+        "--timesteps", type=_int_at_least(1), default=100_000,
+        help="environment steps in all (default 100000)",
+    )  # fmt: skip
     p.add_argument("--n-envs", type=_int_at_least(1), default=2, help="one process each")
-    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--seed", type=_seed, default=0, help="training seed (default 0)")
     p.add_argument("--out", required=True, help="run directory, e.g. runs/ppo-predicted")
     p.add_argument("--env", default="Roundabout-v0", help="registered id (default Roundabout-v0)")
     p.add_argument(
@@ -650,8 +672,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="env option, repeatable (e.g. density=dense)",
     )
     p.add_argument("--eval-every", type=_int_at_least(0), default=10_000, help="steps; 0: none")
-    p.add_argument("--eval-episodes", type=_int_at_least(1), default=10)
-    p.add_argument("--checkpoint-every", type=_int_at_least(0), default=10_000)
+    p.add_argument(
+        "--eval-episodes", type=_int_at_least(1), default=10, help="per evaluation (default 10)"
+    )
+    p.add_argument(
+        "--checkpoint-every", type=_int_at_least(0), default=10_000,
+        help="steps between checkpoints (default 10000; 0: none)",
+    )  # fmt: skip
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
@@ -673,7 +700,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="override each agent's own mode (scripted agents only)",
     )
-    p.add_argument("--env", default="Roundabout-v0")
+    p.add_argument("--env", default="Roundabout-v0", help="registered id (default Roundabout-v0)")
     p.add_argument("--workers", type=_int_at_least(1), default=2, help="processes")
     p.add_argument("--json", help="write the results here")
     p.add_argument("--plot", help="bar chart of the comparison (PNG, SVG, PDF)")
@@ -699,7 +726,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``roundabout`` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # named by the command they were given to, as every other error
+        parser.commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     func: Callable[[argparse.Namespace], int] = args.func
     prog = f"roundabout {args.command}"
     try:

@@ -412,3 +412,8 @@ def test_a_gap_before_a_track_could_start_is_one_line(tmp_path: Path, command: s
     res = run(name, str(bad), "--out", str(out), *net, *flags)
     _one_error_line(res, "gap.csv", "track '1' has a gap", "t=0 s")
     assert not out.exists()
+
+
+def test_an_unknown_option_is_named_with_its_command(tmp_path: Path) -> None:
+    res = run("estimate", str(tmp_path / "x.csv"), "--out", str(tmp_path / "y.csv"), "--frobnicate")
+    _one_error_line(res, "roundabout estimate: error:", "--frobnicate")
