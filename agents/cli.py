@@ -551,10 +551,15 @@ def cmd_map(args: argparse.Namespace) -> int:
     geo = road.to_json_dict()
     print(
         f"{args.map}: centre ({geo['centre'][0]:.2f}, {geo['centre'][1]:.2f}) m, ring radius "
-        f"{road.ring_radius:.2f} m, {geo['ring_lanes']} ring lane(s), {len(road.arms)} arms at "
-        + ", ".join(f"{a:.1f}" for a in geo["arm_angles_deg"])
-        + " deg"
+        f"{road.ring_radius:.2f} m, {geo['ring_lanes']} ring lane(s), {len(road.arms)} arms "
+        "(numbered counter-clockwise from west, docs/conventions.md):"
     )
+    for arm in road.arms:
+        kind = {(True, True): "entry and exit", (True, False): "entry only"}.get(
+            (bool(arm.approach_edges), bool(arm.exit_edges)), "exit only"
+        )
+        angle = f"{math.degrees(arm.angle):.1f}".replace("-0.0", "0.0")
+        print(f"  arm {arm.index} at {angle} deg: {kind}")
     if args.json:
         with atomic_output(args.json) as handle:
             handle.write(json.dumps(geo, indent=2) + "\n")

@@ -417,3 +417,25 @@ def test_a_gap_before_a_track_could_start_is_one_line(tmp_path: Path, command: s
 def test_an_unknown_option_is_named_with_its_command(tmp_path: Path) -> None:
     res = run("estimate", str(tmp_path / "x.csv"), "--out", str(tmp_path / "y.csv"), "--frobnicate")
     _one_error_line(res, "roundabout estimate: error:", "--frobnicate")
+
+
+def test_map_lists_each_arm_with_its_number_and_kind(tmp_path: Path) -> None:
+    """The paper net's arms are west, south, east, north (0-3); a generated net with a
+    north entry only and a south exit only says which arm is which."""
+    from roundabout_env.scenarios.build import RoundaboutSpec, build_net
+
+    res = run("map", str(get_scenario("paper").net_file))
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.splitlines()[1:] == [
+        "  arm 0 at -180.0 deg: entry and exit",
+        "  arm 1 at -90.0 deg: entry and exit",
+        "  arm 2 at 0.0 deg: entry and exit",
+        "  arm 3 at 90.0 deg: entry and exit",
+    ]
+    spec = RoundaboutSpec("one-way", "test", radius=25.0, arm_angles=(0.0, 90.0, 180.0, 270.0),
+                          arm_kinds=("both", "entry", "both", "exit"),
+                          approach_length=40.0)  # fmt: skip
+    res = run("map", str(build_net(spec, tmp_path)))
+    assert res.returncode == 0, res.stderr
+    assert [line.split(": ")[-1] for line in res.stdout.splitlines()[1:]] == [
+        "entry and exit", "exit only", "entry and exit", "entry only"]  # fmt: skip
