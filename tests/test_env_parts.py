@@ -128,6 +128,8 @@ def test_reward_terms_by_hand() -> None:
     t = reward_terms(w, driven=3.0, success=True, collided=False, period=0.5, accel=-3.0)
     assert t == pytest.approx({"progress": 0.03, "success": 1.0, "collision": 0.0,
                                "time": -0.01, "harsh_braking": 0.0})  # fmt: skip
+    # a term that is off prints as 0.0, not -0.0 (a negative weight times zero)
+    assert str(t["collision"]) == "0.0" and str(t["harsh_braking"]) == "0.0"
 
 
 def test_default_weights_penalise_a_collision_and_reward_success() -> None:

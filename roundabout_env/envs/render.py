@@ -183,7 +183,9 @@ class Renderer:
                     labels.append((mean[-1], [p]))
             if i in near and len(scene.hypotheses[i]) > 1:
                 for end, ps in labels:
-                    text = " / ".join(f"{p:.2f}" for p in ps)
+                    text = " / ".join(f"{p:.2f}" for p in ps if p >= 0.005)  # no "0.00"
+                    if not text:
+                        continue
                     x, y, half = float(end[0]), float(end[1]), 0.45 * len(text) + 0.5
                     while any(abs(x - u) < half + h and abs(y - v) < 2.6 for u, v, h in placed):
                         y += 2.6  # stack labels that would overlap

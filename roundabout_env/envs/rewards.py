@@ -41,10 +41,11 @@ def reward_terms(
         period: Seconds of the step (the decision period).
         accel: The commanded acceleration, m/s^2 (harsh braking below ``-w.harsh_decel``).
     """
+    # a term that is off is 0.0, not a negative weight times 0 (-0.0)
     return {
         "progress": w.progress * driven,
-        "success": w.success * float(success),
-        "collision": w.collision * float(collided),
+        "success": w.success if success else 0.0,
+        "collision": w.collision if collided else 0.0,
         "time": w.time * period,
-        "harsh_braking": w.harsh_braking * period * float(-accel > w.harsh_decel),
+        "harsh_braking": w.harsh_braking * period if -accel > w.harsh_decel else 0.0,
     }
