@@ -470,7 +470,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     doc = train(cfg, resume=args.resume)  # TrainingError, ConfigError: one line
     print(
         f"trained {doc['algo']} on {doc['env_id']} ({doc['obs_mode']}) for "
-        f"{doc['trained_timesteps']} steps in {doc['wall_seconds']:.0f} s -> {args.out}/model.zip"
+        f"{doc['trained_timesteps']} steps ({doc['wall_seconds']:.0f} s of training in all) -> "
+        f"{args.out}/model.zip"
     )
     return 0
 

@@ -464,7 +464,8 @@ def load_sumo_net(path: str | Path) -> RoadMap:
     try:
         net = sumolib.net.readNet(str(p), withInternal=True)
     except Exception as exc:  # sumolib raises whatever its SAX parser raises
-        raise RoadMapError(f"{p}: not a readable SUMO network ({exc})") from exc
+        what = f"an element lacks the attribute {exc}" if isinstance(exc, KeyError) else exc
+        raise RoadMapError(f"{p}: not a readable SUMO network ({what})") from exc
     roundabouts = net.getRoundabouts()
     if not roundabouts:
         raise RoadMapError(
