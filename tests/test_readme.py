@@ -108,6 +108,13 @@ def test_readme_command_lines_run_as_written_in_a_fresh_clone(tmp_path: Path) ->
     demo = subprocess.run(["bash", "-c", _demo_steps(clone)], cwd=clone, env=env,
                           capture_output=True, text=True, check=False)  # fmt: skip
     assert demo.returncode == 0, f"the demo failed:\n{demo.stderr[-3000:]}"
+    # what the README says the demo prints is what it prints (the demo is deterministic)
+    block = re.search(r"^```\n(120 s of 'paper' traffic.*?)^```", (clone / "README.md").read_text(),
+                      re.S | re.M)  # fmt: skip
+    assert block, "the README no longer quotes the demo's output"
+    quoted = block.group(1)
+    want = quoted.strip().splitlines()
+    assert demo.stdout.splitlines()[: len(want)] == want, demo.stdout
     assert (clone / "out" / "noisy.csv").is_file()
     failures, took = [], []
     for line in readme_commands((clone / "README.md").read_text()):
