@@ -149,6 +149,26 @@ def test_length_prior_is_a_truncated_distribution() -> None:
     )
 
 
+def test_segment_length_prior_shapes_the_segmentation() -> None:
+    road = _map()
+    xy, heading, _ = drive(road, 0, 2)  # about 35 s: two merges between lane keeping
+    speed = np.full(len(xy), 7.0)
+    span = len(xy) * DT
+
+    def count(**prior: float) -> int:
+        segs, _, _ = segment_track(xy, heading, speed, DT, road, ChampParams(**prior))
+        assert sum(s.end - s.start + 1 for s in segs) == len(xy)
+        return len(segs)
+
+    # no segment may be shorter than the whole track: one segment, no change point
+    assert count(min_length=span + 1.0, mean_length=span + 5.0) == 1
+    # 1 s segments on average must split the track far more often than 200 s ones
+    short = count(mean_length=1.0, std_length=0.5, min_length=0.5)
+    long = count(mean_length=200.0, std_length=5.0, min_length=0.5)
+    assert short > long
+    assert short >= span / 1.0 / 3  # at least one change point per 3 s
+
+
 def test_standing_samples_join_the_segment_before() -> None:
     road = _map()
     xy, heading, _ = drive(road, 0, 2)

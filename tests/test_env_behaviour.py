@@ -122,6 +122,35 @@ def test_measured_speed_follows_sumo() -> None:
     assert np.median(errors) < 0.5, np.median(errors)  # chords of curves, accelerations
 
 
+def test_render_is_given_the_episode_time_not_sumo_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The frame's clock starts at the ego's insertion, not at SUMO's start (warm-up)."""
+    env = gym.make("Roundabout-v0", render_mode="rgb_array", warmup=10.0)
+    renderer = env.unwrapped._renderer
+    times: list[float] = []
+
+    def spy(states, percept, route, episode_time):  # type: ignore[no-untyped-def]
+        times.append(episode_time)
+        return np.zeros((2, 2, 3), np.uint8)
+
+    monkeypatch.setattr(renderer, "render", spy)
+    try:
+        _, first = env.reset(seed=2)
+        env.render()
+        for _ in range(2):
+            _, _, term, trunc, info = env.step(2)
+            assert not (term or trunc)
+        env.render()
+    finally:
+        env.close()
+    period = env.unwrapped.config.decision_period
+    assert period == 0.5  # the documented default: two decisions are 1.0 s
+    assert first["time"] >= 10.0  # SUMO's clock includes the 10 s warm-up
+    assert times[0] == pytest.approx(0.0)
+    assert times[1] == pytest.approx(2 * 0.5)
+    assert times[1] == pytest.approx(info["time"] - first["time"])
+    assert times[1] != pytest.approx(info["time"])
+
+
 SEEDS = range(20)
 
 

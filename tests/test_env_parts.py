@@ -193,6 +193,29 @@ def test_truth_perception_sees_the_cars_in_range_as_they_are() -> None:
     np.testing.assert_allclose(mean[-1], [30 + 6 * math.cos(1.0), 40 + 6 * math.sin(1.0)])
 
 
+def test_truth_perception_merge_flag_is_the_lanes_ground_truth_policy() -> None:
+    from predictor.roadmap import load_sumo_net
+    from roundabout_env.scenarios import get_scenario
+
+    road = load_sumo_net(get_scenario("paper").net_file)
+    # on the paper map an entry connection is a merge, a ring lane is lane keeping
+    merge_lane, keep_lane = ":r0_0_0", "ring0_0"
+    assert road.policy_of_lane(merge_lane) == "merge"
+    assert road.policy_of_lane(keep_lane) == "lane_keep"
+    p = Perception(RoundaboutConfig(sensor_range=50.0), road)
+    s = _states(3.0, [[0, 0], [10, 0], [0, 10], [-10, 0]], [0, 0, 0, 0], [5, 5, 5, 5])
+    s = VehicleStates(
+        time=s.time, ids=s.ids, xy=s.xy, heading=s.heading, speed=s.speed,
+        lane=("ring1_0", merge_lane, keep_lane, "not_a_lane"), length=s.length,
+        lane_position=s.lane_position,
+    )  # fmt: skip
+    p.reset(np.random.default_rng(0), s)
+    scene = p.sense(s).scene
+    assert scene.ids == ("c0", "c1", "c2")
+    # merge lane: certain merge; lane-keep lane and a lane off the map: no merge
+    np.testing.assert_array_equal(scene.merge_probability, [1.0, 0.0, 0.0])
+
+
 # -------------------------------------------------------------------------- route
 
 
