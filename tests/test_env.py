@@ -138,6 +138,8 @@ def test_bad_actions_and_call_order_are_clear_errors() -> None:
         ({"scenario": "nowhere"}, "scenario"),
         ({"reward": {"speed": 1.0}}, "unknown reward weight"),
         ({"sensor_range": "far"}, "sensor_range"),
+        ({"ego_route": (0, 0)}, r"option 'ego_route': \(0, 0\) is not a route of 'paper'"),
+        ({"ego_route": (1, 7)}, r"option 'ego_route': \(1, 7\)"),
     ],
 )
 def test_bad_options_name_the_key(options: dict, message: str) -> None:

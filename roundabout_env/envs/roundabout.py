@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from predictor.roadmap import RoadMap, load_sumo_net
-from roundabout_env.config import RoundaboutConfig
+from roundabout_env.config import ConfigError, RoundaboutConfig
 from roundabout_env.envs.actions import ActionDecoder
 from roundabout_env.envs.observation import ObservationEncoder
 from roundabout_env.envs.perception import PERCEPTIONS, Percept
@@ -136,6 +136,11 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._scenario = get_scenario(cfg.scenario)
         self.road: RoadMap = load_sumo_net(self._scenario.net_file)
         self._routes = self.road.od_routes()
+        if cfg.ego_route is not None and cfg.ego_route not in self._routes:
+            raise ConfigError(
+                f"option 'ego_route': {cfg.ego_route} is not a route of {cfg.scenario!r}; "
+                f"its routes (entry arm, exit arm): {sorted(self._routes)}"
+            )
         self._encoder = ObservationEncoder(cfg.neighbours, cfg.horizon, cfg.obs_format)
         self._actions = ActionDecoder(cfg.action_type, cfg.max_accel, cfg.max_decel)
         self.observation_space = self._encoder.space
@@ -179,10 +184,6 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         pairs = sorted(self._routes)
         pair: tuple[int, int]
         if cfg.ego_route is not None:
-            if cfg.ego_route not in self._routes:
-                raise ValueError(
-                    f"ego_route {cfg.ego_route} is not a route of {cfg.scenario!r}: {pairs}"
-                )
             pair = cfg.ego_route
         else:
             pair = pairs[int(self.np_random.integers(len(pairs)))]
