@@ -276,7 +276,7 @@ def demo_figure(scene, truth, noisy, tick, road, steps, summary) -> Figure:  # t
                label="estimate, CHAMP: lane keep"),
         Line2D([], [], ls="", marker="o", ms=5, color=POLICY_COLOURS["merge"],
                label="estimate, CHAMP: merge"),
-        ellipse_handle("95% position ellipse of the estimate"),
+        ellipse_handle("95% position ellipse (too small here: see the zoom)"),
         Line2D([], [], color=FORECAST_COLOUR, lw=2,
                label="3 s forecast hypotheses (width: probability)"),
         ring_centre_handle(),
