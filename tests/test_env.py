@@ -88,7 +88,8 @@ def test_same_seed_same_episode_other_seed_differs() -> None:
     assert any(not np.array_equal(x[0], y[0]) for x, y in zip(a[:20], c, strict=True))
 
 
-def test_rewards_are_named_terms_and_a_collision_ends_the_episode() -> None:
+def test_a_collision_costs_the_collision_penalty_and_ends_the_episode() -> None:
+    """Rewards are named terms summing to the reward; full throttle ends in a collision."""
     env = gym.make("Roundabout-v0", warmup=30.0, ego_route=(2, 0))
     try:
         env.reset(seed=1)
@@ -104,9 +105,11 @@ def test_rewards_are_named_terms_and_a_collision_ends_the_episode() -> None:
             assert r == pytest.approx(sum(info["rewards"].values()))
             if term or trunc:
                 break
-        assert term and (info["collision"] or info["is_success"])
     finally:
         env.close()
+    assert info["collision"] and term and not info["is_success"]
+    assert info["rewards"]["collision"] == -5.0  # the documented default weight
+    assert r < -4.9  # the other terms of one step are a few hundredths
 
 
 def test_bad_actions_and_call_order_are_clear_errors() -> None:

@@ -28,21 +28,6 @@ def _arc_position(pts: np.ndarray, xy: np.ndarray) -> float:
     return float(np.concatenate([[0.0], np.cumsum(length)])[i] + t[i] * length[i])
 
 
-def test_a_collision_costs_the_collision_penalty_and_ends_the_episode() -> None:
-    env = gym.make("Roundabout-v0", warmup=30.0, ego_route=(2, 0))
-    try:
-        env.reset(seed=1)
-        for _ in range(120):
-            _, r, term, trunc, info = env.step(3)  # full throttle, never yields
-            if term or trunc:
-                break
-    finally:
-        env.close()
-    assert info["collision"] and term and not info["is_success"]
-    assert info["rewards"]["collision"] == -5.0  # the documented default weight
-    assert r < -4.9  # the other terms of one step are a few hundredths
-
-
 def test_success_comes_20_m_into_the_exit() -> None:
     from agents.scripted import AGENTS
 
