@@ -478,7 +478,15 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """``roundabout evaluate``: agents on the same seeds; a table, JSON and a bar chart."""
-    from agents.evaluate import agent_spec, evaluate, plot, report, table, write_json
+    from agents.evaluate import (
+        agent_spec,
+        evaluate,
+        make_eval_env,
+        plot,
+        report,
+        table,
+        write_json,
+    )
     from predictor.tracks import check_writable
 
     if args.json is not None:
@@ -488,7 +496,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     seeds = args.seeds if args.seeds is not None else list(range(args.episodes or 100))
     if args.seeds is not None and args.episodes is not None and args.episodes != len(seeds):
         raise CliError(f"--episodes {args.episodes} but --seeds gives {len(seeds)} seeds")
-    specs = {a: agent_spec(a, args.obs_mode, args.env) for a in args.agent}
+    options = _env_options(args.env_option)
+    specs = {a: agent_spec(a, args.obs_mode, args.env, options) for a in args.agent}
+    for spec in specs.values():
+        # a bad option or net fails here, in one line, before any worker starts
+        make_eval_env(spec).close()
     results = {name: evaluate(spec, seeds, workers=args.workers) for name, spec in specs.items()}
     doc = report(results, specs)
     doc["env_id"] = args.env
@@ -707,6 +719,13 @@ def build_parser() -> _Parser:
         help="override each agent's own mode (scripted agents only)",
     )
     p.add_argument("--env", default="Roundabout-v0", help="registered id (default Roundabout-v0)")
+    p.add_argument(
+        "--env-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env option, repeatable (e.g. net_file=my.net.xml); a model keeps its own others",
+    )
     p.add_argument("--workers", type=_int_at_least(1), default=2, help="processes")
     p.add_argument("--json", help="write the results here")
     p.add_argument("--plot", help="bar chart of the comparison (PNG, SVG, PDF)")

@@ -60,8 +60,17 @@ class AgentSpec:
     options: tuple[tuple[str, Any], ...] = ()
 
 
-def agent_spec(agent: str, obs_mode: str | None = None, env_id: str = "Roundabout-v0") -> AgentSpec:
+def agent_spec(
+    agent: str,
+    obs_mode: str | None = None,
+    env_id: str = "Roundabout-v0",
+    env_options: Sequence[tuple[str, Any]] = (),
+) -> AgentSpec:
     """Check an agent name or model path, and pick its observation mode.
+
+    ``env_options`` (``gym.make`` keywords) are added to a trained model's own env
+    options, replacing those of the same name, so a model can be evaluated on another
+    roundabout (``net_file=...``) or density; ``obs_mode`` is not one of them.
 
     Raises:
         EvaluationError: Unknown agent, missing model, or a model whose config is unreadable.
@@ -69,8 +78,13 @@ def agent_spec(agent: str, obs_mode: str | None = None, env_id: str = "Roundabou
     from agents.train import check_env_id
 
     check_env_id(env_id, EvaluationError)
+    given = dict(env_options)
+    if "obs_mode" in given:
+        raise EvaluationError("give the observation mode with --obs-mode, not as an env option")
     if agent in AGENTS:
-        return AgentSpec(agent, obs_mode or DEFAULT_OBS_MODE[agent], env_id)
+        return AgentSpec(
+            agent, obs_mode or DEFAULT_OBS_MODE[agent], env_id, tuple(sorted(given.items()))
+        )
     path = Path(agent)
     if not (path.suffix == ".zip" or path.is_dir() or "/" in agent or agent.startswith(".")):
         raise EvaluationError(
@@ -85,8 +99,8 @@ def agent_spec(agent: str, obs_mode: str | None = None, env_id: str = "Roundabou
             f"{agent}: the model was trained on obs_mode {mode!r}, not {obs_mode!r} "
             "(its observation space would not match)"
         )
-    options = tuple(sorted(cfg.get("env_options", {}).items()))
-    return AgentSpec(str(path), mode, cfg.get("env_id", env_id), options)
+    options = {**cfg.get("env_options", {}), **given}
+    return AgentSpec(str(path), mode, cfg.get("env_id", env_id), tuple(sorted(options.items())))
 
 
 class _ModelAgent:

@@ -10,10 +10,12 @@ from gymnasium import spaces
 import roundabout_env  # noqa: F401
 from agents.cli import main
 from agents.evaluate import (
+    AgentSpec,
     EpisodeResult,
     EvaluationError,
     agent_spec,
     evaluate,
+    make_eval_env,
     paired_difference,
     summarise,
     wilson,
@@ -185,6 +187,9 @@ def test_evaluate_cli_writes_json_and_a_plot(tmp_path: Path, capsys: pytest.Capt
         (["--agent", "missing/model.zip"], "no such model"),
         (["--agent", "cautious", "--episodes", "3", "--seeds", "0-1"], "--episodes 3"),
         (["--agent", "cautious", "--seeds", "5-2"], "seeds must look like"),
+        (["--agent", "cautious", "--env-option", "scenrio=x"], "unknown option(s) ['scenrio']"),
+        (["--agent", "cautious", "--env-option", "density"], "--env-option wants key=value"),
+        (["--agent", "cautious", "--env-option", "obs_mode=truth"], "with --obs-mode"),
     ],
 )
 def test_evaluate_cli_errors(args: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
@@ -194,6 +199,24 @@ def test_evaluate_cli_errors(args: list[str], message: str, capsys: pytest.Captu
         rc = stop.code
     assert rc == 2
     assert message in capsys.readouterr().err
+
+
+def test_evaluate_env_options_reach_the_evaluated_env(monkeypatch: pytest.MonkeyPatch) -> None:
+    made: list[dict[str, object]] = []
+
+    def fake_evaluate(spec: AgentSpec, seeds: list[int], workers: int) -> list[object]:
+        env = make_eval_env(spec)
+        made.append(dict(vars(env.unwrapped.config)))
+        env.close()
+        return []
+
+    monkeypatch.setattr("agents.evaluate.evaluate", fake_evaluate)
+    monkeypatch.setattr("agents.evaluate.report", lambda results, specs: {"agents": {}})
+    monkeypatch.setattr("agents.evaluate.table", lambda doc: "")
+    rc = main(["evaluate", "--agent", "cautious", "--episodes", "1",
+               "--env-option", "density=dense", "--env-option", "ego_start=60"])  # fmt: skip
+    assert rc == 0
+    assert made[0]["density"] == "dense" and made[0]["ego_start"] == 60
 
 
 def test_train_resume_and_evaluate_a_model(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -241,6 +264,14 @@ def test_train_resume_and_evaluate_a_model(tmp_path: Path, capsys: pytest.Captur
     env.close()
     results = evaluate(agent_spec(str(run)), [0], workers=1)
     assert results[0].outcome in ("success", "collision", "timeout")
+    # evaluation options join the model's own, replacing those of the same name
+    spec = agent_spec(str(run), env_options=[("density", "dense"), ("warmup", 20)])
+    assert dict(spec.options) == {
+        "warmup": 20,
+        "neighbours": 4,
+        "density": "dense",
+        "action_type": "discrete",
+    }
     # the model on the wrong observation mode, or on an env with another observation space
     with pytest.raises(EvaluationError, match="trained on obs_mode 'truth'"):
         agent_spec(str(run), "predicted")
