@@ -15,6 +15,7 @@ ENV_IDS: dict[str, dict[str, str]] = {
     "RoundaboutDense-v0": {"density": "dense"},
     "RoundaboutTwoLane-v0": {"scenario": "two-lane"},
     "RoundaboutThreeArm-v0": {"scenario": "three-arm"},
+    "RoundaboutRandom-v0": {"scenario": "random"},
 }
 for _id, _kwargs in ENV_IDS.items():
     if _id not in _gym.registry:

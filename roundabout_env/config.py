@@ -10,11 +10,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from roundabout_env.scenarios import DENSITIES, scenario_names
+from roundabout_env.scenarios.generated import DistributionError, RoundaboutDistribution
+
+#: The ``scenario`` that draws a new generated roundabout every episode.
+RANDOM = "random"
 
 ObsMode = Literal["truth", "measured", "predicted"]
 ActionType = Literal["discrete", "continuous"]
@@ -59,8 +64,20 @@ class RewardWeights:
 class RoundaboutConfig:
     """Options of ``Roundabout-v0`` (units SI).
 
+    The roundabout is one of three, exclusively: a shipped ``scenario`` (``paper`` when
+    nothing is said), the user's own SUMO net (``net_file``, with an optional
+    ``route_file``), or ``scenario="random"``, a generated roundabout per episode drawn
+    from ``random_roundabout`` (:mod:`roundabout_env.scenarios.generated`).
+
     Attributes:
-        scenario: Shipped scenario name.
+        scenario: Shipped scenario name, or ``"random"``; None with ``net_file``.
+        net_file: The user's own SUMO ``.net.xml`` with a roundabout.
+        route_file: SUMO routes for ``net_file`` (the same for every ``density``); without
+            it, traffic is generated from the net's topology at ``density`` (Poisson
+            flows from every entry to every other exit, the default vehicle mix).
+        random_roundabout: The distribution of ``scenario="random"``:
+            :class:`~roundabout_env.scenarios.generated.RoundaboutDistribution`, or a
+            mapping of its fields to change.
         density: Traffic density (``light``, ``medium``, ``dense``).
         decision_period: Seconds between agent decisions (a multiple of ``step_length``).
         step_length: SUMO step, s.
@@ -82,7 +99,10 @@ class RoundaboutConfig:
         reward: Reward weights.
     """
 
-    scenario: str = "paper"
+    scenario: str | None = None
+    net_file: str | None = None
+    route_file: str | None = None
+    random_roundabout: RoundaboutDistribution = field(default_factory=RoundaboutDistribution)
     density: str = "medium"
     decision_period: float = 0.5
     step_length: float = 0.1
@@ -104,10 +124,7 @@ class RoundaboutConfig:
     reward: RewardWeights = field(default_factory=RewardWeights)
 
     def __post_init__(self) -> None:
-        if self.scenario not in scenario_names():
-            raise ConfigError(
-                f"option 'scenario': unknown {self.scenario!r}; known: {scenario_names()}"
-            )
+        self._check_roundabout()
         if self.density not in DENSITIES:
             raise ConfigError(
                 f"option 'density': unknown {self.density!r}; known: {list(DENSITIES)}"
@@ -158,6 +175,54 @@ class RoundaboutConfig:
         if self.horizon > 5.0:
             raise ConfigError(f"option 'horizon' must be at most 5 s, got {self.horizon!r}")
 
+    def _check_roundabout(self) -> None:
+        from pathlib import Path
+
+        for name in ("net_file", "route_file"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, str):
+                raise ConfigError(f"option {name!r} must be a file path, got {value!r}")
+            if value is not None and not Path(value).is_file():
+                raise ConfigError(f"option {name!r}: {value}: no such file")
+        if self.net_file is not None:
+            if self.scenario is not None:
+                raise ConfigError(
+                    f"options 'scenario' ({self.scenario!r}) and 'net_file' both name the "
+                    "roundabout; give one of them"
+                )
+        else:
+            if self.route_file is not None:
+                raise ConfigError("option 'route_file' goes with 'net_file'")
+            if self.scenario is None:
+                object.__setattr__(self, "scenario", "paper")
+            if self.scenario not in (*scenario_names(), RANDOM):
+                raise ConfigError(
+                    f"option 'scenario': unknown {self.scenario!r}; known: "
+                    f"{[*scenario_names(), RANDOM]} (or give net_file=your.net.xml)"
+                )
+        if not isinstance(self.random_roundabout, RoundaboutDistribution):
+            raise ConfigError(
+                "option 'random_roundabout' must be a mapping of distribution fields or a "
+                "RoundaboutDistribution"
+            )
+        if self.scenario == RANDOM:
+            if self.ego_route is not None:
+                raise ConfigError(
+                    "option 'ego_route' cannot be given with scenario='random': the arms "
+                    "differ from one generated roundabout to the next"
+                )
+            shortest = self.random_roundabout.approach_length[0]
+            if isinstance(self.ego_start, (int, float)) and self.ego_start > shortest:
+                raise ConfigError(
+                    f"option 'ego_start' {self.ego_start} m is longer than the shortest "
+                    f"generated approach ({shortest} m, random_roundabout 'approach_length')"
+                )
+
+    @property
+    def is_random(self) -> bool:
+        """Whether each episode draws a new generated roundabout."""
+        return self.scenario == RANDOM
+
     @property
     def substeps(self) -> int:
         """SUMO steps per decision."""
@@ -179,6 +244,16 @@ class RoundaboutConfig:
             opts["reward"] = dataclasses.replace(RewardWeights(), **opts["reward"])
         elif "reward" in opts and not isinstance(opts["reward"], RewardWeights):
             raise ConfigError("option 'reward' must be a mapping of weights or RewardWeights")
+        for name in ("net_file", "route_file"):
+            if isinstance(opts.get(name), os.PathLike):
+                opts[name] = os.fspath(opts[name])
+        if "random_roundabout" in opts and isinstance(opts["random_roundabout"], Mapping):
+            try:
+                opts["random_roundabout"] = RoundaboutDistribution.from_mapping(
+                    opts["random_roundabout"]
+                )
+            except DistributionError as exc:
+                raise ConfigError(f"option {exc}") from None
         if "ego_route" in opts and opts["ego_route"] is not None:
             try:
                 opts["ego_route"] = tuple(opts["ego_route"])

@@ -1,8 +1,17 @@
-"""Shared fixtures; ``--runslow`` runs the tests marked slow (skipped by default)."""
+"""Shared fixtures; ``--runslow`` runs the tests marked slow (skipped by default).
+
+Generated roundabouts and the routes of user nets are cached in a folder of this test
+session (``ROUNDABOUT_GYM_CACHE``), not in the user's cache, so every run builds afresh.
+"""
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import pytest
+
+os.environ["ROUNDABOUT_GYM_CACHE"] = tempfile.mkdtemp(prefix="roundabout-gym-test-cache-")
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

@@ -60,7 +60,7 @@ class Renderer:
 
     def __init__(
         self,
-        road: RoadMap,
+        road: RoadMap | None,
         scenario: str,
         mode: str,
         render_mode: str | None,
@@ -125,6 +125,8 @@ class Renderer:
         episode_time: float,
     ) -> None:
         """Draw one frame into the matplotlib figure ``fig``."""
+        if self.road is None:
+            raise RuntimeError("no roundabout to draw yet: call reset() first")
         from matplotlib.patches import Circle, Polygon
 
         from roundabout_env.plotting import draw_map

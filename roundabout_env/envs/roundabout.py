@@ -9,23 +9,27 @@ collision) and ``render`` (frames).
 
 from __future__ import annotations
 
+import copy
+import threading
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from predictor.roadmap import RoadMap, load_sumo_net
+from predictor.roadmap import RoadMap
 from roundabout_env.config import ConfigError, RoundaboutConfig
 from roundabout_env.envs.actions import ActionDecoder
 from roundabout_env.envs.observation import ObservationEncoder
-from roundabout_env.envs.perception import PERCEPTIONS, Percept
+from roundabout_env.envs.perception import Percept, Perception
 from roundabout_env.envs.render import Renderer
 from roundabout_env.envs.rewards import reached_exit, reward_terms, terminated
-from roundabout_env.envs.route import EgoRoute
+from roundabout_env.envs.route import EgoRoute, distance_to_ring
 from roundabout_env.envs.traffic import EGO, insert_ego, start_traffic
 from roundabout_env.envs.ttc import time_to_collision
-from roundabout_env.scenarios import get_scenario
+from roundabout_env.envs.world import RECENT_WORLDS, World, fixed_scenario, load_world
+from roundabout_env.scenarios import Scenario
+from roundabout_env.scenarios.generated import GeneratedRoundabout
 from roundabout_env.scene import EgoState
 from roundabout_env.sumo_adapter import SumoSimulation, VehicleStates
 
@@ -133,23 +137,21 @@ class RoundaboutEnv(gym.Env[Any, Any]):
                 f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self._scenario = get_scenario(cfg.scenario)
-        self.road: RoadMap = load_sumo_net(self._scenario.net_file)
-        self._routes = self.road.od_routes()
-        if cfg.ego_route is not None and cfg.ego_route not in self._routes:
-            raise ConfigError(
-                f"option 'ego_route': {cfg.ego_route} is not a route of {cfg.scenario!r}; "
-                f"its routes (entry arm, exit arm): {sorted(self._routes)}"
-            )
         self._encoder = ObservationEncoder(cfg.neighbours, cfg.horizon, cfg.obs_format)
         self._actions = ActionDecoder(cfg.action_type, cfg.max_accel, cfg.max_decel)
         self.observation_space = self._encoder.space
         self.action_space = self._actions.space
-        self._perception = PERCEPTIONS[cfg.obs_mode](cfg, self.road)
-        fps = self.metadata["render_fps"]
         self._renderer = Renderer(
-            self.road, cfg.scenario, cfg.obs_mode, render_mode, fps, cfg.sensor_range
+            None, "", cfg.obs_mode, render_mode, self.metadata["render_fps"], cfg.sensor_range
         )
+        #: The roundabout of the current episode; with ``scenario="random"`` the last
+        #: few drawn are kept by name, so a roundabout drawn again is not loaded again.
+        self._world: World | None = None
+        self._recent: dict[str, World] = {}
+        self._ahead: threading.Thread | None = None  # loading the next generated one
+        if not cfg.is_random:
+            self._enter(load_world(cfg, fixed_scenario(cfg)))
+            self._check_routes()
         self._sim: SumoSimulation | None = None
         self._closed = False
         #: The last states with the ego on the road and what was perceived of them: what
@@ -158,9 +160,96 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._percept: Percept | None = None
 
     @property
+    def road(self) -> RoadMap:
+        """The map of the current roundabout."""
+        return self._current.road
+
+    @property
+    def scenario(self) -> Scenario:
+        """The current roundabout: its name, net and route files."""
+        return self._current.scenario
+
+    @property
+    def _current(self) -> World:
+        if self._world is None:
+            raise RuntimeError(
+                "scenario='random' draws its roundabout at reset(); call reset() first"
+            )
+        return self._world
+
+    @property
+    def _routes(self) -> dict[tuple[int, int], tuple[str, ...]]:
+        return self._current.routes
+
+    @property
+    def _perception(self) -> Perception:
+        return self._current.perception
+
+    @property
     def _stack(self) -> Any:
         """The prediction stack of ``predicted`` mode, else None."""
         return getattr(self._perception, "stack", None)
+
+    def _enter(self, world: World) -> None:
+        """Make ``world`` the current roundabout (its map also the renderer's)."""
+        self._world = world
+        self._renderer.road, self._renderer.scenario = world.road, world.scenario.name
+
+    def _check_routes(self) -> None:
+        """ConfigError for an ``ego_route`` the net lacks or an approach too short."""
+        cfg, world = self.config, self._current
+        name = world.scenario.name
+        if cfg.ego_route is not None and cfg.ego_route not in world.routes:
+            raise ConfigError(
+                f"option 'ego_route': {cfg.ego_route} is not a route of {name!r}; "
+                f"its routes (entry arm, exit arm): {sorted(world.routes)}"
+            )
+        pairs = [cfg.ego_route] if cfg.ego_route is not None else sorted(world.routes)
+        short = {}
+        for pair in pairs:
+            length = distance_to_ring(world.road, world.routes[pair])
+            if length < cfg.ego_start:
+                short[pair[0]] = length
+        if short:
+            worst = min(short.values())
+            arms = ", ".join(f"arm {a} ({d:.0f} m)" for a, d in sorted(short.items()))
+            raise ConfigError(
+                f"option 'ego_start': the ego starts {cfg.ego_start:g} m before the ring, but "
+                f"on {name!r} the approach of {arms} is shorter; give ego_start={int(worst)} "
+                "or less, or an ego_route from another arm"
+            )
+
+    def _draw_world(self) -> None:
+        """Draw this episode's generated roundabout (``scenario="random"``) and enter it.
+
+        The roundabout the next ``reset()`` will draw if it is given no seed is known
+        now (the draw is the generator's next numbers), so it is built and loaded in a
+        background thread while this episode runs; a seeded reset that draws another
+        one builds its own (about 0.15 s, once per machine: see the cache).
+        """
+        drawn = self.config.random_roundabout.draw(self.np_random)
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None:
+            ahead.join()  # its World, if it was this one, is in _recent now
+        world = self._recent.pop(drawn.key, None)
+        if world is None:
+            world = load_world(self.config, Scenario.generated(drawn))
+        self._recent[drawn.key] = world
+        while len(self._recent) > RECENT_WORLDS:
+            self._recent.pop(next(iter(self._recent)))
+        self._enter(world)
+        upcoming = self.config.random_roundabout.draw(copy.deepcopy(self.np_random))
+        if upcoming.key not in self._recent:
+            self._ahead = threading.Thread(target=self._load_ahead, args=(upcoming,), daemon=True)
+            self._ahead.start()
+
+    def _load_ahead(self, drawn: GeneratedRoundabout) -> None:
+        """Build and load ``drawn`` into ``_recent`` (the next episode's, probably)."""
+        try:
+            world = load_world(self.config, Scenario.generated(drawn))
+        except Exception:  # the next reset builds it again, and raises there
+            return
+        self._recent[drawn.key] = world
 
     @property
     def _window(self) -> Any:
@@ -179,8 +268,10 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         if self._sim is not None:
             self._sim.close()
             self._sim = None
+        if cfg.is_random:
+            self._draw_world()
         sumo_seed = int(self.np_random.integers(0, 2**31 - 1))
-        self._sim = start_traffic(self._scenario, cfg, sumo_seed)
+        self._sim = start_traffic(self.scenario, cfg, sumo_seed)
         pairs = sorted(self._routes)
         pair: tuple[int, int]
         if cfg.ego_route is not None:
@@ -234,6 +325,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         if self._sim is not None:
             self._sim.close()
             self._sim = None
+        if self._ahead is not None:
+            self._ahead.join()
+            self._ahead = None
         self._renderer.close()
         self._closed = True
 
@@ -293,6 +387,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; use render_mode='rgb_array'")
             return None
+        self._current  # noqa: B018 - with scenario="random": a clear error before reset()
         route = getattr(self, "_route", None)
         t = 0.0 if self._states is None else float(self._states.time) - self._t0
         return self._renderer.render(self._states, self._percept, route, t)

@@ -15,18 +15,86 @@ RING_KINDS = ("ring", "ring_connection", "entry_connection")
 
 
 def route_lanes(road: RoadMap, edges: tuple[str, ...]) -> list[str]:
-    """The lanes of a route of ``edges`` in order: approach, junction lanes, ring, ..., exit."""
-    prev = f"{edges[0]}_0"
-    chain = [prev]
+    """The lanes of a route of ``edges`` in order: approach, junction lanes, ring, ..., exit.
+
+    It keeps to the rightmost lane that leads on: from each lane, the lowest-index lane
+    of the next edge it connects to. Where no lane of the chain so far connects on (a
+    left-turn lane of a multi-lane approach, a bus lane), the previous edge's lane is
+    swapped for the rightmost one that does.
+    """
+    by_edge: dict[str, list[str]] = {}
+    for lane in road.lanes.values():
+        by_edge.setdefault(lane.edge, []).append(lane.id)
+    for ids in by_edge.values():
+        ids.sort(key=lambda lid: road.lanes[lid].index)
+    conns: dict[tuple[str, str], list[tuple[int, str, tuple[str, ...]]]] = {}
+    for c in road.connections:
+        if c.from_lane in road.lanes and c.to_lane in road.lanes:
+            to = road.lanes[c.to_lane]
+            conns.setdefault((c.from_lane, to.edge), []).append((to.index, c.to_lane, c.via))
+    first = by_edge.get(edges[0])
+    if not first:
+        raise RuntimeError(f"route edge {edges[0]!r} is not in the map")
+    chain = [first[0]]
     for edge in edges[1:]:
-        nxt = f"{edge}_0"
-        for c in road.connections:
-            if c.from_lane == prev and c.to_lane == nxt:
-                chain += c.via
-                break
-        chain.append(nxt)
-        prev = nxt
+        found = sorted(conns.get((chain[-1], edge), []))
+        if not found:
+            for lid in by_edge.get(road.lanes[chain[-1]].edge, []):
+                found = sorted(conns.get((lid, edge), []))
+                if found:
+                    chain[-1] = lid
+                    break
+        if found:
+            _, to_lane, via = found[0]
+            chain += [v for v in via if v in road.lanes]
+            chain.append(to_lane)
+        elif by_edge.get(edge):
+            chain.append(by_edge[edge][0])
+        else:
+            raise RuntimeError(f"route edge {edge!r} is not in the map")
     return chain
+
+
+def approach_index(road: RoadMap, chain: list[str]) -> int:
+    """Index in ``chain`` of the approach lane: the last lane before the entry onto the ring."""
+    for i, lane_id in enumerate(chain):
+        if road.lanes[lane_id].kind == "entry_connection" or road.lanes[lane_id].kind == "ring":
+            return max(0, i - 1)
+    raise RuntimeError(f"the route {chain[0]} ... {chain[-1]} never enters the ring")
+
+
+def distance_to_ring(road: RoadMap, edges: tuple[str, ...]) -> float:
+    """Length of a route from its first edge's start to the yield line, m."""
+    chain = route_lanes(road, edges)
+    return sum(road.lanes[v].length for v in chain[: approach_index(road, chain) + 1])
+
+
+def start_edges(road: RoadMap, edges: tuple[str, ...], ego_start: float) -> tuple[str, ...]:
+    """The tail of ``edges`` from the edge on which a car ``ego_start`` m before the ring is.
+
+    So on an approach made of several edges (an arm split by a junction further out) the
+    ego starts on the right one; where that point is inside a junction, on the edge
+    after it (a little nearer the ring); on an approach shorter than ``ego_start``, on the
+    first edge.
+    """
+    chain = route_lanes(road, edges)
+    k = approach_index(road, chain)
+    ring_at = sum(road.lanes[v].length for v in chain[: k + 1])
+    target = ring_at - ego_start
+    starts: list[tuple[int, float, float]] = []  # (index in edges, start, length) before the ring
+    pos = 0.0
+    for lane_id in chain[: k + 1]:
+        lane = road.lanes[lane_id]
+        if lane.edge in edges:
+            starts.append((edges.index(lane.edge), pos, lane.length))
+        pos += lane.length
+    chosen = 0
+    for j, (i, start, length) in enumerate(starts):
+        if start <= target + 1e-9:
+            chosen = i
+            if target > start + length and j + 1 < len(starts):
+                chosen = starts[j + 1][0]
+    return edges[chosen:]
 
 
 def exits_on_route(road: RoadMap, chain: list[str]) -> FloatArray:
@@ -67,9 +135,9 @@ class EgoRoute:
 
     Attributes:
         pair: (entry arm, exit arm).
-        edges: SUMO edges of the route.
+        edges: SUMO edges of the route, from the edge the ego starts on.
         lanes: Its lanes in order (:func:`route_lanes`).
-        start: Where the ego starts on its approach lane, m from the lane's start.
+        start: Where the ego starts on its first edge, m from the lane's start.
         to_ring: Route distance from the start to the yield line (end of the approach), m.
         to_exit: Route distance from the start to the start of its exit lane, m.
         exit_marks: Route distances from the start to each exit it passes, m.
@@ -93,20 +161,24 @@ class EgoRoute:
     ) -> EgoRoute:
         """The route of ``edges`` with the ego ``ego_start`` m before the ring.
 
-        The ego starts at the approach's start if the approach is shorter.
+        The route is cut to start on the edge of the ego's start (:func:`start_edges`);
+        the ego starts at the approach's start if the approach is shorter.
         """
+        edges = start_edges(road, tuple(edges), ego_start)
         chain = route_lanes(road, edges)
         lanes = road.lanes
-        start = max(0.0, lanes[chain[0]].length - ego_start)
+        k = approach_index(road, chain)
+        ring_at = sum(lanes[v].length for v in chain[: k + 1])
+        start = float(np.clip(ring_at - ego_start, 0.0, lanes[chain[0]].length))
         return cls(
             pair=pair,
-            edges=tuple(edges),
+            edges=edges,
             lanes=tuple(chain),
             start=start,
-            to_ring=lanes[chain[0]].length - start,
+            to_ring=ring_at - start,
             to_exit=sum(lanes[v].length for v in chain[:-1]) - start,
             exit_marks=exits_on_route(road, chain) - start,
-            entry_point=entry_point(road, chain[0]),
+            entry_point=entry_point(road, chain[k]),
             xy=route_polyline(road, chain),
         )
 

@@ -7,11 +7,17 @@ density (see :mod:`roundabout_env.scenarios.build`, which rebuilds them all).
 
 from __future__ import annotations
 
-import tempfile
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
 from roundabout_env.scenarios.build import DENSITIES, SCENARIO_DIR, SPECS, write_routes
+from roundabout_env.scenarios.generated import (
+    GeneratedRoundabout,
+    build_once,
+    cache_dir,
+    cached_scenario,
+)
 
 
 class UnknownScenarioError(ValueError):
@@ -49,7 +55,9 @@ class Scenario:
         """A scenario from any SUMO net with a roundabout.
 
         Without ``route_file``, routes for every density are generated from the net's
-        topology (every entry to every other exit) into a temporary folder.
+        topology (every entry to every other exit) once per net: they are kept in the
+        cache of :func:`~roundabout_env.scenarios.generated.cache_dir`, in a folder named
+        by a hash of the net file's bytes, so a changed net gets new routes.
         """
         net = Path(net_file)
         if not net.is_file():
@@ -60,12 +68,28 @@ class Scenario:
                 raise FileNotFoundError(f"SUMO route file not found: {rf}")
             routes = {density: rf for density in DENSITIES}
         else:
-            out = Path(tempfile.mkdtemp(prefix="roundabout-routes-"))
-            routes = {
-                density: write_routes(net, out / f"{net.stem}.{density}.rou.xml", vph)
-                for density, vph in DENSITIES.items()
-            }
+            stem = net.stem.removesuffix(".net")
+            digest = hashlib.sha256(net.read_bytes()).hexdigest()[:16]
+
+            def build(folder: Path) -> None:
+                for density, vph in DENSITIES.items():
+                    write_routes(net, folder / f"{stem}.{density}.rou.xml", vph)
+
+            out = build_once(cache_dir() / f"routes-{stem}-{digest}", build)
+            routes = {density: out / f"{stem}.{density}.rou.xml" for density in DENSITIES}
         return cls(net.stem.removesuffix(".net"), f"user net {net}", net, routes)
+
+    @classmethod
+    def generated(cls, drawn: GeneratedRoundabout) -> Scenario:
+        """The scenario of a generated roundabout, built into the cache on first use."""
+        folder = cached_scenario(drawn)
+        spec = drawn.spec()
+        return cls(
+            name=spec.name,
+            description=spec.description,
+            net_file=folder / f"{spec.name}.net.xml",
+            route_files={d: folder / f"{spec.name}.{d}.rou.xml" for d in DENSITIES},
+        )
 
 
 def scenario_names() -> list[str]:
