@@ -193,7 +193,10 @@ class RoundaboutEnv(gym.Env[Any, Any]):
     def _enter(self, world: World) -> None:
         """Make ``world`` the current roundabout (its map also the renderer's)."""
         self._world = world
-        self._renderer.road, self._renderer.scenario = world.road, world.scenario.name
+        road, label = world.road, world.scenario.name
+        if self.config.is_random:
+            label = f"generated roundabout (radius {road.ring_radius:.0f} m, {len(road.arms)} arms)"
+        self._renderer.road, self._renderer.scenario = road, label
 
     def _check_routes(self) -> None:
         """ConfigError for an ``ego_route`` the net lacks or an approach too short."""
@@ -222,10 +225,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
     def _draw_world(self) -> None:
         """Draw this episode's generated roundabout (``scenario="random"``) and enter it.
 
-        The roundabout the next ``reset()`` will draw if it is given no seed is known
-        now (the draw is the generator's next numbers), so it is built and loaded in a
-        background thread while this episode runs; a seeded reset that draws another
-        one builds its own (about 0.15 s, once per machine: see the cache).
+        The one an unseeded reset draws was built and loaded while the previous episode
+        ran (:meth:`_prefetch_world`); a seeded reset that draws another one builds its
+        own (about 0.15 s, once per machine: see the cache).
         """
         drawn = self.config.random_roundabout.draw(self.np_random)
         ahead, self._ahead = self._ahead, None
@@ -238,6 +240,13 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         while len(self._recent) > RECENT_WORLDS:
             self._recent.pop(next(iter(self._recent)))
         self._enter(world)
+
+    def _prefetch_world(self) -> None:
+        """Build the roundabout an unseeded next ``reset()`` will draw, in the background.
+
+        Called at the end of ``reset()``: from then on the generator is not used until the
+        next reset, so a copy of it draws what that reset will.
+        """
         upcoming = self.config.random_roundabout.draw(copy.deepcopy(self.np_random))
         if upcoming.key not in self._recent:
             self._ahead = threading.Thread(target=self._load_ahead, args=(upcoming,), daemon=True)
@@ -286,6 +295,8 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._t0 = float(states.time)
         rng = np.random.default_rng(int(self.np_random.integers(0, 2**31 - 1)))
         self._perception.reset(rng, states)
+        if cfg.is_random:
+            self._prefetch_world()
         return self._outcome(states, False, False, {})
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:

@@ -8,6 +8,7 @@ from roundabout_env.sumo_adapter import (
     SimulationAlreadyRunningError,
     SumoConfig,
     SumoSimulation,
+    SumoStartError,
     VehicleStates,
 )
 
@@ -16,7 +17,12 @@ EGO = "ego"
 
 
 def start_traffic(scenario: Scenario, cfg: RoundaboutConfig, seed: int) -> SumoSimulation:
-    """A started SUMO of ``scenario`` seeded ``seed``, after ``cfg.warmup`` s of traffic."""
+    """A started SUMO of ``scenario`` seeded ``seed``, after ``cfg.warmup`` s of traffic.
+
+    Raises:
+        SumoStartError: SUMO rejected the net or routes, at the start or during the
+            warm-up (a route of a user's route file that the net cannot drive, say).
+    """
     routes = (scenario.routes(cfg.density),)
     sim = SumoSimulation(SumoConfig(scenario.net_file, routes, cfg.step_length, cfg.backend))
     try:
@@ -26,8 +32,15 @@ def start_traffic(scenario: Scenario, cfg: RoundaboutConfig, seed: int) -> SumoS
         # which gives the same traffic (tests/test_sumo_adapter.py), only slower
         sim = SumoSimulation(SumoConfig(scenario.net_file, routes, cfg.step_length, "traci"))
         sim.start(seed=seed)
-    for _ in range(round(cfg.warmup / cfg.step_length)):
-        sim.step()  # step(), not step_raw(): it subscribes every departing car
+    try:
+        for _ in range(round(cfg.warmup / cfg.step_length)):
+            sim.step()  # step(), not step_raw(): it subscribes every departing car
+    except Exception as exc:  # libsumo's and traci's errors have no common type
+        sim.close()
+        files = " and ".join(str(p) for p in (scenario.net_file, *routes))
+        raise SumoStartError(
+            f"SUMO stopped during the warm-up on {files}: {str(exc).strip()}"
+        ) from exc
     return sim
 
 
