@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
 if TYPE_CHECKING:
+    from predictor.roadmap import Arm
     from predictor.tracks import Tracks
 
 
@@ -39,6 +40,7 @@ USER_ERRORS: dict[str, tuple[str, ...]] = {
     "predictor.ukf": ("FilterDivergedError",),
     "roundabout_env.config": ("ConfigError",),
     "roundabout_env.scenarios": ("UnknownScenarioError",),
+    "roundabout_env.scenarios.osm": ("OsmImportError",),
     "roundabout_env.sumo_home": ("SumoNotFoundError",),
     "roundabout_env.sumo_adapter": ("SumoConfigError", "SumoStartError"),
     "roundabout_env.recorder": ("RecordingError",),
@@ -568,15 +570,56 @@ def cmd_map(args: argparse.Namespace) -> int:
         "(numbered counter-clockwise from west, docs/conventions.md):"
     )
     for arm in road.arms:
-        kind = {(True, True): "entry and exit", (True, False): "entry only"}.get(
-            (bool(arm.approach_edges), bool(arm.exit_edges)), "exit only"
-        )
-        angle = f"{math.degrees(arm.angle):.1f}".replace("-0.0", "0.0")
-        print(f"  arm {arm.index} at {angle} deg: {kind}")
+        print(f"  arm {arm.index} at {_arm_angle(arm)} deg: {_arm_kind(arm)}")
     if args.json:
         with atomic_output(args.json) as handle:
             handle.write(json.dumps(geo, indent=2) + "\n")
         print(f"geometry -> {args.json}")
+    return 0
+
+
+def _arm_kind(arm: Arm) -> str:
+    """``entry and exit``, ``entry only`` or ``exit only``."""
+    return {(True, True): "entry and exit", (True, False): "entry only"}.get(
+        (bool(arm.approach_edges), bool(arm.exit_edges)), "exit only"
+    )
+
+
+def _arm_angle(arm: Arm) -> str:
+    """The arm's angle in degrees, one decimal (``0.0``, never ``-0.0``)."""
+    return f"{math.degrees(arm.angle):.1f}".replace("-0.0", "0.0")
+
+
+def cmd_net_from_osm(args: argparse.Namespace) -> int:
+    """``roundabout net from-osm``: a SUMO net with a roundabout from an OSM extract."""
+    from predictor.roadmap import load_sumo_net
+    from roundabout_env.scenarios.osm import net_from_osm, net_roundabouts
+
+    net_from_osm(args.input, args.out, roundabout=args.roundabout)
+    road = load_sumo_net(args.out)
+    found = net_roundabouts(args.out)
+    routes = road.od_routes()
+    ring = set(road.ring_edges)
+    to_ring = [  # from a route's start to its first ring edge, along lane 0
+        sum(road.lanes[f"{e}_0"].length for e in edges[: [e in ring for e in edges].index(True)])
+        for edges in routes.values()
+    ]
+    arms = ", ".join(
+        _arm_angle(arm) + ("" if _arm_kind(arm) == "entry and exit" else f" ({_arm_kind(arm)})")
+        for arm in road.arms
+    )
+    others = [rb.describe() for rb in found[1:]]
+    which = found[0].describe() + (
+        f", 1 of {len(found)} (the others: {'; '.join(others)}; --roundabout WAY picks one)"
+        if others
+        else ""
+    )
+    print(
+        f"{args.input} -> {args.out}: roundabout of {which}: ring radius {road.ring_radius:.2f} "
+        f"m, {len(road.ring_lane_radii)} ring lane(s), {len(road.arms)} arms at {arms} deg "
+        f"(numbered counter-clockwise from west), {len(routes)} routes between them, starting "
+        f"{min(to_ring):.0f} to {max(to_ring):.0f} m before the ring"
+    )
     return 0
 
 
@@ -745,6 +788,23 @@ def build_parser() -> _Parser:
     p.add_argument("map", help="SUMO .net.xml or JSON geometry")
     p.add_argument("--json", help="write the JSON geometry here")
     p.set_defaults(func=cmd_map)
+
+    p = sub.add_parser("net", help="make SUMO nets: net from-osm converts an OSM extract")
+    net_sub = p.add_subparsers(
+        dest="net_command", metavar="COMMAND", required=True, parser_class=_Parser
+    )
+    p.commands = net_sub.choices
+    q = net_sub.add_parser(
+        "from-osm", help="a SUMO net with a roundabout from an OpenStreetMap extract"
+    )
+    q.add_argument("input", help="OpenStreetMap XML extract (.osm), e.g. exported from osm.org")
+    q.add_argument("--out", required=True, help="SUMO net to write (.net.xml or .net.xml.gz)")
+    q.add_argument(
+        "--roundabout", metavar="WAY",
+        help="OSM way id of the ring to use when the extract has several "
+        "(default: the first tagged junction=roundabout)",
+    )  # fmt: skip
+    q.set_defaults(func=cmd_net_from_osm)
     return parser
 
 
@@ -752,10 +812,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``roundabout`` console script."""
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
-    if extra:  # named by the command they were given to, as every other error
-        parser.commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
-    func: Callable[[argparse.Namespace], int] = args.func
+    command = parser.commands[args.command]
     prog = f"roundabout {args.command}"
+    if getattr(args, "net_command", None):  # a command of a group: roundabout net from-osm
+        command = command.commands[args.net_command]  # type: ignore[attr-defined]
+        prog += f" {args.net_command}"
+    if extra:  # named by the command they were given to, as every other error
+        command.error(f"unrecognized arguments: {' '.join(extra)}")
+    func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
     except KeyboardInterrupt:
