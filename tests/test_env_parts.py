@@ -317,3 +317,30 @@ def test_first_frame_shows_the_ego(env_id: str) -> None:
         assert (np.abs(frame.astype(int) - blue).sum(axis=2) < 10).sum() > 100  # its box
     finally:
         env.close()
+
+
+def test_an_ego_that_cannot_be_inserted_is_a_user_error_naming_the_edge() -> None:
+    from types import SimpleNamespace
+
+    from roundabout_env.envs.traffic import insert_ego
+    from roundabout_env.sumo_adapter import SumoStartError
+
+    steps = []
+    stuck = VehicleStates(
+        time=0.0, ids=("car",), xy=np.zeros((1, 2)), heading=np.zeros(1), speed=np.zeros(1),
+        lane=("arm_in_0",), length=np.full(1, 4.5), lane_position=np.full(1, 140.0),
+    )  # fmt: skip
+
+    class Jammed:
+        config = SimpleNamespace(step_length=0.1)
+
+        def add_ego(self, edges: tuple[str, ...], **kwargs: object) -> str:
+            return "ego"
+
+        def step(self) -> VehicleStates:
+            steps.append(1)
+            return stuck
+
+    with pytest.raises(SumoStartError, match=r"edge 'arm_in' at 50 m within 10 s.*car at 140 m"):
+        insert_ego(Jammed(), ("arm_in", "ring"), 50.0)  # type: ignore[arg-type]
+    assert len(steps) == 101  # the insertion step and 100 more

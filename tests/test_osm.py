@@ -64,6 +64,7 @@ class Osm:
         tagged: bool = True,
         points: int = 16,
         clockwise: bool = False,
+        maxspeed: tuple[str, str] | None = None,
     ) -> tuple[int, list[int]]:
         """A ring of ``points`` nodes, one closed way; an arm at each angle of ``arms`` (deg).
 
@@ -71,8 +72,9 @@ class Osm:
         be too. An arm whose angle is in ``split`` is drawn as two ways with the same tags,
         one in ``speed_change`` as two ways of different speed limits, one in
         ``entry_only`` as a one-way road into the ring. The ring's way runs
-        counter-clockwise (right-hand traffic) unless ``clockwise``. Returns the ring's way
-        id and its nodes.
+        counter-clockwise (right-hand traffic) unless ``clockwise``. ``maxspeed``: the
+        (ring, arms) ``maxspeed`` tags in km/h, else none (netconvert's type defaults).
+        Returns the ring's way id and its nodes.
         """
         cx, cy = centre
         step = 360.0 / points
@@ -84,6 +86,9 @@ class Osm:
         tags = {"highway": "tertiary", "oneway": "yes", "name": "Test Circle"}
         if tagged:
             tags["junction"] = "roundabout"
+        arm_tags = {"highway": "secondary"}
+        if maxspeed is not None:
+            tags["maxspeed"], arm_tags["maxspeed"] = maxspeed
         refs = [*ring, ring[0]]
         way = self.way(refs[::-1] if clockwise else refs, **tags)
         for angle in arms:
@@ -96,9 +101,9 @@ class Osm:
                 self.way(refs[:2], highway="secondary", maxspeed="50")
                 self.way(refs[1:], **{"highway": "secondary", "maxspeed": "50", **far})
             elif angle in entry_only:
-                self.way(refs[::-1], highway="secondary", oneway="yes")
+                self.way(refs[::-1], **arm_tags, oneway="yes")
             else:
-                self.way(refs, highway="secondary")
+                self.way(refs, **arm_tags)
         return way, ring
 
     def write(self, path: Path) -> Path:
@@ -288,3 +293,43 @@ def test_net_from_osm_command_errors_are_one_line_and_keep_an_existing_out(
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         ["old.net.xml", *(["area.osm"] if case != "missing" else [])]
     )  # nothing half-written, no temporary folder left
+
+
+@pytest.mark.parametrize("obs_mode", ["truth", "measured", "predicted"])
+def test_an_osm_net_runs_episodes_in_every_mode_and_passes_the_checkers(
+    tmp_path: Path, obs_mode: str
+) -> None:
+    import warnings
+
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    import roundabout_env  # noqa: F401  (registers the ids)
+    from agents.scripted import AGENTS
+
+    osm = drawn(tmp_path, arms=(0.0, 90.0, 202.5, 270.0), maxspeed=("30", "50"), length=260.0)
+    net = net_from_osm(osm, tmp_path / "area.net.xml")
+    env = gym.make("Roundabout-v0", net_file=str(net), obs_mode=obs_mode, warmup=30.0)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_env(env.unwrapped, skip_render_check=True)
+            sb3_check_env(env.unwrapped, warn=True)
+        agent = AGENTS["scripted-predictive"].for_env(env)
+        routes = set()
+        for seed in range(2):
+            obs, info = env.reset(seed=seed)
+            agent.reset()
+            for _ in range(120):
+                obs, _, term, trunc, info = env.step(agent.act(obs, info))
+                assert env.observation_space.contains(obs)
+                if term or trunc:
+                    break
+            assert term or trunc
+            if obs_mode == "predicted":  # the agent's own mode: it gets through
+                assert info["is_success"], (seed, info["route"], info["time"])
+            routes.add(info["route"])
+        assert routes <= set(env.unwrapped._routes) and len(env.unwrapped.road.arms) == 4
+    finally:
+        env.close()

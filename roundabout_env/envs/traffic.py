@@ -48,7 +48,9 @@ def insert_ego(sim: SumoSimulation, edges: tuple[str, ...], start: float) -> Veh
     """Add the ego on ``edges``, ``start`` m along the first, at 8 m/s; the first states with it.
 
     Raises:
-        RuntimeError: Its start stayed blocked for 100 steps.
+        SumoStartError: Its start stayed blocked for 100 steps (10 s at the default step):
+            the approach is jammed up to the ego's start, which on a user's net usually
+            means a junction its cars cannot get through, or arm speeds far above the ring's.
     """
     sim.add_ego(edges, vehicle_id=EGO, depart_pos=start, depart_speed=8.0)
     states = sim.step()
@@ -56,4 +58,13 @@ def insert_ego(sim: SumoSimulation, edges: tuple[str, ...], start: float) -> Veh
         if EGO in states.ids:
             return states
         states = sim.step()
-    raise RuntimeError("SUMO could not insert the ego car (its start stayed blocked)")
+    waiting = [
+        f"{vid} at {states.lane_position[i]:.0f} m" for i, vid in enumerate(states.ids)
+        if states.lane[i].rsplit("_", 1)[0] == edges[0] and states.speed[i] < 0.1
+    ]  # fmt: skip
+    raise SumoStartError(
+        f"SUMO could not insert the ego on edge {edges[0]!r} at {start:.0f} m within "
+        f"{100 * sim.config.step_length:g} s: its start stayed blocked (stopped on that edge: "
+        f"{', '.join(waiting) or 'none'}); check that the net's cars get through the "
+        "junction ahead (roundabout record --net shows it), or try a lower density"
+    )
