@@ -264,3 +264,36 @@ def test_evaluate_on_a_user_net(user_net: Path, tmp_path: Path) -> None:
     doc = json.loads(out.read_text())
     assert doc["agents"]["scripted-predictive"]["episodes"] == 2
     assert np.isfinite(doc["agents"]["scripted-predictive"]["success_rate"])
+
+
+def test_the_ego_s_route_position_stays_on_its_drawn_route(tmp_path: Path) -> None:
+    """On a ring of many short straight edges SUMO's lane lengths differ from the drawn ones.
+
+    The ego's route position (its front bumper's arc length) must stay half its length
+    ahead of where its centre projects onto the route centreline (measured with the
+    scripted agents' own projection); integrating its speed drifted 6 m in a passage.
+    """
+    import sys
+
+    from agents.scripted import RoutePath
+
+    root = Path(__file__).resolve().parents[1]
+    subprocess.run([sys.executable, str(root / "scripts" / "external_nets.py"), str(tmp_path)],
+                   check=True, capture_output=True)  # fmt: skip
+    env = gym.make("Roundabout-v0", net_file=str(tmp_path / "ext6.net.xml"), ego_route=(1, 5))
+    try:
+        _, info = env.reset(seed=8)
+        path = RoutePath(info["ego"].route_xy)
+        offsets = []
+        for k in range(120):
+            _, _, term, trunc, info = env.step(3 if k % 3 else 2)
+            ego = info["ego"]
+            if term or trunc:
+                break
+            s, _, _ = path.project(ego.xy[None])
+            offsets.append(ego.route_position - float(s[0]))
+        assert len(offsets) > 30 and ego.route_position > ego.ring_position + 60.0
+        half = 0.5 * float(env.unwrapped._states.length[env.unwrapped._states.index("ego")])
+        assert np.allclose(offsets, half, atol=0.3), np.round(offsets, 1)
+    finally:
+        env.close()

@@ -38,6 +38,12 @@ class RoundaboutEnv(gym.Env[Any, Any]):
     """``Roundabout-v0``: drive an ego car through a SUMO roundabout.
 
     ## Description
+    The roundabout is a shipped ``scenario`` (``paper`` by default), the user's own SUMO
+    net (``net_file``, optionally with ``route_file``; else traffic generated from its
+    topology), or, with ``scenario="random"`` (``RoundaboutRandom-v0``), a new generated
+    roundabout every episode (:mod:`roundabout_env.scenarios.generated` documents the
+    distribution; ``reset(seed=s)`` always draws the same one). The ego's routes are
+    every (entry arm, exit arm) pair of the net's arms.
     The ego starts on an approach ``ego_start`` metres before the ring, with a route to an
     exit (random per episode unless ``ego_route`` is given). The agent commands its
     acceleration every ``decision_period`` seconds; SUMO's own safety checks are off for the
@@ -89,7 +95,8 @@ class RoundaboutEnv(gym.Env[Any, Any]):
 
     ## Episode End
     Terminated on a collision (``info["collision"]``) or on reaching 20 m into the exit
-    (``info["is_success"]``); truncated by ``max_episode_steps`` in the spec (120 decisions).
+    (``info["is_success"]``); truncated by ``max_episode_steps`` in the spec (120 decisions,
+    180 on ``RoundaboutRandom-v0``).
 
     ## Info
     - ``is_success``, ``collision`` (bool); ``rewards`` (the named terms of this step);
@@ -113,6 +120,8 @@ class RoundaboutEnv(gym.Env[Any, Any]):
 
     ## Arguments
     See :class:`roundabout_env.config.RoundaboutConfig`; ``gym.make("Roundabout-v0", **options)``.
+    ``env.unwrapped.road`` is the current roundabout's map and ``env.unwrapped.scenario``
+    its files (with ``scenario="random"``: after the first ``reset()``).
 
     ## Version History
     - v0: truth, measured and predicted observations, discrete and continuous actions,
@@ -123,7 +132,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
       from west, ``docs/conventions.md``), so on ``RoundaboutTwoLane-v0`` an
       ``ego_route`` names other directions than before (its old arm k is now k + 1 mod 4);
       ``rgb_array`` frames are 640 x 768 with the episode time, a legend and a view that
-      follows the ego.
+      follows the ego. Then: ``net_file`` / ``route_file`` (any SUMO roundabout net) and
+      ``RoundaboutRandom-v0``; an ego route on an approach of several edges starts on
+      the edge ``ego_start`` before the ring (it started on the first edge).
 
     The parts are in the modules of :mod:`roundabout_env.envs`.
     """
@@ -324,7 +335,10 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             self._perception.feed(states)
             if collided:
                 break
-        self._progress += driven
+        if arrived:
+            self._progress += driven
+        else:
+            self._progress = self._route.progress_of(self._front(states), self._progress + driven)
         success = reached_exit(arrived, collided, self._progress, self._route.to_exit)
         terms = reward_terms(cfg.reward, driven=driven, success=success, collided=collided,
                              period=cfg.decision_period, accel=accel)  # fmt: skip
@@ -372,6 +386,16 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    @staticmethod
+    def _front(s: VehicleStates) -> NDArray[np.float64]:
+        """The ego's front bumper (world m): its centre plus half its length ahead."""
+        e = s.index(EGO)
+        h = float(s.heading[e])
+        out: NDArray[np.float64] = s.xy[e] + 0.5 * float(s.length[e]) * np.array(
+            [np.cos(h), np.sin(h)]
+        )
+        return out
 
     def _ego_state(self, s: VehicleStates) -> EgoState:
         e = s.index(EGO)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -181,6 +182,39 @@ class EgoRoute:
             entry_point=entry_point(road, chain[k]),
             xy=route_polyline(road, chain),
         )
+
+    def progress_of(self, front: FloatArray, near: float, window: float = 30.0) -> float:
+        """Route distance from the start (m) of the point on the centreline nearest ``front``.
+
+        ``front`` is the ego's front bumper (world m; SUMO's lane position is the front
+        bumper's too, so ``start`` is where that point began); only the centreline within
+        ``window`` m of the progress ``near`` is searched, so a route that passes close
+        to itself cannot make the ego jump. This is the ego's progress, rather than its
+        speed integrated over time: SUMO's lane lengths differ from their drawn shapes'
+        (on junctions, and on nets whose edges carry a length attribute), and on a net of
+        many short ring edges the integral drifted 6 m from the ego's place in one
+        passage, which put the car ahead nearer than the ego believed.
+        """
+        arc = self._arc()
+        lo = max(0, int(np.searchsorted(arc, self.start + near - window, side="right")) - 1)
+        hi = min(len(arc) - 1, int(np.searchsorted(arc, self.start + near + window)) + 1)
+        a, b = self.xy[lo:hi], self.xy[lo + 1 : hi + 1]
+        seg = b - a
+        length2 = np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-12)
+        t = np.clip(np.einsum("ij,ij->i", front - a, seg) / length2, 0.0, 1.0)
+        foot = a + t[:, None] * seg
+        k = int(np.argmin(np.hypot(*(foot - front).T)))
+        return float(arc[lo + k] + t[k] * math.sqrt(length2[k]) - self.start)
+
+    def _arc(self) -> FloatArray:
+        """Arc length of each centreline point from the start of the approach lane, m."""
+        cached = self.__dict__.get("_arc_cache")
+        if cached is None:
+            steps = np.hypot(*np.diff(self.xy, axis=0).T)
+            cached = np.concatenate([[0.0], np.cumsum(steps)])
+            object.__setattr__(self, "_arc_cache", cached)
+        out: FloatArray = cached
+        return out
 
     def exits_left(self, progress: float) -> float:
         """Exits still to pass before its own after ``progress`` m: those whose branch is ahead."""
