@@ -91,6 +91,17 @@ class DrivingParams:
         car_length: Centre to centre distance of two cars touching bumpers, m.
         aligned: A car heading within this of the route (rad) is going the ego's way.
         confirm: Decisions in a row the way must be clear before the ego goes.
+        cut_in_time: A car that will be on the path this many seconds on, at its heading
+            and speed, is followed already (a lane change into the ego's lane ahead).
+        body_points: Points along a car's heading from its centre, m, checked for being
+            on the path (its nose and a long vehicle's tail).
+        slow_speed: Cars slower than this (m/s) are in the way on the path whatever their
+            heading, and beside it on the ring (:meth:`ScriptedAgent._waiting_beside`).
+        beside_width: The lane beside the path: from ``path_width`` to ``path_width``
+            plus this from the centreline, m.
+        beside_ahead: How far ahead a car waiting beside is watched, m.
+        pass_speed: Speed the ego passes a car waiting beside at, m/s.
+        let_in_patience: The longest the ego waits behind a car it lets in, s.
     """
 
     cruise_speed: float = 9.0
@@ -103,6 +114,13 @@ class DrivingParams:
     car_length: float = 5.0
     aligned: float = 1.0
     confirm: int = 2
+    cut_in_time: float = 1.0
+    body_points: tuple[float, ...] = (-4.0, -2.0, 2.0, 4.0)
+    slow_speed: float = 3.0
+    beside_width: float = 2.5
+    beside_ahead: float = 25.0
+    pass_speed: float = 4.0
+    let_in_patience: float = 4.0
 
 
 @dataclass(frozen=True)
@@ -166,6 +184,7 @@ class ScriptedAgent:
         self._route: RoutePath | None = None
         self._committed = False
         self._clear = 0  # decisions in a row that may_enter() said go
+        self._letting_in: dict[str, int] = {}  # cars waiting beside it stops behind: decisions
 
     @classmethod
     def for_env(cls, env: Any, **kwargs: Any) -> ScriptedAgent:
@@ -178,6 +197,7 @@ class ScriptedAgent:
         self._route = None
         self._committed = False
         self._clear = 0
+        self._letting_in = {}
 
     def act(self, obs: Any, info: dict[str, Any]) -> Any:
         """The action for this decision step."""
@@ -230,20 +250,117 @@ class ScriptedAgent:
             return np.zeros(0, dtype=bool), np.zeros(0)
         s, d, h = route.project(scene.xy)
         dh = np.abs((scene.heading - h + math.pi) % (2 * math.pi) - math.pi)
-        on = (d < self.driving.path_width) & (dh < self.driving.aligned)
+        # a slow car on the path is in the way whatever its heading (at a standstill the
+        # tracker's heading rests on the noisy heading measurement alone)
+        way = (dh < self.driving.aligned) | (scene.speed < self.driving.slow_speed)
+        on = (d < self.driving.path_width) & way
         return on, s
 
+    def _cutting_in(
+        self, route: RoutePath, ego: EgoState, scene: Scene
+    ) -> tuple[NDArray[np.bool_], FloatArray]:
+        """Cars whose body, or where their heading takes them, is on the ego's path.
+
+        (mask, the smallest arc length of such a point per car.) A car changing lanes
+        into the ego's, or merging in at an angle, is beside the path with its centre
+        until the middle of the manoeuvre, while its nose, its tail (a long vehicle's) or
+        its position ``cut_in_time`` on at its speed and heading already is on the path.
+        The points: ``body_points`` along its heading around its centre, and that one.
+        Measured on the six-arm two-lane ring of ``scripts/external_nets.py`` (ext6),
+        where SUMO's ring cars change to the outer lane before their exit, often from a
+        standstill, and trucks merge at an angle: following only cars with the centre on
+        the path, 8 of 100 episodes ended in a collision.
+        """
+        prm = self.driving
+        offsets = np.array([*prm.body_points, 0.0])
+        along = np.broadcast_to(offsets, (len(scene.ids), len(offsets))).copy()
+        along[:, -1] = prm.cut_in_time * scene.speed
+        c, si = np.cos(scene.heading)[:, None], np.sin(scene.heading)[:, None]
+        pts = np.stack([scene.xy[:, :1] + along * c, scene.xy[:, 1:] + along * si], axis=-1)
+        s, d, h = route.project(pts)
+        dh = np.abs((scene.heading[:, None] - h + math.pi) % (2 * math.pi) - math.pi)
+        hit = (d < prm.path_width) & (dh < prm.aligned)
+        first: FloatArray = np.where(hit, s, np.inf).min(axis=1)
+        cut: NDArray[np.bool_] = np.asarray(hit.any(axis=1), dtype=bool)
+        return cut, first
+
+    def _waiting_beside(self, route: RoutePath, ego: EgoState, scene: Scene) -> NDArray[np.bool_]:
+        """Slow cars in the lane beside the ego's on the ring, ahead: it lets them in.
+
+        A car stopped or crawling in the next ring lane is often waiting for a gap to
+        change into the ego's (SUMO's ring cars change to the outer lane before their
+        exit), and it turns in from a standstill; the tracker, which holds cars to their
+        lane's centre, shows the turn a second or more late. So on the ring the ego stops
+        behind such a car while it is more than a car length ahead, and passes one it is
+        already level with at no more than ``pass_speed`` (stopping level with it, each
+        waited for the other). Only past the entry (:meth:`_follow_speed`).
+        """
+        prm = self.driving
+        s, d, h = route.project(scene.xy)
+        dh = np.abs((scene.heading - h + math.pi) % (2 * math.pi) - math.pi)
+        ahead = s - ego.route_position
+        out: NDArray[np.bool_] = (
+            (scene.speed < prm.slow_speed)
+            & (d >= prm.path_width)
+            & (d < prm.path_width + prm.beside_width)
+            & (dh < prm.aligned / 2.0)
+            & (ahead > 0.0)
+            & (ahead < prm.beside_ahead)
+        )
+        return out
+
     def _follow_speed(self, route: RoutePath, ego: EgoState, scene: Scene) -> float:
-        """Safe speed behind the nearest car ahead on the ego's path (Krauss)."""
+        """Safe speed behind the nearest car ahead on the ego's path (Krauss).
+
+        On the ring, past the point where the ego's entry joins it, cars
+        :meth:`_cutting_in` count as on the path at their first point on it (its
+        nose or tail, so half a car length nearer than a centre), and one beside the ego
+        (its point on the path within a car length behind) as ahead at no gap. The speed
+        is the lowest over the cars ahead; ``pass_speed`` caps it while a car waits
+        beside (:meth:`_waiting_beside`).
+        """
         on, s = self._others_on_path(route, ego, scene)
         ahead = on & (s > ego.route_position)
+        cap = math.inf
+        cut = np.zeros(len(scene.ids), dtype=bool)
+        # cut-ins and cars waiting beside are a matter of the ring, past the entry (on the
+        # approach and through the entry, ring cars crossing ahead would look the same,
+        # and the gap acceptance has dealt with those)
+        if scene.ids and ego.route_position > float(route.project(ego.entry_point)[0]):
+            cut, s_cut = self._cutting_in(route, ego, scene)
+            cut &= ~on & (s_cut > ego.route_position - self.driving.car_length)
+            ahead |= cut
+            s = np.where(cut, np.maximum(s_cut, ego.route_position), s)
+            beside = self._waiting_beside(route, ego, scene)
+            # one still a car length ahead is let in: the ego stops behind it; one the
+            # ego is already level with, it passes slowly (stopping level with it, each
+            # would wait for the other)
+            let_in = beside & (s - ego.route_position > self.driving.car_length + 1.0)
+            # a car once let in stays let in while it waits beside (the ego creeping up
+            # behind it must not turn into passing it), for ``let_in_patience`` s at most:
+            # a queue of cars waiting beside can wait for the ego as it waits for them
+            waited = {
+                v: self._letting_in.get(v, 0) + 1
+                for i, v in enumerate(scene.ids)
+                if beside[i] and (let_in[i] or v in self._letting_in)
+            }
+            self._letting_in = waited
+            limit = self.driving.let_in_patience / self.dt
+            let_in = np.array([0 < waited.get(v, 0) <= limit for v in scene.ids], dtype=bool)
+            ahead |= let_in
+            if (beside & ~let_in).any():
+                cap = self.driving.pass_speed
         if not ahead.any():
-            return math.inf
-        j = int(np.flatnonzero(ahead)[np.argmin(s[ahead])])
+            return cap
+        # the slowest of the safe speeds behind each car ahead (the nearest is not always
+        # the one that binds: a car cutting in fast ahead of a slow one)
         prm = self.driving
-        gap = s[j] - ego.route_position - prm.car_length - prm.min_gap
-        b, tau, v_lead = prm.follow_decel, prm.follow_time, float(scene.speed[j])
-        return max(0.0, -b * tau + math.sqrt((b * tau) ** 2 + v_lead**2 + 2.0 * b * max(gap, 0.0)))
+        idx = np.flatnonzero(ahead)
+        centre = np.where(cut[idx], prm.car_length / 2.0, prm.car_length)
+        gap = np.maximum(s[idx] - ego.route_position - centre - prm.min_gap, 0.0)
+        b, tau, v_lead = prm.follow_decel, prm.follow_time, np.maximum(scene.speed[idx], 0.0)
+        safe = -b * tau + np.sqrt((b * tau) ** 2 + v_lead**2 + 2.0 * b * gap)
+        return min(cap, max(0.0, float(safe.min())))
 
     def _action_for(self, target: float, speed: float) -> Any:
         want = (target - speed) / self.dt

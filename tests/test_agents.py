@@ -63,6 +63,52 @@ def _scene(cars: list[tuple[float, float, float, float]]) -> Scene:
     )
 
 
+def _follow(
+    agent: GapAcceptanceAgent, s: float, cars: list[tuple[float, float, float, float]]
+) -> float:
+    return agent._follow_speed(RoutePath(ROUTE), _ego(s, 5.0), _scene(cars))
+
+
+def test_a_car_turning_into_the_path_is_followed_before_its_centre_is_on_it() -> None:
+    agent = GapAcceptanceAgent(spaces.Discrete(4))
+    # 15 m ahead in the next lane (3.2 m to the left), at 6 m/s: parallel, it is no leader
+    assert _follow(agent, 120.0, [(135.0, 3.2, 0.0, 6.0)]) == math.inf
+    # turned 0.6 rad toward the path: its point 2 m ahead along its heading is on the
+    # path (3.2 - 2 sin 0.6 = 2.07 m < 2.2 m) at x = 135 + 2 cos 0.6 = 136.65; it is
+    # followed from there, half a car length (2.5 m) and the 2.5 m gap short of it:
+    # Krauss v = -4 + sqrt(16 + 36 + 2 * 4 * 11.65) = 8.05 m/s
+    gap = 135.0 + 2.0 * math.cos(0.6) - 120.0 - 2.5 - 2.5
+    want = -4.0 + math.sqrt(16.0 + 36.0 + 8.0 * gap)
+    assert _follow(agent, 120.0, [(135.0, 3.2, -0.6, 6.0)]) == pytest.approx(want)
+    # and a stopped car on the path behind it binds harder: the slowest safe speed wins
+    # (gap 140 - 120 - 5 - 2.5 = 12.5 m: v = -4 + sqrt(16 + 100) = 6.77 m/s)
+    both = [(135.0, 3.2, -0.6, 6.0), (140.0, 0.0, 0.0, 0.0)]
+    assert _follow(agent, 120.0, both) == pytest.approx(-4.0 + math.sqrt(116.0))
+
+
+def test_a_car_waiting_beside_on_the_ring_is_let_in_then_passed_slowly() -> None:
+    agent = GapAcceptanceAgent(spaces.Discrete(4))
+    waiting = [(140.0, 3.2, 0.0, 0.0)]  # stopped in the next lane, 20 m ahead
+    # on the ring (past the yield line at 100 m) the ego stops behind it as if it led:
+    # gap 140 - 120 - 5 - 2.5 = 12.5 m, v = -4 + sqrt(16 + 100)
+    let_in = -4.0 + math.sqrt(116.0)
+    patience = round(agent.driving.let_in_patience / agent.dt)  # 8 decisions
+    for _ in range(patience):
+        assert _follow(agent, 120.0, waiting) == pytest.approx(let_in)
+    # after 4 s it gives up waiting and passes it at pass_speed
+    assert _follow(agent, 120.0, waiting) == agent.driving.pass_speed == 4.0
+    # one the ego is already level with is passed slowly at once
+    agent.reset()
+    assert _follow(agent, 137.0, waiting) == 4.0
+    # before its entry joins the ring (at 110 m) a car waiting beside is no one's
+    # business (a queue at the next entry would look the same), nor one turning in
+    agent.reset()
+    assert _follow(agent, 105.0, [(125.0, 3.2, 0.0, 0.0)]) == math.inf
+    assert _follow(agent, 105.0, [(120.0, 3.2, -0.6, 6.0)]) == math.inf
+    # nor is a car that moves along beside
+    assert _follow(agent, 120.0, [(140.0, 3.2, 0.0, 6.0)]) == math.inf
+
+
 def test_route_projection_gives_arc_length_offset_and_heading() -> None:
     route = RoutePath(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]))
     s, d, h = route.project(np.array([[5.0, 1.0], [11.0, 4.0], [-2.0, 0.0]]))
