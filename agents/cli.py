@@ -189,10 +189,12 @@ def cmd_record(args: argparse.Namespace) -> int:
         raise CliError(f"no vehicle entered the net in {args.seconds:g} s; record for longer")
     write_tracks(tracks, args.out)
     passages = complete_passages(tracks, road, end_time=args.seconds)
+    routes = getattr(args, "routes", None)
+    traffic = f"with the traffic of {routes}" if routes else f"at {args.density} density"
     print(
         f"recorded {len(tracks.track_ids())} vehicles ({len(passages)} complete passages), "
-        f"{len(tracks)} rows, {args.seconds:g} s of '{scenario.name}' at {args.density} "
-        f"density, seed {args.seed} -> {args.out}"
+        f"{len(tracks)} rows, {args.seconds:g} s of '{scenario.name}' "
+        f"{traffic}, seed {args.seed} -> {args.out}"
     )
     if args.plot:
         _plot(tracks, road, args.plot, f"{scenario.name}, {args.density} traffic, seed {args.seed}")
@@ -506,6 +508,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     results = {name: evaluate(spec, seeds, workers=args.workers) for name, spec in specs.items()}
     doc = report(results, specs)
     doc["env_id"] = args.env
+    doc["env_options"] = dict(options)  # the roundabout (net_file, ...) with the results
     print(table(doc))
     for pair, d in doc.get("paired", {}).items():
         lo, hi = d["time_to_exit_difference_ci95"]

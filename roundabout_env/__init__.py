@@ -17,9 +17,14 @@ ENV_IDS: dict[str, dict[str, str]] = {
     "RoundaboutThreeArm-v0": {"scenario": "three-arm"},
     "RoundaboutRandom-v0": {"scenario": "random"},
 }
+#: Decisions (0.5 s) before an episode is truncated: 60 s on the shipped roundabouts; 90 s on
+#: generated ones, whose longest routes (a 40 m ring, round five of six arms: about 330 m)
+#: are 1.4 times the paper scenario's longest.
+MAX_EPISODE_STEPS: dict[str, int] = {"RoundaboutRandom-v0": 180}
 for _id, _kwargs in ENV_IDS.items():
     if _id not in _gym.registry:
-        _gym.register(id=_id, entry_point=_ENTRY, max_episode_steps=120, kwargs=dict(_kwargs))
+        _gym.register(id=_id, entry_point=_ENTRY, kwargs=dict(_kwargs),
+                      max_episode_steps=MAX_EPISODE_STEPS.get(_id, 120))  # fmt: skip
 
 __all__ = ["ENV_IDS", "Scenario", "get_scenario", "scenario_names"]
 __version__ = "0.1.0"

@@ -239,6 +239,10 @@ class SumoSimulation:
         cmd += list(cfg.extra_args)
         return cmd
 
+    def _files(self) -> str:
+        """The net and route files, for messages (a route file may be the one at fault)."""
+        return " and ".join(str(p) for p in (self.config.net_file, *self.config.route_files))
+
     def start(self, seed: int | None = None, rng: np.random.Generator | None = None) -> None:
         """Start SUMO, seeded by ``seed`` or by a draw from the caller's ``rng``.
 
@@ -267,9 +271,7 @@ class SumoSimulation:
             try:
                 libsumo.start(cmd)
             except Exception as exc:
-                raise SumoStartError(
-                    f"SUMO failed to start on {self.config.net_file}: {exc}"
-                ) from exc
+                raise SumoStartError(f"SUMO failed to start on {self._files()}: {exc}") from exc
             _LIBSUMO_OWNER = self
             self._api = libsumo
         else:
@@ -280,9 +282,7 @@ class SumoSimulation:
                 with contextlib.redirect_stdout(io.StringIO()):
                     traci.start(cmd, label=label)
             except Exception as exc:
-                raise SumoStartError(
-                    f"SUMO failed to start on {self.config.net_file}: {exc}"
-                ) from exc
+                raise SumoStartError(f"SUMO failed to start on {self._files()}: {exc}") from exc
             self._label = label
             self._api = traci.getConnection(label)
         self._lengths = {}

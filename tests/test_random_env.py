@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import math
+import re
 import threading
 from pathlib import Path
 
@@ -70,6 +71,11 @@ def test_a_drawn_roundabout_builds_into_the_net_it_describes(tmp_path: Path) -> 
         assert {round(lane.speed, 2) for lane in ring} == {d.ring_speed}
         routes = (cached_scenario(d, tmp_path) / f"{d.key}.medium.rou.xml").read_text()
         assert ('id="truck"' in routes) == (d.truck_share > 0)
+        # the inflow of the paper's four arms at medium density (300 veh/h each), shared
+        # by the arms, times the drawn scale: Poisson flows of rate exp(r) per second
+        rates = [float(r) for r in re.findall(r'period="exp\(([0-9.e-]+)\)"', routes)]
+        assert len(rates) == len(d.arm_angles) * (len(d.arm_angles) - 1)
+        assert 3600.0 * sum(rates) == pytest.approx(4 * 300.0 * d.demand_scale, rel=1e-4)
 
 
 def test_the_cache_builds_once_and_survives_a_killed_build(

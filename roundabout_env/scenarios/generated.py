@@ -26,8 +26,9 @@ speeds              arms 11.1-16.7 m/s (40-60 km/h); ring: the speed of a
                     (v = sqrt(a r)), within 6-11.1 m/s
 traffic mix         the default mix (cars, compacts, SUVs, vans) with a truck
                     share of 0-12% (the others scaled to fill the rest)
-demand              the ``density`` option's vehicles per hour per arm times
-                    0.7-1.3
+demand              the ``density`` option's total inflow of a four-arm ring
+                    (its vehicles per hour per arm times 4), shared by the
+                    arms, times 0.7-1.3
 ==================  ============================================================
 
 Why these: the radii and arm counts cover the urban single- and two-lane roundabouts of
@@ -64,6 +65,8 @@ from roundabout_env.scenarios.build import (
 
 #: Environment variable that moves the cache of generated roundabouts.
 CACHE_ENV = "ROUNDABOUT_GYM_CACHE"
+#: Changed whenever the files built from a drawn roundabout change (the cache key has it).
+BUILD_VERSION = 2
 
 
 class DistributionError(ValueError):
@@ -230,9 +233,23 @@ class GeneratedRoundabout:
 
     @property
     def key(self) -> str:
-        """A name unique to the geometry and traffic: a hash of every field."""
-        text = json.dumps(dataclasses.asdict(self), sort_keys=True)
+        """A name unique to the geometry and traffic: a hash of every field.
+
+        :data:`BUILD_VERSION` is hashed too, so a change to how they are built is not
+        served stale from the cache.
+        """
+        text = json.dumps({**dataclasses.asdict(self), "build": BUILD_VERSION}, sort_keys=True)
         return "gen-" + hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def demand(self, vehicles_per_hour_per_arm: float) -> float:
+        """Vehicles per hour entering from each arm at a density of the shipped scenarios.
+
+        The densities are per arm of a four-arm roundabout; here the same total enters
+        however many arms there are (times ``demand_scale``). At the per-arm rate of a
+        four-arm ring, the five- and six-arm single-lane rings saturated: of 100 seeds of
+        scripted-predictive, 4 ran out of time queueing 30 m before the yield line.
+        """
+        return vehicles_per_hour_per_arm * 4.0 / len(self.arm_angles) * self.demand_scale
 
     def vtypes(self) -> tuple[VehicleType, ...]:
         """The default mix with this roundabout's truck share."""
@@ -303,7 +320,7 @@ def cached_scenario(drawn: GeneratedRoundabout, root: Path | None = None) -> Pat
             write_routes(
                 net,
                 folder / f"{spec.name}.{density}.rou.xml",
-                vph * drawn.demand_scale,
+                drawn.demand(vph),
                 spec.vtypes,
             )
         (folder / "spec.json").write_text(json.dumps(dataclasses.asdict(drawn), indent=1) + "\n")
