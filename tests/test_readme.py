@@ -29,14 +29,25 @@ def test_readme_library_example_runs(tmp_path: Path) -> None:
     assert res.stdout.splitlines()[-1].startswith("ok")
 
 
-def test_readme_environment_example_runs() -> None:
+def test_readme_environment_examples_run(tmp_path: Path) -> None:
     blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
     env_blocks = [b for b in blocks if "gym.make" in b]
-    assert env_blocks, "the README has no environment example"
+    assert len(env_blocks) == 2, "the README's environment examples: shipped, then user nets"
     res = subprocess.run([sys.executable, "-c", env_blocks[0]], cwd=ROOT, capture_output=True,
                          text=True, check=False)  # fmt: skip
     assert res.returncode == 0, res.stderr
     assert "'progress'" in res.stdout
+    # the user-net example, on the nets the README's bash lines write into out/nets
+    nets = tmp_path / "nets"
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "external_nets.py"), str(nets)],
+                   check=True, capture_output=True)  # fmt: skip
+    code = env_blocks[1].replace("out/nets/", f"{nets}/")
+    res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, check=False)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    assert lines[0].startswith("ext6 6 arms, route (") and len(lines) == 4, res.stdout
+    assert all(line.startswith("generated: radius ") for line in lines[1:]), res.stdout
 
 
 # ------------------------------------------------------------- the README's command lines
