@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import roundabout_env
 from roundabout_env.config import ConfigError
+from tests.checks import assert_checkers_pass
 
 MODES = ("truth", "measured", "predicted")
 
@@ -20,14 +21,9 @@ MODES = ("truth", "measured", "predicted")
 def test_gymnasium_and_sb3_checkers_pass_without_warnings(
     env_id: str, obs_mode: str, action_type: str
 ) -> None:
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
     env = gym.make(env_id, obs_mode=obs_mode, action_type=action_type, warmup=20.0)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
-            check_env(env.unwrapped, skip_render_check=True)
-            sb3_check_env(env.unwrapped, warn=True)
+        assert_checkers_pass(env)
     finally:
         env.close()
 

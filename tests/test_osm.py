@@ -299,23 +299,17 @@ def test_net_from_osm_command_errors_are_one_line_and_keep_an_existing_out(
 def test_an_osm_net_runs_episodes_in_every_mode_and_passes_the_checkers(
     tmp_path: Path, obs_mode: str
 ) -> None:
-    import warnings
-
     import gymnasium as gym
-    from gymnasium.utils.env_checker import check_env
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
     import roundabout_env  # noqa: F401  (registers the ids)
     from agents.scripted import AGENTS
+    from tests.checks import assert_checkers_pass
 
     osm = drawn(tmp_path, arms=(0.0, 90.0, 202.5, 270.0), maxspeed=("30", "50"), length=260.0)
     net = net_from_osm(osm, tmp_path / "area.net.xml")
     env = gym.make("Roundabout-v0", net_file=str(net), obs_mode=obs_mode, warmup=30.0)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
-            check_env(env.unwrapped, skip_render_check=True)
-            sb3_check_env(env.unwrapped, warn=True)
+        assert_checkers_pass(env)
         agent = AGENTS["scripted-predictive"].for_env(env)
         routes = set()
         for seed in range(2):

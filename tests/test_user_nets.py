@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import subprocess
-import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -20,6 +19,7 @@ import roundabout_env  # noqa: F401  (registers the ids)
 from agents.cli import main
 from roundabout_env.config import ConfigError
 from roundabout_env.sumo_home import sumo_binary
+from tests.checks import assert_checkers_pass
 
 MODES = ("truth", "measured", "predicted")
 
@@ -205,15 +205,9 @@ def test_a_route_the_net_cannot_drive_is_named(user_net: Path, tmp_path: Path) -
 
 @pytest.mark.parametrize("obs_mode", MODES)
 def test_checkers_pass_on_a_user_net(user_net: Path, obs_mode: str) -> None:
-    from gymnasium.utils.env_checker import check_env
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
     env = gym.make("Roundabout-v0", net_file=str(user_net), obs_mode=obs_mode, warmup=20.0)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
-            check_env(env.unwrapped, skip_render_check=True)
-            sb3_check_env(env.unwrapped, warn=True)
+        assert_checkers_pass(env)
         env.reset(seed=1)
         for _ in range(10):
             obs, *_ = env.step(env.action_space.sample())
