@@ -156,9 +156,13 @@ def _scenario_from_args(args: argparse.Namespace):  # type: ignore[no-untyped-de
     if args.net is not None:
         if args.scenario is not None:
             raise CliError("give either --scenario or --net, not both")
+        from roundabout_env.envs.world import check_root, check_route_file
+
         _check_input_file(args.net, "SUMO net file")
+        check_root(args.net, "net", "--net", "a SUMO network")
         if args.routes is not None:
             _check_input_file(args.routes, "SUMO route file")
+            check_route_file(args.routes, "--routes")
         return Scenario.from_net(args.net, args.routes)
     if args.routes is not None:
         raise CliError("--routes goes with --net")
@@ -507,8 +511,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         make_eval_env(spec).close()
     results = {name: evaluate(spec, seeds, workers=args.workers) for name, spec in specs.items()}
     doc = report(results, specs)
-    doc["env_id"] = args.env
-    doc["env_options"] = dict(options)  # the roundabout (net_file, ...) with the results
+    ids = {spec.env_id for spec in specs.values()}
+    doc["env_id"] = ids.pop() if len(ids) == 1 else {a: spec.env_id for a, spec in specs.items()}
+    doc["env_options"] = {a: dict(spec.options) for a, spec in specs.items()}
     print(table(doc))
     for pair, d in doc.get("paired", {}).items():
         lo, hi = d["time_to_exit_difference_ci95"]
@@ -764,7 +769,11 @@ def build_parser() -> _Parser:
         default=None,
         help="override each agent's own mode (scripted agents only)",
     )
-    p.add_argument("--env", default="Roundabout-v0", help="registered id (default Roundabout-v0)")
+    p.add_argument(
+        "--env",
+        default=None,
+        help="registered id (default Roundabout-v0; a trained model: the id it was trained on)",
+    )
     p.add_argument(
         "--env-option",
         action="append",

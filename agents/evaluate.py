@@ -60,23 +60,32 @@ class AgentSpec:
     options: tuple[tuple[str, Any], ...] = ()
 
 
+#: The env options that name the roundabout.
+ROUNDABOUT_OPTIONS = frozenset({"scenario", "net_file", "route_file", "random_roundabout"})
+
+
 def agent_spec(
     agent: str,
     obs_mode: str | None = None,
-    env_id: str = "Roundabout-v0",
+    env_id: str | None = None,
     env_options: Sequence[tuple[str, Any]] = (),
 ) -> AgentSpec:
     """Check an agent name or model path, and pick its observation mode.
 
-    ``env_options`` (``gym.make`` keywords) are added to a trained model's own env
-    options, replacing those of the same name, so a model can be evaluated on another
-    roundabout (``net_file=...``) or density; ``obs_mode`` is not one of them.
+    A scripted agent runs on ``env_id`` (default ``Roundabout-v0``), a trained model on
+    ``env_id`` if given, else on the id it was trained on. ``env_options`` (``gym.make``
+    keywords) are added to a trained model's own env options, replacing those of the
+    same name; if they name a roundabout (:data:`ROUNDABOUT_OPTIONS`: ``net_file=...``,
+    say), the model's own roundabout options are dropped, so a model trained on one
+    roundabout can be evaluated on another. ``obs_mode`` is not one of them.
 
     Raises:
         EvaluationError: Unknown agent, missing model, or a model whose config is unreadable.
     """
     from agents.train import check_env_id
 
+    env_id_given = env_id is not None
+    env_id = env_id or "Roundabout-v0"
     check_env_id(env_id, EvaluationError)
     given = dict(env_options)
     if "obs_mode" in given:
@@ -99,8 +108,15 @@ def agent_spec(
             f"{agent}: the model was trained on obs_mode {mode!r}, not {obs_mode!r} "
             "(its observation space would not match)"
         )
-    options = {**cfg.get("env_options", {}), **given}
-    return AgentSpec(str(path), mode, cfg.get("env_id", env_id), tuple(sorted(options.items())))
+    trained = dict(cfg.get("env_options", {}))
+    if ROUNDABOUT_OPTIONS & set(given):
+        # another roundabout named: the model's own choice of one goes, and so does its
+        # id's (RoundaboutRandom-v0 fixes scenario="random")
+        trained = {k: v for k, v in trained.items() if k not in ROUNDABOUT_OPTIONS}
+        given.setdefault("scenario", None)
+    options = {**trained, **given}
+    model_env = env_id if env_id_given else cfg.get("env_id", env_id)
+    return AgentSpec(str(path), mode, model_env, tuple(sorted(options.items())))
 
 
 class _ModelAgent:

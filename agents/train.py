@@ -248,10 +248,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
                 )
     elif cfg_path.exists():
         raise TrainingError(f"{out} already holds a run; use --resume or another --out")
-    # check the options before starting processes: a bad one fails here, in this process
-    from roundabout_env.config import RoundaboutConfig
-
-    RoundaboutConfig.from_options(cfg.options)
+    # check the options before starting processes or writing anything: a bad one (or a
+    # net that is no usable roundabout) fails here, in this process, in one line
+    gym.make(cfg.env_id, **cfg.options).close()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -302,7 +302,9 @@ class RoadMap:
         A route starts on the most upstream edge that leads without a branch into an
         arm's approach, ends on the most downstream edge after an arm's exit, and takes
         the shortest way around the ring (by edge count). U-turns (origin == destination)
-        are left out.
+        are left out, and so is a U-turn at an arm's dead end (a net built without
+        netconvert's ``--no-turnarounds``): the ways up- and downstream stop at an edge
+        that runs back along the one before it.
         """
         routes: dict[tuple[int, int], tuple[str, ...]] = {}
         predecessors: dict[str, list[str]] = {}
@@ -310,6 +312,10 @@ class RoadMap:
             for nxt in succ:
                 predecessors.setdefault(nxt, []).append(edge)
         ring = set(self.ring_edges)
+        ends: dict[str, tuple[FloatArray, FloatArray]] = {}
+        for lane in self.lanes.values():
+            if lane.index == 0 and not lane.edge.startswith(":"):
+                ends[lane.edge] = (lane.shape[0], lane.shape[-1])
         for o in self.arms:
             for d in self.arms:
                 if o.index == d.index or not o.approach_edges or not d.exit_edges:
@@ -321,8 +327,8 @@ class RoadMap:
                 cur = path[0]
                 while len(predecessors.get(cur, [])) == 1 and predecessors[cur][0] not in ring:
                     cur = predecessors[cur][0]
-                    if cur in head or cur in path:
-                        break
+                    if cur in head or cur in path or self._reverses(cur, (*head, *path)[0], ends):
+                        break  # a U-turn at a dead end (the road back out), not the road in
                     head.insert(0, cur)
                 tail: list[str] = []
                 cur = path[-1]
@@ -330,8 +336,8 @@ class RoadMap:
                     len(self.successors.get(cur, ())) == 1 and self.successors[cur][0] not in ring
                 ):
                     cur = self.successors[cur][0]
-                    if cur in tail or cur in path:
-                        break
+                    if cur in tail or cur in path or self._reverses((*path, *tail)[-1], cur, ends):
+                        break  # the same U-turn, at the far end of the exit
                     tail.append(cur)
                 routes[(o.index, d.index)] = (*head, *path, *tail)
         return routes
@@ -358,6 +364,20 @@ class RoadMap:
         }
 
     # ----------------------------------------------------------------- helpers
+    def _reverses(
+        self, first: str, then: str, ends: Mapping[str, tuple[FloatArray, FloatArray]]
+    ) -> bool:
+        """Whether edge ``then`` runs back along ``first`` (a U-turn between them).
+
+        By their rightmost lanes: each starts near where the other ends, within two and
+        a half lane widths (the two directions of a road lie a lane or two apart).
+        """
+        if first not in ends or then not in ends:
+            return False
+        near = 2.5 * self.lane_width
+        (a0, a1), (b0, b1) = ends[first], ends[then]
+        return bool(np.hypot(*(a1 - b0)) < near and np.hypot(*(b1 - a0)) < near)
+
     def _shortest_path(self, start: str, goals: set[str], ring: set[str]) -> tuple[str, ...] | None:
         frontier: list[tuple[str, ...]] = [(start,)]
         seen = {start}

@@ -205,6 +205,11 @@ class RoundaboutConfig:
                 "option 'random_roundabout' must be a mapping of distribution fields or a "
                 "RoundaboutDistribution"
             )
+        if self.scenario != RANDOM and self.random_roundabout != RoundaboutDistribution():
+            raise ConfigError(
+                "option 'random_roundabout' goes with scenario='random' "
+                "(RoundaboutRandom-v0); here the roundabout is fixed"
+            )
         if self.scenario == RANDOM:
             if self.ego_route is not None:
                 raise ConfigError(

@@ -247,6 +247,17 @@ def test_evaluate_cli_errors(args: list[str], message: str, capsys: pytest.Captu
     assert message in capsys.readouterr().err
 
 
+def test_train_checks_the_env_options_against_the_net_before_writing_anything(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    run = tmp_path / "run"
+    rc = main(["train", "--obs-mode", "truth", "--timesteps", "64", "--n-envs", "1",
+               "--out", str(run), "--no-progress", "--env-option", "ego_start=500"])  # fmt: skip
+    assert rc == 2 and not run.exists()
+    err = capsys.readouterr().err
+    assert "option 'ego_start'" in err and len(err.strip().splitlines()) == 1
+
+
 def test_evaluate_env_options_reach_the_evaluated_env(monkeypatch: pytest.MonkeyPatch) -> None:
     made: list[dict[str, object]] = []
 
@@ -310,6 +321,13 @@ def test_train_resume_and_evaluate_a_model(tmp_path: Path, capsys: pytest.Captur
     env.close()
     results = evaluate(agent_spec(str(run)), [0], workers=1)
     assert results[0].outcome in ("success", "collision", "timeout")
+    # a model runs on its own env id unless another is named
+    assert agent_spec(str(run)).env_id == "Roundabout-v0"
+    assert agent_spec(str(run), env_id="RoundaboutThreeArm-v0").env_id == "RoundaboutThreeArm-v0"
+    # naming a roundabout drops the model's own (and its id's fixed scenario)
+    spec = agent_spec(str(run), env_id="RoundaboutRandom-v0",
+                      env_options=[("net_file", "my.net.xml")])  # fmt: skip
+    assert dict(spec.options)["scenario"] is None and dict(spec.options)["net_file"] == "my.net.xml"
     # evaluation options join the model's own, replacing those of the same name
     spec = agent_spec(str(run), env_options=[("density", "dense"), ("warmup", 20)])
     assert dict(spec.options) == {

@@ -60,6 +60,11 @@ def test_a_drawn_roundabout_builds_into_the_net_it_describes(tmp_path: Path) -> 
         seed += 1
     for d in by_arms.values():
         road = load_sumo_net(cached_scenario(d, tmp_path) / f"{d.key}.net.xml")
+        # the description lists the arms in the order of their numbers, in [-180, 180)
+        listed = d.spec().description.split(" arms at ")[1].split(" deg")[0].split(", ")
+        assert [float(a) for a in listed] == pytest.approx(
+            [math.degrees(a.angle) for a in road.arms], abs=1.0
+        )
         assert len(road.arms) == len(d.arm_angles)
         assert len(road.ring_lane_radii) == d.ring_lanes
         assert road.ring_radius == pytest.approx(d.radius, abs=0.3)

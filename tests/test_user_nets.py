@@ -30,12 +30,14 @@ def write_net(
     radius: float = 22.0,
     arms: dict[str, tuple[float, list[float]]] | None = None,
     roundabout: bool = True,
+    turnarounds: bool = False,
 ) -> Path:
     """A roundabout of arc-shaped ring edges between arm nodes; netconvert guesses the ring.
 
     ``arms``: name -> (angle in degrees, lengths of the approach's edges from the ring
     outward); each arm is a two-way road of those edges. ``roundabout=False`` gives the
-    same roads meeting at one plain junction instead (no ring).
+    same roads meeting at one plain junction instead (no ring). ``turnarounds``: leave
+    netconvert's U-turns at the dead ends in (its default), as a user might.
     """
     arms = arms or {
         "north": (80.0, [200.0]),
@@ -85,7 +87,8 @@ def write_net(
     net = folder / f"{name}.net.xml"
     subprocess.run(
         [sumo_binary("netconvert"), "-n", f"{name}.nod.xml", "-e", f"{name}.edg.xml",
-         "-o", net.name, "--roundabouts.guess", "true", "--no-turnarounds", "true"],
+         "-o", net.name, "--roundabouts.guess", "true",
+         "--no-turnarounds", "false" if turnarounds else "true"],
         cwd=folder, check=True, capture_output=True,
     )  # fmt: skip
     return net
@@ -291,3 +294,41 @@ def test_the_ego_s_route_position_stays_on_its_drawn_route(tmp_path: Path) -> No
         assert np.allclose(offsets, half, atol=0.3), np.round(offsets, 1)
     finally:
         env.close()
+
+
+def test_a_net_with_netconverts_u_turns_still_routes_from_approach_to_exit(tmp_path: Path) -> None:
+    net = write_net(tmp_path, "uturns", turnarounds=True)
+    env = gym.make("Roundabout-v0", net_file=str(net))
+    try:
+        routes = env.unwrapped._routes
+        assert len(routes) == 12
+        for edges in routes.values():
+            # from the outermost approach edge in to the outermost exit edge out: not out
+            # along the origin's exit, round its dead end and back (netconvert's U-turn)
+            assert "_in_" in edges[0] and "_out_" in edges[-1], edges
+            assert not any("_out_" in e for e in edges[:-2]) and edges[0].endswith(("_0", "_1"))
+    finally:
+        env.close()
+
+
+def test_files_that_are_not_what_they_claim_are_named(
+    user_net: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import gzip
+
+    write_net(tmp_path, "cross", roundabout=False)
+    with pytest.raises(ConfigError, match=r"cross\.nod\.xml: not a SUMO network \(the root"):
+        gym.make("Roundabout-v0", net_file=str(tmp_path / "cross.nod.xml"))
+    with pytest.raises(ConfigError, match="'random_roundabout' goes with scenario='random'"):
+        gym.make("Roundabout-v0", net_file=str(user_net), random_roundabout={"radius": 30})
+    packed = tmp_path / "mine.net.xml.gz"
+    packed.write_bytes(gzip.compress(user_net.read_bytes()))
+    env = gym.make("Roundabout-v0", net_file=str(packed))
+    try:
+        assert env.unwrapped.scenario.name == "mine" and len(env.unwrapped.road.arms) == 4
+    finally:
+        env.close()
+    rc = main(["record", "--net", str(user_net), "--routes", str(tmp_path / "cross.nod.xml"),
+               "--seconds", "5", "--seed", "1", "--out", str(tmp_path / "t.csv")])  # fmt: skip
+    assert rc == 2 and not (tmp_path / "t.csv").exists()
+    assert "--routes: " in capsys.readouterr().err

@@ -8,6 +8,7 @@ naming the option; ``scenario="random"`` loads one per drawn roundabout at ``res
 
 from __future__ import annotations
 
+import gzip
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +44,7 @@ def fixed_scenario(cfg: RoundaboutConfig) -> Scenario:
     if cfg.net_file is None:
         assert cfg.scenario is not None
         return get_scenario(cfg.scenario)
+    check_root(cfg.net_file, "net", "option 'net_file'", "a SUMO network")
     check_route_file(cfg.route_file)
     try:
         return Scenario.from_net(cfg.net_file, cfg.route_file)
@@ -52,18 +54,27 @@ def fixed_scenario(cfg: RoundaboutConfig) -> Scenario:
         raise ConfigError(f"option 'net_file': {cfg.net_file}: {exc}") from None
 
 
-def check_route_file(route_file: str | None) -> None:
+def check_route_file(route_file: str | None, label: str = "option 'route_file'") -> None:
     """ConfigError unless ``route_file`` (if any) is SUMO routes XML (``<routes>``)."""
-    if route_file is None:
-        return
+    if route_file is not None:
+        check_root(route_file, "routes", label, "SUMO routes")
+
+
+def check_root(path: str, tag: str, label: str, what: str) -> None:
+    """ConfigError unless the XML file ``path`` (or ``.gz``) has the root element ``tag``.
+
+    ``label`` says where the path came from (``option 'net_file'``, ``--routes``). Only
+    the first element is read, so a big net costs nothing here.
+    """
     try:
-        root = ET.parse(route_file).getroot()
-    except ET.ParseError as exc:
-        raise ConfigError(f"option 'route_file': {route_file}: not XML ({exc})") from None
-    if root.tag != "routes":
+        opener = gzip.open if path.endswith(".gz") else open
+        with opener(path, "rb") as handle:
+            _, first = next(ET.iterparse(handle, events=("start",)))
+    except (ET.ParseError, OSError, EOFError, StopIteration) as exc:
+        raise ConfigError(f"{label}: {path}: not XML ({exc})") from None
+    if first.tag != tag:
         raise ConfigError(
-            f"option 'route_file': {route_file}: not SUMO routes (the root element is "
-            f"<{root.tag}>, not <routes>)"
+            f"{label}: {path}: not {what} (the root element is <{first.tag}>, not <{tag}>)"
         )
 
 
@@ -85,4 +96,11 @@ def load_world(cfg: RoundaboutConfig, scenario: Scenario) -> World:
     return World(scenario, road, routes, PERCEPTIONS[cfg.obs_mode](cfg, road))
 
 
-__all__ = ["RECENT_WORLDS", "World", "check_route_file", "fixed_scenario", "load_world"]
+__all__ = [
+    "RECENT_WORLDS",
+    "World",
+    "check_root",
+    "check_route_file",
+    "fixed_scenario",
+    "load_world",
+]

@@ -68,7 +68,7 @@ class Scenario:
                 raise FileNotFoundError(f"SUMO route file not found: {rf}")
             routes = {density: rf for density in DENSITIES}
         else:
-            stem = net.stem.removesuffix(".net")
+            stem = net_name(net)
             digest = hashlib.sha256(net.read_bytes()).hexdigest()[:16]
 
             def build(folder: Path) -> None:
@@ -77,7 +77,7 @@ class Scenario:
 
             out = build_once(cache_dir() / f"routes-{stem}-{digest}", build)
             routes = {density: out / f"{stem}.{density}.rou.xml" for density in DENSITIES}
-        return cls(net.stem.removesuffix(".net"), f"user net {net}", net, routes)
+        return cls(net_name(net), f"user net {net}", net, routes)
 
     @classmethod
     def generated(cls, drawn: GeneratedRoundabout) -> Scenario:
@@ -90,6 +90,14 @@ class Scenario:
             net_file=folder / f"{spec.name}.net.xml",
             route_files={d: folder / f"{spec.name}.{d}.rou.xml" for d in DENSITIES},
         )
+
+
+def net_name(net: Path) -> str:
+    """A net file's name without ``.net.xml`` (or ``.net.xml.gz``, ``.xml``)."""
+    name = net.name
+    for suffix in (".gz", ".xml", ".net"):
+        name = name.removesuffix(suffix)
+    return name
 
 
 def scenario_names() -> list[str]:

@@ -264,13 +264,18 @@ class GeneratedRoundabout:
             out += [dataclasses.replace(vt, probability=self.truck_share) for vt in trucks]
         return tuple(out)
 
+    def _numbered_angles(self) -> list[float]:
+        """The arm angles in [-180, 180), in the order of the arm numbers (CCW from west)."""
+        return sorted(round((a + 180.0) % 360.0 - 180.0, 1) for a in self.arm_angles)
+
     def spec(self) -> RoundaboutSpec:
         """The :class:`RoundaboutSpec` that builds it."""
         two = self.ring_lanes > 1
         return RoundaboutSpec(
             self.key,
             f"generated: radius {self.radius:g} m, {len(self.arm_angles)} arms at "
-            f"{', '.join(f'{a:g}' for a in self.arm_angles)} deg, {self.ring_lanes}-lane ring",
+            f"{', '.join(f'{a:g}' for a in self._numbered_angles())} deg (arms 0, 1, ...), "
+            f"{self.ring_lanes}-lane ring",
             radius=self.radius,
             arm_angles=self.arm_angles,
             ring_lanes=self.ring_lanes,
