@@ -327,3 +327,16 @@ def test_an_osm_net_runs_episodes_in_every_mode_and_passes_the_checkers(
         assert routes <= set(env.unwrapped._routes) and len(env.unwrapped.road.arms) == 4
     finally:
         env.close()
+
+
+def test_roundabout_guessing_is_asked_for_not_left_to_netconverts_default(tmp_path: Path) -> None:
+    """netconvert writes the options it was given into the net's header; guessing is one."""
+    import xml.etree.ElementTree as ET
+
+    out = net_from_osm(drawn(tmp_path, tagged=False, arms=(0.0, 120.0, 240.0), points=12),
+                       tmp_path / "guessed.net.xml")  # fmt: skip
+    text = out.read_text()
+    end = "</netconvertConfiguration>"
+    header = text[text.index("<netconvertConfiguration") : text.index(end) + len(end)]
+    given = {el.tag: el.get("value") for el in ET.fromstring(header).iter()}
+    assert given.get("roundabouts.guess") == "true"
