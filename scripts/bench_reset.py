@@ -9,6 +9,10 @@ Side by side in one run, every figure the median of ``--resets`` resets, wall-cl
 3. ``RoundaboutRandom-v0`` with a new seed every reset (as ``roundabout evaluate`` does)
    on an empty cache: each reset builds its roundabout first (netconvert and routes).
 4. The same seeds again: every roundabout comes from the cache.
+5. Generated roundabouts of the paper scenario's size and traffic (four arms at random
+   angles, radius 25 m, 150 m arms, its speeds and truck share), cached: the generated
+   roundabouts hold more cars on average (more and longer arms, bigger rings), and the
+   warm-up's cost grows with the cars; this row has the same traffic as the first.
 
 The ratios printed are each case's median over the shipped scenario's. Then, in a fresh
 Python process with an empty cache, the first ``gym.make`` + ``reset()`` of each id (the
@@ -103,6 +107,17 @@ def main(argv: list[str] | None = None) -> int:
                 "RoundaboutRandom-v0", list(range(1000, 1000 + n)), steps, mode
             ),
         }
+        # the paper's geometry and traffic drawn as generated roundabouts (arms at random
+        # angles): what is left of the difference once the traffic is the same
+        paper_like = {"radius": 25.0, "arms": [4, 4], "two_lane_probability": 0.0,
+                      "approach_length": 150.0, "arm_speed": 13.89,
+                      "ring_lateral_accel": 8.33**2 / 25.0, "truck_share": 0.04,
+                      "demand_scale": 1.0}  # fmt: skip
+        seeds = list(range(2000, 2000 + n))
+        reset_times("RoundaboutRandom-v0", seeds, 1, mode, random_roundabout=paper_like)
+        rows["RoundaboutRandom-v0, paper-sized, cached"] = reset_times(
+            "RoundaboutRandom-v0", seeds, steps, mode, random_roundabout=paper_like
+        )
     base = statistics.median(next(iter(rows.values())))
     print(f"reset() wall time, median of {n} resets, obs_mode {mode}, episodes of <= {steps} "
           "decisions by scripted-predictive between them")  # fmt: skip

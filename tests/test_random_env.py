@@ -139,10 +139,10 @@ def test_reset_is_deterministic_per_seed_and_draws_per_episode() -> None:
         # ahead, in the background, while the episode ran
         t = twin.unwrapped
         assert t._ahead is not None
-        t._ahead.join()
-        upcoming = [k for k in t._recent if k != names[0]]
+        upcoming, thread, built = t._ahead
+        thread.join()
         twin.reset()
-        assert [t.scenario.name] == upcoming
+        assert t.scenario.name == upcoming and t._current is built[0]  # the one built ahead
         env.reset()
         assert u.scenario.name == t.scenario.name
     finally:

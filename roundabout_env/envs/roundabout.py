@@ -159,7 +159,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         #: few drawn are kept by name, so a roundabout drawn again is not loaded again.
         self._world: World | None = None
         self._recent: dict[str, World] = {}
-        self._ahead: threading.Thread | None = None  # loading the next generated one
+        #: (key, thread, result) of the generated roundabout being built in the background
+        self._ahead: tuple[str, threading.Thread, list[World]] | None = None
+        self._resets = 0
         if not cfg.is_random:
             self._enter(load_world(cfg, fixed_scenario(cfg)))
             self._check_routes()
@@ -238,12 +240,18 @@ class RoundaboutEnv(gym.Env[Any, Any]):
 
         The one an unseeded reset draws was built and loaded while the previous episode
         ran (:meth:`_prefetch_world`); a seeded reset that draws another one builds its
-        own (about 0.15 s, once per machine: see the cache).
+        own (about 0.15 s, once per machine: see the cache) and leaves the background
+        build to finish on its own (waiting for it cost 17 ms a reset).
         """
         drawn = self.config.random_roundabout.draw(self.np_random)
-        ahead, self._ahead = self._ahead, None
-        if ahead is not None:
-            ahead.join()  # its World, if it was this one, is in _recent now
+        if self._ahead is not None:
+            key, thread, done = self._ahead
+            if key == drawn.key:
+                thread.join()
+            if not thread.is_alive():
+                self._ahead = None
+                if done:
+                    self._recent[key] = done[0]
         world = self._recent.pop(drawn.key, None)
         if world is None:
             world = load_world(self.config, Scenario.generated(drawn))
@@ -256,20 +264,24 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         """Build the roundabout an unseeded next ``reset()`` will draw, in the background.
 
         Called at the end of ``reset()``: from then on the generator is not used until the
-        next reset, so a copy of it draws what that reset will.
+        next reset, so a copy of it draws what that reset will. One build at a time; the
+        thread only fills its own list, which the next reset reads once it has ended.
         """
+        if self._ahead is not None:
+            return  # an earlier one is still being built
         upcoming = self.config.random_roundabout.draw(copy.deepcopy(self.np_random))
         if upcoming.key not in self._recent:
-            self._ahead = threading.Thread(target=self._load_ahead, args=(upcoming,), daemon=True)
-            self._ahead.start()
+            done: list[World] = []
+            thread = threading.Thread(target=self._load_ahead, args=(upcoming, done), daemon=True)
+            self._ahead = (upcoming.key, thread, done)
+            thread.start()
 
-    def _load_ahead(self, drawn: GeneratedRoundabout) -> None:
-        """Build and load ``drawn`` into ``_recent`` (the next episode's, probably)."""
+    def _load_ahead(self, drawn: GeneratedRoundabout, done: list[World]) -> None:
+        """Build and load ``drawn`` into ``done`` (the next episode's, probably)."""
         try:
-            world = load_world(self.config, Scenario.generated(drawn))
+            done.append(load_world(self.config, Scenario.generated(drawn)))
         except Exception:  # the next reset builds it again, and raises there
             return
-        self._recent[drawn.key] = world
 
     @property
     def _window(self) -> Any:
@@ -306,8 +318,11 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._t0 = float(states.time)
         rng = np.random.default_rng(int(self.np_random.integers(0, 2**31 - 1)))
         self._perception.reset(rng, states)
-        if cfg.is_random:
+        if cfg.is_random and (seed is None or self._resets == 0):
+            # a training loop resets without a seed after its first reset: build ahead;
+            # an evaluation seeds every reset, and would only wait for builds it discards
             self._prefetch_world()
+        self._resets += 1
         return self._outcome(states, False, False, {})
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -351,7 +366,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             self._sim.close()
             self._sim = None
         if self._ahead is not None:
-            self._ahead.join()
+            self._ahead[1].join()
             self._ahead = None
         self._renderer.close()
         self._closed = True
