@@ -42,7 +42,7 @@ def test_100_seeds_draw_100_geometries_within_the_documented_distribution() -> N
         assert 6.0 <= d.ring_speed <= 11.1
         # v = sqrt(a r) with a in [1.8, 2.6] m/s^2, unless clipped to [6, 11.1] m/s
         a = d.ring_speed**2 / d.radius
-        assert 1.8 - 0.01 <= a <= 2.6 + 0.01 or d.ring_speed in (6.0, 11.1)
+        assert (1.8 - 0.01 <= a <= 2.6 + 0.01) or d.ring_speed in (6.0, 11.1)
         assert 0.0 <= d.truck_share <= 0.12 and 0.7 <= d.demand_scale <= 1.3
     # a ring of 16 m fits at most 4 arms 22 m apart (2 pi 16 / 22 = 4.6)
     small = RoundaboutDistribution(radius=(16.0, 16.0), arms=(3, 6))
