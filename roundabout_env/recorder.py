@@ -170,20 +170,24 @@ PASSAGE_SEQUENCE = ["lane_keep", "merge", "lane_keep", "merge", "lane_keep"]
 
 
 def complete_passages(tracks: Tracks, road: RoadMap, end_time: float | None = None) -> list[str]:
-    """Track ids of the complete passages: start on an approach, end on an exit.
+    """Track ids of the complete passages: in by an approach, out by an exit, off the net.
 
-    A track counts when its first lane is an approach lane, its last an exit lane, and
-    it ended before ``end_time`` (the recording's end: the vehicle left the net).
+    A track counts when it drove an approach lane and, later, an exit lane, started
+    before the ring (on the approach, or further out on an arm of several edges) and
+    ended after it (on the exit or further out), before ``end_time`` (the recording's
+    end: the vehicle left the net).
     """
     if tracks.lane_id is None:
         raise ValueError("complete_passages needs the lane_id column")
     end = float(np.max(tracks.time)) if end_time is None else end_time
+    inside = {"ring", "entry_connection", "exit_connection", "ring_connection"}
     out = []
     for tid, idx in tracks.groups():
-        first, last = (
-            road.lane(str(tracks.lane_id[idx[0]])),
-            road.lane(str(tracks.lane_id[idx[-1]])),
-        )
-        if first.kind == "approach" and last.kind == "exit" and tracks.time[idx[-1]] < end - 1e-9:
+        if tracks.time[idx[-1]] >= end - 1e-9:
+            continue
+        kinds = [road.lane(str(lane)).kind for lane in tracks.lane_id[idx]]
+        if kinds[0] in inside or kinds[-1] in inside or "approach" not in kinds:
+            continue
+        if "exit" in kinds[kinds.index("approach") :]:
             out.append(tid)
     return out

@@ -332,3 +332,35 @@ def test_files_that_are_not_what_they_claim_are_named(
                "--seconds", "5", "--seed", "1", "--out", str(tmp_path / "t.csv")])  # fmt: skip
     assert rc == 2 and not (tmp_path / "t.csv").exists()
     assert "--routes: " in capsys.readouterr().err
+
+
+def test_passages_through_an_arm_of_two_edges_are_complete(user_net: Path) -> None:
+    from roundabout_env.recorder import complete_passages, record
+    from roundabout_env.scenarios import Scenario
+
+    scenario = Scenario.from_net(user_net)
+    tracks = record(scenario, 240.0, seed=3)
+    road = env_road(user_net)
+    got = set(complete_passages(tracks, road, end_time=240.0))
+    # by the lane names of this net: in by some arm's inner approach edge (<arm>_in_0),
+    # out by an exit (<arm>_out_0), off the net before the end, starting and ending off
+    # the ring (the ring edges are circ_*, junction lanes start with ':')
+    want = set()
+    for tid, idx in tracks.groups():
+        lanes = [str(v) for v in tracks.lane_id[idx]]
+        ins = [i for i, v in enumerate(lanes) if "_in_0_" in v]
+        if not ins or tracks.time[idx[-1]] >= 240.0 - 1e-9:
+            continue
+        if lanes[0].startswith((":", "circ_")) or lanes[-1].startswith((":", "circ_")):
+            continue
+        if any("_out_0_" in v for v in lanes[ins[0] :]):
+            want.add(tid)
+    assert got == want
+    west = {tid for tid, idx in tracks.groups() if str(tracks.lane_id[idx[0]]) == "west_in_1_0"}
+    assert west & got  # passages from the outer edge of the two-edge arm count
+
+
+def env_road(net: Path):  # type: ignore[no-untyped-def]
+    from predictor.roadmap import load_sumo_net
+
+    return load_sumo_net(net)
