@@ -303,14 +303,19 @@ def test_first_frame_shows_the_ego(env_id: str) -> None:
     import gymnasium as gym
 
     import roundabout_env  # noqa: F401
-    from roundabout_env.envs.render import EGO_COLOUR, HALF_VIEW, view_centre
+    from roundabout_env.envs.render import EGO_COLOUR, view
 
     env = gym.make(env_id, render_mode="rgb_array", warmup=5.0)
     try:
         for seed in range(3):
             _, info = env.reset(seed=seed)
-            centre = view_centre(env.unwrapped.road, info["ego"].xy)
-            assert np.all(np.abs(info["ego"].xy - centre) < HALF_VIEW - 5.0)
+            road = env.unwrapped.road
+            centre, half = view(road, info["ego"].xy)
+            assert np.all(np.abs(info["ego"].xy - centre) < half - 5.0)
+            # and the ring ahead of it: the ring's point nearest the ego is in view
+            d = info["ego"].xy - road.centre
+            ring = road.centre + d / np.hypot(*d) * road.ring_radius
+            assert np.all(np.abs(ring - centre) < half - 5.0)
         frame = env.render()
         assert frame.shape == (768, 640, 3)
         blue = np.array([int(EGO_COLOUR[i : i + 2], 16) for i in (1, 3, 5)])

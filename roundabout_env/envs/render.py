@@ -27,14 +27,39 @@ EGO_MARGIN = 38.0
 TITLE_IN, LEGEND_IN = 0.45, 1.15
 
 
-def view_centre(road: RoadMap, ego_xy: NDArray[np.float64] | None) -> NDArray[np.float64]:
-    """The ring centre, pulled toward the ego until the ego is within ``EGO_MARGIN`` m."""
+#: Far out on an arm the view widens (up to this half width, m) to show the ego, with
+#: ``BEHIND`` m behind it, and, ahead of it, the near side of the ring with ``RING_AHEAD`` m.
+MAX_HALF_VIEW, RING_AHEAD, BEHIND = 100.0, 10.0, 12.0
+
+
+def view(road: RoadMap, ego_xy: NDArray[np.float64] | None) -> tuple[NDArray[np.float64], float]:
+    """The view's centre (world m) and half width (m).
+
+    Near the ring: ``HALF_VIEW`` around the ring centre, pulled toward the ego until the
+    ego is within ``EGO_MARGIN`` m of the view's centre. Further out (an ego at its start,
+    100 m before the ring, say) that view would show only the approach, so it widens to
+    take in the ego (with ``BEHIND`` m behind it) and the ring's near side ahead.
+    """
     centre = np.asarray(road.centre, dtype=np.float64)
     if ego_xy is None:
-        return centre
+        return centre, HALF_VIEW
     d = ego_xy - centre
     gap = float(np.hypot(*d))
-    return centre if gap <= EGO_MARGIN else centre + d * (1.0 - EGO_MARGIN / gap)
+    if gap <= EGO_MARGIN:
+        return centre, HALF_VIEW
+    near = centre + d * (1.0 - EGO_MARGIN / gap)
+    span = gap - road.ring_radius + RING_AHEAD + BEHIND  # from behind the ego to the ring
+    half = min(MAX_HALF_VIEW, 0.5 * span)
+    if half <= HALF_VIEW:
+        return near, HALF_VIEW
+    toward = -d / gap  # from the ego toward the ring centre
+    out: NDArray[np.float64] = ego_xy + toward * (half - BEHIND)
+    return out, half
+
+
+def view_centre(road: RoadMap, ego_xy: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    """The view's centre (:func:`view`)."""
+    return view(road, ego_xy)[0]
 
 
 def box(xy: NDArray[np.float64], heading: float) -> NDArray[np.float64]:
@@ -137,9 +162,9 @@ class Renderer:
         ego = None
         if states is not None and EGO in states.ids:
             ego = states.xy[states.index(EGO)]
-        cx, cy = view_centre(self.road, ego)
-        ax.set_xlim(cx - HALF_VIEW, cx + HALF_VIEW)
-        ax.set_ylim(cy - HALF_VIEW, cy + HALF_VIEW)
+        (cx, cy), half = view(self.road, ego)
+        ax.set_xlim(cx - half, cx + half)
+        ax.set_ylim(cy - half, cy + half)
         draw_map(ax, self.road, centrelines=False)
         fig.suptitle(f"{self.scenario}, {self.mode} observations: episode t = {episode_time:.1f} s",
                      y=1.0 - 0.08 / height, va="top", fontsize=13)  # fmt: skip
