@@ -242,19 +242,29 @@ class ScriptedAgent:
         out: FloatArray = ego.route_position + v0 * t1 + 0.5 * accel * t1**2 + vmax * (times - t1)
         return out
 
+    @staticmethod
+    def _project(route: RoutePath, scene: Scene) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Each car's arc length and distance from the route, and its heading off the route's."""
+        if not scene.ids:
+            return np.zeros(0), np.zeros(0), np.zeros(0)
+        s, d, h = route.project(scene.xy)
+        dh = np.abs((scene.heading - h + math.pi) % (2 * math.pi) - math.pi)
+        return s, d, dh
+
     def _others_on_path(
         self, route: RoutePath, ego: EgoState, scene: Scene
     ) -> tuple[NDArray[np.bool_], FloatArray]:
         """(on path and going the ego's way mask, their arc lengths) for the scene's cars."""
-        if not scene.ids:
-            return np.zeros(0, dtype=bool), np.zeros(0)
-        s, d, h = route.project(scene.xy)
-        dh = np.abs((scene.heading - h + math.pi) % (2 * math.pi) - math.pi)
+        s, d, dh = self._project(route, scene)
+        return self._on_path(scene, d, dh), s
+
+    def _on_path(self, scene: Scene, d: FloatArray, dh: FloatArray) -> NDArray[np.bool_]:
+        """Cars on the path going the ego's way, from their distance and heading off it."""
         # a slow car on the path is in the way whatever its heading (at a standstill the
         # tracker's heading rests on the noisy heading measurement alone)
         way = (dh < self.driving.aligned) | (scene.speed < self.driving.slow_speed)
-        on = (d < self.driving.path_width) & way
-        return on, s
+        on: NDArray[np.bool_] = (d < self.driving.path_width) & way
+        return on
 
     def _cutting_in(
         self, route: RoutePath, ego: EgoState, scene: Scene
@@ -284,7 +294,9 @@ class ScriptedAgent:
         cut: NDArray[np.bool_] = np.asarray(hit.any(axis=1), dtype=bool)
         return cut, first
 
-    def _waiting_beside(self, route: RoutePath, ego: EgoState, scene: Scene) -> NDArray[np.bool_]:
+    def _waiting_beside(
+        self, ego: EgoState, scene: Scene, s: FloatArray, d: FloatArray, dh: FloatArray
+    ) -> NDArray[np.bool_]:
         """Slow cars in the lane beside the ego's on the ring, ahead: it lets them in.
 
         A car stopped or crawling in the next ring lane is often waiting for a gap to
@@ -293,11 +305,10 @@ class ScriptedAgent:
         lane's centre, shows the turn a second or more late. So on the ring the ego stops
         behind such a car while it is more than a car length ahead, and passes one it is
         already level with at no more than ``pass_speed`` (stopping level with it, each
-        waited for the other). Only past the entry (:meth:`_follow_speed`).
+        waited for the other). Only past the entry (:meth:`_follow_speed`). ``s``, ``d``,
+        ``dh``: the cars' projection onto the route (:meth:`_project`).
         """
         prm = self.driving
-        s, d, h = route.project(scene.xy)
-        dh = np.abs((scene.heading - h + math.pi) % (2 * math.pi) - math.pi)
         ahead = s - ego.route_position
         out: NDArray[np.bool_] = (
             (scene.speed < prm.slow_speed)
@@ -319,7 +330,8 @@ class ScriptedAgent:
         is the lowest over the cars ahead; ``pass_speed`` caps it while a car waits
         beside (:meth:`_waiting_beside`).
         """
-        on, s = self._others_on_path(route, ego, scene)
+        s_proj, d, dh = self._project(route, scene)
+        on, s = self._on_path(scene, d, dh), s_proj
         ahead = on & (s > ego.route_position)
         cap = math.inf
         cut = np.zeros(len(scene.ids), dtype=bool)
@@ -331,7 +343,7 @@ class ScriptedAgent:
             cut &= ~on & (s_cut > ego.route_position - self.driving.car_length)
             ahead |= cut
             s = np.where(cut, np.maximum(s_cut, ego.route_position), s)
-            beside = self._waiting_beside(route, ego, scene)
+            beside = self._waiting_beside(ego, scene, s_proj, d, dh)
             # one still a car length ahead is let in: the ego stops behind it; one the
             # ego is already level with, it passes slowly (stopping level with it, each
             # would wait for the other)
