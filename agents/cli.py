@@ -15,6 +15,7 @@ import dataclasses
 import math
 import sys
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import closing
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
@@ -508,7 +509,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     specs = {a: agent_spec(a, args.obs_mode, args.env, options) for a in args.agent}
     for spec in specs.values():
         # a bad option or net fails here, in one line, before any worker starts
-        make_eval_env(spec).close()
+        with closing(make_eval_env(spec)):
+            pass
     results = {name: evaluate(spec, seeds, workers=args.workers) for name, spec in specs.items()}
     doc = report(results, specs)
     ids = {spec.env_id for spec in specs.values()}

@@ -13,6 +13,7 @@ from __future__ import annotations
 import shutil
 import subprocess
 import tempfile
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -90,7 +91,7 @@ def record_episode(
     import roundabout_env  # noqa: F401  (registers the ids)
 
     env = gym.make(env_id, obs_mode=DEFAULT_OBS_MODE[agent], render_mode="rgb_array")
-    try:
+    with closing(env):
         policy = AGENTS[agent].for_env(env)
         obs, info = env.reset(seed=seed)
         t0 = info["time"]
@@ -109,8 +110,6 @@ def record_episode(
                 )
                 break
         fps = env.metadata["render_fps"]
-    finally:
-        env.close()
     written = write_frames([f for f in frames if f is not None], Path(path), fps)
     return EpisodeRecording(written, len(frames), outcome, info["time"] - t0, info["route"])
 

@@ -17,6 +17,7 @@ import json
 import math
 import multiprocessing as mp
 from collections.abc import Callable, Sequence
+from contextlib import closing
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -163,7 +164,7 @@ def run_episodes(spec: AgentSpec, seeds: Sequence[int]) -> list[EpisodeResult]:
     agent = _make_agent(spec, env)
     harsh = env.unwrapped.config.reward.harsh_decel  # type: ignore[attr-defined]
     out = []
-    try:
+    with closing(env):
         for seed in seeds:
             obs, info = env.reset(seed=int(seed))
             agent.reset()
@@ -182,8 +183,6 @@ def run_episodes(spec: AgentSpec, seeds: Sequence[int]) -> list[EpisodeResult]:
             out.append(
                 EpisodeResult(int(seed), outcome, info["time"] - t0, ttc, events, info["route"])
             )
-    finally:
-        env.close()
     return out
 
 

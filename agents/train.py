@@ -26,6 +26,7 @@ import json
 import os
 import platform
 import time
+from contextlib import closing
 from pathlib import Path
 from typing import Any
 
@@ -250,7 +251,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         raise TrainingError(f"{out} already holds a run; use --resume or another --out")
     # check the options before starting processes or writing anything: a bad one (or a
     # net that is no usable roundabout) fails here, in this process, in one line
-    gym.make(cfg.env_id, **cfg.options).close()
+    with closing(gym.make(cfg.env_id, **cfg.options)):
+        pass
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -95,7 +95,10 @@ class RoundaboutConfig:
         ego_route: (entry arm, exit arm), or None for a random route per episode.
         ego_start: Distance of the ego's start before the ring, m.
         horizon: Forecast horizon in the observation, s.
-        backend: ``libsumo`` or ``traci``.
+        backend: Where SUMO runs: ``libsumo`` (default) in this process, or, when another
+            environment of this process already holds libsumo, in a helper process of its
+            own (as ``process``, at close to the same speed); ``process`` always in a
+            helper process; ``traci`` over traci's socket (several times slower).
         reward: Reward weights.
     """
 
@@ -120,7 +123,7 @@ class RoundaboutConfig:
     ego_route: tuple[int, int] | None = None
     ego_start: float = 100.0
     horizon: float = 3.0
-    backend: Literal["libsumo", "traci"] = "libsumo"
+    backend: Literal["libsumo", "process", "traci"] = "libsumo"
     reward: RewardWeights = field(default_factory=RewardWeights)
 
     def __post_init__(self) -> None:
@@ -159,7 +162,7 @@ class RoundaboutConfig:
             "obs_mode": ("truth", "measured", "predicted"),
             "obs_format": ("box", "dict"),
             "action_type": ("discrete", "continuous"),
-            "backend": ("libsumo", "traci"),
+            "backend": ("libsumo", "process", "traci"),
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:

@@ -10,8 +10,20 @@ Backends (``SumoConfig.backend``):
 - ``"libsumo"`` (default): SUMO inside this process, fastest. libsumo holds one
   simulation per process; starting a second one while the first is running raises
   :class:`SimulationAlreadyRunningError` instead of corrupting the first.
-- ``"traci"``: SUMO in a child process over a socket; any number per process, and
-  ``gui=True`` runs ``sumo-gui``.
+- ``"process"``: libsumo in a helper process of this simulation's own
+  (:class:`ProcessSimulation`), the caller talking to it over a socket pair, one round
+  trip per SUMO step. Any number per process, at close to libsumo's speed
+  (``scripts/bench_env.py`` measures it). The environment uses it when another
+  simulation holds this process's libsumo. Helper processes are kept for the next
+  simulation once closed, and end with the interpreter.
+- ``"traci"``: SUMO in a child process over traci's socket protocol, one call per value;
+  any number per process, and ``gui=True`` runs ``sumo-gui``. Much slower: traci's connect
+  waits a second, and each call is a round trip.
+
+A process forked while this one runs libsumo (gymnasium's ``AsyncVectorEnv`` and SB3's
+``SubprocVecEnv`` fork on Linux) starts with libsumo free: the parent's simulation is a
+copy the child never drives (libsumo's start replaces it; the parent's is unharmed, as
+``tests/test_backends.py`` checks).
 
 State conventions (docs/conventions.md): positions in metres in the net's frame, heading in
 radians counter-clockwise from +x wrapped to (-pi, pi] (SUMO's angle, degrees
@@ -25,21 +37,29 @@ heading, which is what the CTRV model assumes.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import io
 import itertools
 import math
+import os
+import socket
+import subprocess
+import sys
+import weakref
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from typing_extensions import override
 
 from roundabout_env.sumo_home import sumo_binary, sumo_home
 
-Backend = Literal["libsumo", "traci"]
+Backend = Literal["libsumo", "process", "traci"]
 
 # SUMO variable ids (traci.constants); fixed by SUMO's protocol.
 VAR_SPEED = 0x40
@@ -85,7 +105,8 @@ class SumoConfig:
         net_file: SUMO network (``.net.xml``).
         route_files: Route/flow files (``.rou.xml``); may be empty.
         step_length: Simulation step, s (0.1 s by default, as the paper's data).
-        backend: ``"libsumo"`` or ``"traci"``.
+        backend: ``"libsumo"``, ``"process"`` or ``"traci"`` (the module docstring
+            compares them).
         gui: Run ``sumo-gui`` (traci backend only).
         collision_action: SUMO's ``--collision.action`` (``warn`` keeps colliding
             vehicles so the caller sees the crash; ``remove`` takes them out).
@@ -115,8 +136,10 @@ class SumoConfig:
                 raise SumoFileNotFoundError(f"{rf}: SUMO route file not found")
         if not (isinstance(self.step_length, (int, float)) and 0 < self.step_length <= 1.0):
             raise SumoConfigError(f"step_length must be in (0, 1] s, got {self.step_length!r}")
-        if self.backend not in ("libsumo", "traci"):
-            raise SumoConfigError(f"backend must be 'libsumo' or 'traci', got {self.backend!r}")
+        if self.backend not in ("libsumo", "process", "traci"):
+            raise SumoConfigError(
+                f"backend must be 'libsumo', 'process' or 'traci', got {self.backend!r}"
+            )
         if self.gui and self.backend != "traci":
             raise SumoConfigError("gui=True needs backend='traci' (libsumo has no GUI)")
         if self.collision_action not in ("none", "warn", "teleport", "remove"):
@@ -171,6 +194,8 @@ def heading_to_sumo_angle(heading: float) -> float:
 
 _LIBSUMO_OWNER: SumoSimulation | None = None
 _TRACI_LABELS = itertools.count()
+#: Running traci simulations, closed at interpreter exit (else SUMO prints "peer shutdown").
+_TRACI_RUNNING: weakref.WeakSet[SumoSimulation] = weakref.WeakSet()
 
 
 class SumoSimulation:
@@ -187,8 +212,15 @@ class SumoSimulation:
         sim.close()
     """
 
+    def __new__(cls, config: SumoConfig) -> SumoSimulation:
+        """A :class:`ProcessSimulation` for backend ``process``, else this class."""
+        if cls is SumoSimulation and config.backend == "process":
+            return super().__new__(ProcessSimulation)
+        return super().__new__(cls)
+
     def __init__(self, config: SumoConfig) -> None:
         self.config = config
+        self._pid = os.getpid()
         self._api: Any = None
         self._label: str | None = None
         self._lengths: dict[str, float] = {}
@@ -252,12 +284,7 @@ class SumoSimulation:
             SimulationError: this object is already running (a bug of the caller).
         """
         global _LIBSUMO_OWNER
-        if self.running:
-            raise SimulationError("this simulation is already running; close() it first")
-        if seed is None:
-            if rng is None:
-                raise ValueError("start() needs a seed or an rng")
-            seed = int(rng.integers(0, 2**31 - 1))
+        seed = self._seed_for_start(seed, rng)
         sumo_home()  # make sure SUMO_HOME points at the wheel before libsumo/traci look
         cmd = self.command(seed)
         if self.config.backend == "libsumo":
@@ -285,18 +312,36 @@ class SumoSimulation:
                 raise SumoStartError(f"SUMO failed to start on {self._files()}: {exc}") from exc
             self._label = label
             self._api = traci.getConnection(label)
+            _TRACI_RUNNING.add(self)
+        self._pid = os.getpid()
         self._lengths = {}
         self._ego = None
         self._api.simulation.subscribe([VAR_DEPARTED_VEHICLES_IDS, VAR_ARRIVED_VEHICLES_IDS])
 
+    def _seed_for_start(self, seed: int | None, rng: np.random.Generator | None) -> int:
+        """The seed :meth:`start` uses; raises if this simulation is already running."""
+        if self.running:
+            raise SimulationError("this simulation is already running; close() it first")
+        if seed is None:
+            if rng is None:
+                raise ValueError("start() needs a seed or an rng")
+            seed = int(rng.integers(0, 2**31 - 1))
+        return int(seed)
+
     def close(self) -> None:
-        """End SUMO. Safe to call more than once."""
+        """End SUMO. Safe to call more than once.
+
+        In a process forked from the one that started it, this only forgets the
+        simulation: it is the parent's to end.
+        """
         global _LIBSUMO_OWNER
         if self._api is None:
             return
         try:
-            self._api.close()
+            if self._pid == os.getpid():
+                self._api.close()
         finally:
+            _TRACI_RUNNING.discard(self)
             if _LIBSUMO_OWNER is self:
                 _LIBSUMO_OWNER = None
             self._api = None
@@ -330,6 +375,16 @@ class SumoSimulation:
         for vid in sim.get(VAR_ARRIVED_VEHICLES_IDS, ()):
             self._lengths.pop(vid, None)
         return self.states()
+
+    def advance(self, steps: int) -> VehicleStates:
+        """:meth:`step` ``steps`` times (at least once); the states after the last.
+
+        A warm-up in one call, which :class:`ProcessSimulation` makes one round trip.
+        """
+        states = self.step()
+        for _ in range(steps - 1):
+            states = self.step()
+        return states
 
     def states(self) -> VehicleStates:
         """Every vehicle's state now, from the subscriptions (no per-vehicle calls)."""
@@ -488,6 +543,26 @@ class SumoSimulation:
             raise SimulationError("no ego vehicle: call add_ego() first")
         self.set_speed(self._ego, speed)
 
+    def drive_ego(self, speeds: Sequence[float]) -> list[tuple[VehicleStates, set[str]]]:
+        """Command the ego each speed of ``speeds`` in turn and step after each.
+
+        Returns, for each step, the states after it and the vehicles that collided in it;
+        it stops after a step in which the ego collided or left the road (arrived). The
+        environment's decision period in one call, which :class:`ProcessSimulation` makes
+        one round trip.
+        """
+        if self._ego is None:
+            raise SimulationError("no ego vehicle: call add_ego() first")
+        out: list[tuple[VehicleStates, set[str]]] = []
+        for speed in speeds:
+            self.set_ego_speed(speed)
+            states = self.step()
+            hit = self.colliding_vehicles()
+            out.append((states, hit))
+            if self._ego in hit or self._ego not in states.ids:
+                break
+        return out
+
     @property
     def ego_id(self) -> str | None:
         """Id of the ego vehicle, or None."""
@@ -504,6 +579,231 @@ class SumoSimulation:
     def min_expected_vehicles(self) -> int:
         """Vehicles in the net plus those still waiting to be inserted."""
         return int(self._require().simulation.getMinExpectedNumber())
+
+
+class ProcessSimulation(SumoSimulation):
+    """A :class:`SumoSimulation` whose libsumo runs in a helper process (backend ``process``).
+
+    ``SumoSimulation(SumoConfig(..., backend="process"))`` makes one; its methods are those
+    of :class:`SumoSimulation`, with the same results (``tests/test_sumo_adapter.py``
+    compares the traffic). Each call is one round trip over a socket pair to the helper,
+    whose :meth:`step` sends back the states and the collisions together, and
+    :meth:`set_speed` does not wait for an answer: a ``process`` step costs one libsumo
+    step plus one round trip. The helper is kept for the next simulation after
+    :meth:`close`, and ends with the interpreter.
+    """
+
+    def __init__(self, config: SumoConfig) -> None:
+        super().__init__(config)
+        self._worker: _Worker | None = None
+        self._colliding: set[str] = set()
+
+    @override
+    @property
+    def running(self) -> bool:
+        return self._worker is not None and self._pid == os.getpid()
+
+    def _call(self, op: str, *args: Any, **kwargs: Any) -> Any:
+        if self._worker is None or self._pid != os.getpid():
+            raise SimulationError("the simulation is not running: call start() first")
+        return self._worker.call(op, *args, **kwargs)
+
+    @override
+    def start(self, seed: int | None = None, rng: np.random.Generator | None = None) -> None:
+        seed = self._seed_for_start(seed, rng)
+        worker = _IDLE_WORKERS.pop() if _IDLE_WORKERS else _Worker()
+        try:
+            worker.call("start", replace(self.config, backend="libsumo"), seed)
+        except BaseException:
+            _release(worker)
+            raise
+        self._worker, self._pid = worker, os.getpid()
+        self._lengths, self._ego, self._colliding = {}, None, set()
+
+    @override
+    def close(self) -> None:
+        worker, self._worker = self._worker, None
+        if worker is None or self._pid != os.getpid():
+            return
+        try:
+            worker.call("close")
+        finally:
+            _release(worker)
+
+    @override
+    @property
+    def time(self) -> float:
+        return float(self._call("time"))
+
+    @override
+    def step(self) -> VehicleStates:
+        states, self._colliding = self._call("step")
+        return states  # type: ignore[no-any-return]
+
+    @override
+    def advance(self, steps: int) -> VehicleStates:
+        return self._call("advance", int(steps))  # type: ignore[no-any-return]
+
+    @override
+    def states(self) -> VehicleStates:
+        return self._call("states")  # type: ignore[no-any-return]
+
+    @override
+    def states_by_polling(self) -> VehicleStates:
+        return self._call("states_by_polling")  # type: ignore[no-any-return]
+
+    @override
+    def step_raw(self) -> None:
+        self._call("step_raw")
+
+    @override
+    def colliding_vehicles(self) -> set[str]:
+        return set(self._colliding)
+
+    @override
+    def add_vehicle(self, vehicle_id: str, route: Sequence[str], **kwargs: Any) -> str:
+        return self._call("add_vehicle", vehicle_id, list(route), **kwargs)  # type: ignore[no-any-return]
+
+    @override
+    def add_ego(self, route: Sequence[str], *, vehicle_id: str = "ego", **kwargs: Any) -> str:
+        if self._ego is not None:
+            raise SimulationError(f"an ego vehicle ({self._ego!r}) is already in the simulation")
+        self._ego = self._call("add_ego", list(route), vehicle_id=vehicle_id, **kwargs)
+        return vehicle_id
+
+    @override
+    def drive_ego(self, speeds: Sequence[float]) -> list[tuple[VehicleStates, set[str]]]:
+        for speed in speeds:
+            if not math.isfinite(speed) or speed < 0:
+                raise ValueError(f"speed must be finite and >= 0 m/s, got {speed!r}")
+        out: list[tuple[VehicleStates, set[str]]] = self._call("drive_ego", list(speeds))
+        if out:
+            self._colliding = out[-1][1]
+        return out
+
+    @override
+    def set_speed(self, vehicle_id: str, speed: float) -> None:
+        if not math.isfinite(speed) or speed < 0:
+            raise ValueError(f"speed must be finite and >= 0 m/s, got {speed!r}")
+        if self._worker is None or self._pid != os.getpid():
+            raise SimulationError("the simulation is not running: call start() first")
+        self._worker.post("set_speed", vehicle_id, float(speed))
+
+    @override
+    def vehicle_route(self, vehicle_id: str) -> tuple[str, ...]:
+        return self._call("vehicle_route", vehicle_id)  # type: ignore[no-any-return]
+
+    @override
+    def vehicle_type(self, vehicle_id: str) -> str:
+        return self._call("vehicle_type", vehicle_id)  # type: ignore[no-any-return]
+
+    @override
+    def min_expected_vehicles(self) -> int:
+        return self._call("min_expected_vehicles")  # type: ignore[no-any-return]
+
+
+class _Worker:
+    """One helper process (``python -m roundabout_env._sumo_worker``) and its socket."""
+
+    def __init__(self) -> None:
+        ours, theirs = socket.socketpair()
+        env = dict(os.environ)
+        # the helper imports this package from where this process found it
+        root = str(Path(__file__).resolve().parent.parent)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "roundabout_env._sumo_worker", str(theirs.fileno())],
+                pass_fds=(theirs.fileno(),),
+                stdin=subprocess.DEVNULL,
+                env=env,
+            )
+        except OSError as exc:
+            ours.close()
+            raise SumoStartError(f"cannot start SUMO's helper process: {exc}") from exc
+        finally:
+            theirs.close()
+        self.conn = Connection(ours.detach())
+        self.pid = os.getpid()
+        _ALL_WORKERS.append(self)
+
+    @property
+    def alive(self) -> bool:
+        return self.proc.poll() is None and not self.conn.closed
+
+    def _lost(self, exc: BaseException) -> SimulationError:
+        code = self.proc.poll()
+        return SimulationError(
+            f"SUMO's helper process (pid {self.proc.pid}) ended unexpectedly "
+            f"(exit code {code}): {exc or type(exc).__name__}"
+        )
+
+    def post(self, op: str, *args: Any, **kwargs: Any) -> None:
+        """Send a call and do not wait (an error comes back with the next :meth:`call`)."""
+        try:
+            self.conn.send((op, args, kwargs, False))
+        except OSError as exc:
+            raise self._lost(exc) from exc
+
+    def call(self, op: str, *args: Any, **kwargs: Any) -> Any:
+        """Run ``op`` in the helper and return its result, raising its error."""
+        try:
+            self.conn.send((op, args, kwargs, True))
+            status, value = self.conn.recv()
+        except (EOFError, OSError) as exc:
+            raise self._lost(exc) from exc
+        if status == "err":
+            raise value
+        return value
+
+    def quit(self) -> None:
+        """End the helper (it closes its SUMO first)."""
+        if self.pid != os.getpid():
+            return
+        with contextlib.suppress(OSError):
+            self.conn.send(("quit", (), {}, False))
+        with contextlib.suppress(OSError):
+            self.conn.close()
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+#: Helper processes free for the next ProcessSimulation, and every one this process made.
+_IDLE_WORKERS: list[_Worker] = []
+_ALL_WORKERS: list[_Worker] = []
+
+
+def _release(worker: _Worker) -> None:
+    """Give ``worker`` back to the pool, or end it if it is broken."""
+    if worker.alive:
+        _IDLE_WORKERS.append(worker)
+    else:
+        worker.quit()
+
+
+@atexit.register
+def _at_exit() -> None:
+    """End every helper process and traci connection, so SUMO prints nothing at exit."""
+    for sim in list(_TRACI_RUNNING):
+        with contextlib.suppress(Exception):
+            sim.close()
+    for worker in _ALL_WORKERS:
+        worker.quit()
+
+
+def _after_fork_in_child() -> None:
+    """A forked child starts with libsumo free, and with no helpers (they are the parent's)."""
+    global _LIBSUMO_OWNER
+    _LIBSUMO_OWNER = None
+    _IDLE_WORKERS.clear()
+    _ALL_WORKERS.clear()
+    _TRACI_RUNNING.clear()
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 def _import_backend(name: str) -> Any:
@@ -525,6 +825,7 @@ def _import_backend(name: str) -> Any:
 
 __all__ = [
     "Backend",
+    "ProcessSimulation",
     "SimulationAlreadyRunningError",
     "SimulationError",
     "SumoConfig",

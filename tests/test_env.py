@@ -390,9 +390,18 @@ def test_predicted_mode_measures_with_the_configured_noise_and_forecasts_with_co
         inner.reset(seed=21)
         stack = inner._stack
         original = stack.step
+        fed_states = []  # the SUMO states perception is sensing now (it senses each in turn)
+        feed = inner._perception.feed
+
+        def feed_spy(states):  # type: ignore[no-untyped-def]
+            fed_states.append(states)
+            return feed(states)
+
+        inner._perception.feed = feed_spy
 
         def spy(time, ids, z):  # type: ignore[no-untyped-def]
-            truth = inner._sim.states()
+            truth = fed_states[-1]
+            assert truth.time == pytest.approx(time)
             for car, zi in zip(ids, z, strict=True):
                 j = truth.index(car)
                 residuals.append([*(zi[:2] - truth.xy[j]), wrap_angle(zi[2] - truth.heading[j])])

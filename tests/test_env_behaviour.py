@@ -174,9 +174,9 @@ def _rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-@pytest.mark.parametrize(("backend", "resets"), [("libsumo", 100), ("traci", 5)])
+@pytest.mark.parametrize(("backend", "resets"), [("libsumo", 100), ("process", 50), ("traci", 5)])
 def test_soak_resets_leak_no_file_thread_process_or_memory(backend: str, resets: int) -> None:
-    """100 resets over libsumo (about 3 s), 5 over traci (a SUMO process each, 1.5 s each)."""
+    """100 resets over libsumo (about 3 s), 50 in a helper process, 5 over traci (1.5 s each)."""
     env = gym.make("Roundabout-v0", warmup=2.0, obs_mode="predicted", backend=backend)
     try:
         for i in range(5):  # caches and imports settle first

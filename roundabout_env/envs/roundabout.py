@@ -336,11 +336,14 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         states = self._states
         collided = arrived = False
         driven = 0.0
+        speeds, speed = [], self._speed
         for _ in range(cfg.substeps):
-            self._speed = float(np.clip(self._speed + accel * cfg.step_length, 0.0, cfg.max_speed))
-            self._sim.set_ego_speed(self._speed)
-            now = self._sim.step()
-            if EGO in self._sim.colliding_vehicles():
+            speed = float(np.clip(speed + accel * cfg.step_length, 0.0, cfg.max_speed))
+            speeds.append(speed)
+        # the whole period in one call: one round trip where SUMO runs in a helper process
+        for k, (now, hit) in enumerate(self._sim.drive_ego(speeds)):
+            self._speed = speeds[k]
+            if EGO in hit:
                 collided = True
             if EGO not in now.ids:
                 arrived = not collided
@@ -427,7 +430,8 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             ring_position=float(route.start + route.to_ring),
         )
 
-    def render(self) -> NDArray[np.uint8] | None:
+    # gymnasium 1.2's Env.render returns an unbound TypeVar, which no override can match
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override,unused-ignore]
         """Draw the last step (see :class:`~roundabout_env.envs.render.Renderer`).
 
         ``rgb_array`` returns an (H, W, 3) uint8 array; ``human`` draws into a matplotlib

@@ -28,13 +28,15 @@ def start_traffic(scenario: Scenario, cfg: RoundaboutConfig, seed: int) -> SumoS
     try:
         sim.start(seed=seed)
     except SimulationAlreadyRunningError:
-        # another environment holds this process's libsumo: run over traci instead,
-        # which gives the same traffic (tests/test_sumo_adapter.py), only slower
-        sim = SumoSimulation(SumoConfig(scenario.net_file, routes, cfg.step_length, "traci"))
+        # another environment holds this process's libsumo: run libsumo in a helper
+        # process, which gives the same traffic (tests/test_sumo_adapter.py) at close to
+        # the same speed (scripts/bench_env.py), where traci took 1 s a reset and 10x a step
+        sim = SumoSimulation(SumoConfig(scenario.net_file, routes, cfg.step_length, "process"))
         sim.start(seed=seed)
     try:
-        for _ in range(round(cfg.warmup / cfg.step_length)):
-            sim.step()  # step(), not step_raw(): it subscribes every departing car
+        warmup = round(cfg.warmup / cfg.step_length)
+        if warmup:  # step(), not step_raw(): it subscribes every departing car
+            sim.advance(warmup)
     except Exception as exc:  # libsumo's and traci's errors have no common type
         sim.close()
         files = " and ".join(str(p) for p in (scenario.net_file, *routes))
