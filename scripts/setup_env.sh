@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Create .venv (if missing) and install the project with its RL and dev extras.
+# Create .venv (if missing) and install the project with its RL, Ray, rl_zoo3 and dev extras.
 # torch is pinned to 2.13.0 and installed first: that is the CPU build on disk; an
 # unpinned torch would pull a multi-GB CUDA build. SUMO comes from PyPI wheels.
 set -euo pipefail
@@ -10,4 +10,4 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet torch==2.13.0
-.venv/bin/python -m pip install --quiet -e ".[rl,dev]"
+.venv/bin/python -m pip install --quiet -e ".[rl,ray,zoo,dev]"
