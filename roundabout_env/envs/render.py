@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import io
 import math
+import os
+import sys
+import warnings
 from typing import Any
 
 import numpy as np
@@ -62,6 +65,35 @@ def view_centre(road: RoadMap, ego_xy: NDArray[np.float64] | None) -> NDArray[np
     return view(road, ego_xy)[0]
 
 
+def no_display() -> str | None:
+    """Why ``human`` frames cannot be shown on this machine (None: they may be).
+
+    On Linux a window needs an X or Wayland display: ``DISPLAY`` or ``WAYLAND_DISPLAY``.
+    (Whether matplotlib's backend can open windows is known only once a figure is made,
+    :func:`non_interactive`.)
+    """
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        return (
+            "there is no display (neither DISPLAY nor WAYLAND_DISPLAY is set); "
+            "set DISPLAY (ssh -X, or run under xvfb-run) to see a window"
+        )
+    return None
+
+
+def non_interactive(fig: Any) -> str | None:
+    """Why the pyplot figure ``fig`` is never shown (None: its backend opens windows)."""
+    if getattr(type(fig.canvas), "required_interactive_framework", None) is not None:
+        return None
+    import matplotlib
+
+    return (
+        f"matplotlib's backend {matplotlib.get_backend()!r} is non-interactive (it opens no "
+        "window); pick an interactive one (MPLBACKEND=TkAgg or QtAgg) on a machine with a display"
+    )
+
+
 def box(xy: NDArray[np.float64], heading: float) -> NDArray[np.float64]:
     """The corners (4, 2) of a car's CAR_LENGTH x CAR_WIDTH box, m."""
     c, s = math.cos(heading), math.sin(heading)
@@ -96,6 +128,25 @@ class Renderer:
         self.sensor_range = sensor_range
         self.render_mode, self.fps = render_mode, fps
         self.window: Any = None  # the pyplot figure of render_mode "human"
+        #: The last frame's map limits (x0, x1, y0, y1), world m; None before the first.
+        self.limits: tuple[float, float, float, float] | None = None
+        #: Why ``human`` frames are not shown (None: they are, one every 1 / ``fps`` s).
+        self.unseen: str | None = None
+        if render_mode == "human":
+            self._cannot_show(no_display())
+
+    def _cannot_show(self, why: str | None) -> None:
+        """Warn (once) that ``human`` frames cannot be shown, and stop waiting on them."""
+        if why is None or self.unseen is not None:
+            return
+        self.unseen = why
+        warnings.warn(
+            f"render_mode='human' cannot show frames here: {why}. Frames are drawn into a "
+            "figure nobody sees, without waiting between them. To watch episodes headless, "
+            "use render_mode='rgb_array' with gymnasium.wrappers.RecordVideo.",
+            UserWarning,
+            stacklevel=3,
+        )
 
     def render(
         self,
@@ -104,15 +155,21 @@ class Renderer:
         route: EgoRoute | None,
         episode_time: float,
     ) -> NDArray[np.uint8] | None:
-        """An (H, W, 3) uint8 frame (``rgb_array``), or draw the window (``human``)."""
+        """An (H, W, 3) uint8 frame (``rgb_array``), or draw the window (``human``).
+
+        ``human`` shows the window and waits 1 / ``fps`` s; where it cannot be shown (no
+        display, a non-interactive matplotlib backend) it warns once and does not wait.
+        """
         if self.render_mode == "human":
             import matplotlib.pyplot as plt
 
             if self.window is None or not plt.fignum_exists(self.window.number):
                 self.window = plt.figure(figsize=(SIZE_IN, SIZE_IN + TITLE_IN + LEGEND_IN), dpi=DPI)
+                self._cannot_show(non_interactive(self.window))
             self.window.clf()
             self.draw(self.window, states, percept, route, episode_time)
-            plt.pause(1.0 / self.fps)
+            if self.unseen is None:
+                plt.pause(1.0 / self.fps)
             return None
         from roundabout_env.plotting import new_figure
 
@@ -183,6 +240,7 @@ class Renderer:
             self._perceived(ax, percept, ego)
         self._scale_bar(ax)
         legend(fig, self.mode)
+        self.limits = (*ax.get_xlim(), *ax.get_ylim())
 
     def _perceived(self, ax: Any, percept: Percept, ego: Any) -> None:
         from roundabout_env.plotting import covariance_ellipse

@@ -436,7 +436,10 @@ class RoundaboutEnv(gym.Env[Any, Any]):
 
         ``rgb_array`` returns an (H, W, 3) uint8 array; ``human`` draws into a matplotlib
         window (kept between calls, refreshed at ``render_fps``) and returns None; reset
-        and step call it themselves in that mode, as Gymnasium prescribes.
+        and step call it themselves in that mode, as Gymnasium prescribes. Where no window
+        can be shown (no display, a non-interactive matplotlib backend) ``human`` warns
+        once, when the env is made or at its first frame, and does not wait on frames:
+        record ``rgb_array`` frames with ``gymnasium.wrappers.RecordVideo`` instead.
         """
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; use render_mode='rgb_array'")
