@@ -475,12 +475,14 @@ def cmd_train(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         checkpoint_every=args.checkpoint_every,
         progress=not args.no_progress,
+        engine=args.engine,
+        ray_address=args.ray_address,
     )
     doc = train(cfg, resume=args.resume)  # TrainingError, ConfigError: one line
     print(
         f"trained {doc['algo']} on {doc['env_id']} ({doc['obs_mode']}) for "
         f"{doc['trained_timesteps']} steps ({doc['wall_seconds']:.0f} s of training in all) -> "
-        f"{args.out}/model.zip"
+        f"{args.out}/{'rllib' if doc.get('engine') == 'rllib' else 'model.zip'}"
     )
     return 0
 
@@ -511,7 +513,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         # a bad option or net fails here, in one line, before any worker starts
         with closing(make_eval_env(spec)):
             pass
-    results = {name: evaluate(spec, seeds, workers=args.workers) for name, spec in specs.items()}
+    if args.ray is not None:
+        from agents.evaluate import EvaluationError
+        from agents.on_ray import connected, evaluate_on_ray
+
+        with connected(args.ray or None, args.workers, EvaluationError):
+            results = {
+                name: evaluate_on_ray(spec, seeds, args.workers) for name, spec in specs.items()
+            }
+    else:
+        workers = args.workers or 2
+        results = {name: evaluate(spec, seeds, workers=workers) for name, spec in specs.items()}
     doc = report(results, specs)
     ids = {spec.env_id for spec in specs.values()}
     doc["env_id"] = ids.pop() if len(ids) == 1 else {a: spec.env_id for a, spec in specs.items()}
@@ -751,6 +763,14 @@ def build_parser() -> _Parser:
         help="steps between checkpoints (default 10000; 0: none)",
     )  # fmt: skip
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument(
+        "--engine", choices=["sb3", "rllib"], default="sb3",
+        help="stable-baselines3 (default) or Ray RLlib (ppo; needs the ray extra)",
+    )  # fmt: skip
+    p.add_argument(
+        "--ray-address", default=None, metavar="ADDRESS",
+        help="--engine rllib: the Ray cluster to join (default: RAY_ADDRESS, else a local Ray)",
+    )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
 
@@ -783,7 +803,15 @@ def build_parser() -> _Parser:
         metavar="KEY=VALUE",
         help="env option, repeatable (e.g. net_file=my.net.xml); a model keeps its own others",
     )
-    p.add_argument("--workers", type=_int_at_least(1), default=2, help="processes")
+    p.add_argument(
+        "--workers", type=_int_at_least(1), default=None,
+        help="processes (default 2), or Ray actors (default: one per CPU of the cluster)",
+    )  # fmt: skip
+    p.add_argument(
+        "--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+        help="episodes as Ray actors: on the cluster at ADDRESS, or RAY_ADDRESS's, "
+        "else a local Ray (needs the ray extra)",
+    )  # fmt: skip
     p.add_argument("--json", help="write the results here")
     p.add_argument("--plot", help="bar chart of the comparison (PNG, SVG, PDF)")
     p.set_defaults(func=cmd_evaluate)

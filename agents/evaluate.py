@@ -8,7 +8,8 @@ to exit (over successful episodes), mean minimum time to collision (ground truth
 intervals, 2000 resamples, fixed seed). Paired differences against the first agent use the
 same bootstrap over seeds.
 
-Episodes run in ``workers`` processes (one SUMO each; libsumo allows one per process).
+Episodes run in ``workers`` processes (one SUMO each), or as Ray actors on a cluster
+(:mod:`agents.on_ray`, ``roundabout evaluate --ray``), with the same results.
 """
 
 from __future__ import annotations
@@ -158,32 +159,47 @@ def make_eval_env(spec: AgentSpec, **extra: Any) -> gym.Env[Any, Any]:
     return env
 
 
+class EpisodeRunner:
+    """One agent and its environment, kept across episodes (a worker process's or actor's)."""
+
+    def __init__(self, spec: AgentSpec) -> None:
+        self.env = make_eval_env(spec)
+        try:
+            self.agent = _make_agent(spec, self.env)
+        except BaseException:
+            self.close()
+            raise
+        self.harsh = self.env.unwrapped.config.reward.harsh_decel  # type: ignore[attr-defined]
+
+    def run(self, seed: int) -> EpisodeResult:
+        """One episode on ``seed``."""
+        env, agent = self.env, self.agent
+        obs, info = env.reset(seed=int(seed))
+        agent.reset()
+        t0, ttc, events, braking = info["time"], TTC_CAP, 0, False
+        while True:
+            obs, _, term, trunc, info = env.step(agent.act(obs, info))
+            ttc = min(ttc, info["ttc"])
+            now = info["ego"].acceleration < -self.harsh
+            events += int(now and not braking)
+            braking = now
+            if term or trunc:
+                break
+        outcome = (
+            "collision" if info["collision"] else "success" if info["is_success"] else "timeout"
+        )
+        return EpisodeResult(int(seed), outcome, info["time"] - t0, ttc, events, info["route"])
+
+    def close(self) -> None:
+        """End the environment."""
+        with closing(self.env):
+            pass
+
+
 def run_episodes(spec: AgentSpec, seeds: Sequence[int]) -> list[EpisodeResult]:
     """Run one agent on ``seeds`` in this process."""
-    env = make_eval_env(spec)
-    agent = _make_agent(spec, env)
-    harsh = env.unwrapped.config.reward.harsh_decel  # type: ignore[attr-defined]
-    out = []
-    with closing(env):
-        for seed in seeds:
-            obs, info = env.reset(seed=int(seed))
-            agent.reset()
-            t0, ttc, events, braking = info["time"], TTC_CAP, 0, False
-            while True:
-                obs, _, term, trunc, info = env.step(agent.act(obs, info))
-                ttc = min(ttc, info["ttc"])
-                now = info["ego"].acceleration < -harsh
-                events += int(now and not braking)
-                braking = now
-                if term or trunc:
-                    break
-            outcome = (
-                "collision" if info["collision"] else "success" if info["is_success"] else "timeout"
-            )
-            out.append(
-                EpisodeResult(int(seed), outcome, info["time"] - t0, ttc, events, info["route"])
-            )
-    return out
+    with closing(EpisodeRunner(spec)) as runner:
+        return [runner.run(seed) for seed in seeds]
 
 
 def _run_chunk(args: tuple[AgentSpec, list[int]]) -> list[EpisodeResult]:

@@ -1,4 +1,4 @@
-"""Train ego agents with stable-baselines3 (PPO, SAC, DQN) on the roundabout envs.
+"""Train ego agents with stable-baselines3 (PPO, SAC, DQN) or RLlib (PPO) on the roundabout envs.
 
 A run directory holds everything a run makes::
 
@@ -9,6 +9,8 @@ A run directory holds everything a run makes::
     runs/NAME/checkpoints/     a checkpoint every ``checkpoint_every`` steps
     runs/NAME/evaluations.npz  the periodic evaluations (SB3's EvalCallback)
     runs/NAME/tb/              TensorBoard logs, when tensorboard is installed
+
+With ``engine="rllib"`` the run is RLlib's (:mod:`agents.on_ray` lists its files).
 
 Training environments run one per subprocess (libsumo allows one SUMO per process), and
 so does the evaluation environment, so the main process holds none. Observations are
@@ -35,6 +37,7 @@ import numpy as np
 from gymnasium import spaces
 
 ALGOS = ("ppo", "sac", "dqn")
+ENGINES = ("sb3", "rllib")
 CONFIG = "config.json"
 MODEL = "model.zip"
 
@@ -112,7 +115,10 @@ class TrainConfig:
         eval_every: Steps between periodic evaluations (0: none).
         eval_episodes: Episodes per periodic evaluation.
         checkpoint_every: Steps between checkpoints (0: none).
-        progress: Show a progress bar.
+        progress: Show a progress bar (RLlib: a line per training iteration).
+        engine: ``sb3`` (stable-baselines3) or ``rllib`` (Ray RLlib, PPO only).
+        ray_address: The Ray cluster an RLlib run joins (None: ``RAY_ADDRESS``, else
+            a local Ray).
     """
 
     algo: str
@@ -127,8 +133,16 @@ class TrainConfig:
     eval_episodes: int = 10
     checkpoint_every: int = 10_000
     progress: bool = True
+    engine: str = "sb3"
+    ray_address: str | None = None
 
     def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise TrainingError(f"unknown engine {self.engine!r}; use one of {ENGINES}")
+        if self.engine == "rllib" and self.algo != "ppo":
+            raise TrainingError(f"--engine rllib trains ppo only, not {self.algo}")
+        if self.ray_address is not None and self.engine != "rllib":
+            raise TrainingError("a Ray address needs --engine rllib")
         if self.algo not in ALGOS:
             raise TrainingError(f"unknown algorithm {self.algo!r}; use one of {ALGOS}")
         for name in ("timesteps", "n_envs"):
@@ -237,11 +251,11 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
 
     out = Path(cfg.out)
     cfg_path = out / CONFIG
-    algo_cls = _algo_class(cfg.algo)
     prior: dict[str, Any] | None = None
     if resume:
         prior = load_run_config(out)
-        for key in ("algo", "obs_mode", "env_id"):
+        prior.setdefault("engine", "sb3")
+        for key in ("engine", "algo", "obs_mode", "env_id"):
             if prior[key] != getattr(cfg, key):
                 raise TrainingError(
                     f"{cfg_path}: the run was trained with {key}={prior[key]!r}, "
@@ -261,6 +275,18 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         ) from None
     if not os.access(out, os.W_OK):
         raise TrainingError(f"cannot write to {out}")
+    if cfg.engine == "rllib":
+        from agents.on_ray import make_rllib_env
+
+        with closing(make_rllib_env(cfg.env_id, cfg.options)) as env:
+            doc = _config_doc(cfg, env, prior)
+        from agents.on_ray import rllib_hyperparameters, train_rllib
+
+        doc["hyperparameters"] = rllib_hyperparameters(cfg.n_envs)
+        write_json(doc, cfg_path)
+
+        return train_rllib(cfg, out, doc, resume, cfg.ray_address)
+    algo_cls = _algo_class(cfg.algo)
     envs = _vec_env(cfg, cfg.n_envs, cfg.seed)
     eval_env = _vec_env(cfg, 1, cfg.seed + 10_000) if cfg.eval_every else None
     tb = str(out / "tb") if importlib.util.find_spec("tensorboard") is not None else None
@@ -337,6 +363,7 @@ def _config_doc(cfg: TrainConfig, envs: Any, prior: dict[str, Any] | None) -> di
     doc = dict(prior or {})
     doc.update(
         {
+            "engine": cfg.engine,
             "algo": cfg.algo,
             "obs_mode": cfg.obs_mode,
             "env_id": cfg.env_id,
@@ -378,11 +405,13 @@ def _resume_file(out: Path) -> Path:
 
 def _run_dir(path: Path) -> Path:
     """The run directory of a model path (the directory, its model or a checkpoint)."""
-    if path.is_dir():
+    if path.is_dir() and (path / CONFIG).exists():
         return path
     if path.parent.name in ("checkpoints", "best"):
         return path.parent.parent
-    return path.parent
+    if path.is_dir() and path.name == "rllib":  # an RLlib run's final checkpoint
+        return path.parent
+    return path if path.is_dir() else path.parent
 
 
 def load_run_config(path: Path) -> dict[str, Any]:
@@ -420,6 +449,8 @@ def load_model(path: Path, env: gym.Env[Any, Any]) -> Any:
     from agents.evaluate import EvaluationError
 
     doc = load_run_config(path)
+    if doc.get("engine", "sb3") == "rllib":
+        return _load_rllib(Path(path), env)
     file = Path(path)
     if file.is_dir():
         file = file / MODEL
@@ -440,3 +471,31 @@ def load_model(path: Path, env: gym.Env[Any, Any]) -> Any:
             f"{env.action_space}"
         )
     return model
+
+
+def _load_rllib(path: Path, env: gym.Env[Any, Any]) -> Any:
+    """The policy of an RLlib run (its final checkpoint, or the checkpoint ``path`` names)."""
+    from agents.evaluate import EvaluationError
+    from agents.on_ray import FINAL, RLlibPolicy
+
+    ckpt = path / FINAL if (path / FINAL).is_dir() else path
+    try:
+        policy = RLlibPolicy(ckpt, env)
+    except ImportError:
+        raise EvaluationError(
+            f'{path}: an RLlib run; loading it needs Ray: pip install -e ".[ray]"'
+        ) from None
+    want = env.observation_space
+    if isinstance(want, spaces.Dict):
+        want = spaces.flatten_space(want)
+    if policy.observation_space != want:
+        raise EvaluationError(
+            f"{ckpt}: the policy was trained for observations {policy.observation_space}, "
+            f"but the environment gives {want}"
+        )
+    if policy.action_space != env.action_space:
+        raise EvaluationError(
+            f"{ckpt}: the policy acts in {policy.action_space}, the environment expects "
+            f"{env.action_space}"
+        )
+    return policy
