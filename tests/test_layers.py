@@ -56,3 +56,13 @@ def test_only_the_adapter_talks_to_sumo() -> None:
 def test_roundabout_env_does_not_import_agents() -> None:
     for path in (ROOT / "roundabout_env").rglob("*.py"):
         assert "agents" not in _imports(path), path
+
+
+def test_only_on_ray_imports_ray() -> None:
+    users = sorted(
+        str(p.relative_to(ROOT))
+        for pkg in ("roundabout_env", "agents", "predictor")
+        for p in (ROOT / pkg).rglob("*.py")
+        if "ray" in _imports(p)
+    )
+    assert users == ["agents/on_ray.py"]
