@@ -18,9 +18,22 @@ one simulation per process), and each figure is the median over the rounds, so a
 spell of a shared machine does not fall on one mode only. Steps are timed in the calling
 thread's CPU time (SUMO runs in-process through libsumo, so a step is single-threaded
 work; time the machine gives to other programs is left out), and the cost ratio is the
-median of the rounds' ratios. Usage::
+median of the rounds' ratios.
 
-    python scripts/bench_env.py [--steps 600] [--rounds 5]
+Then the clients' cases (``--clients``, or ``--only-clients`` for these alone):
+
+- **A second env in one process.** libsumo holds one simulation per process, so a second
+  env there runs libsumo in a helper process (backend ``process``); for reference, also an
+  env over traci. Each is timed in wall-clock seconds (its SUMO runs in another process)
+  per decision step (resets not included) and per reset, in the same rounds as the first
+  env on libsumo. Target: the second env's decision step within 2x the first's.
+- **Evaluation on Ray.** ``evaluate_on_ray`` of the scripted predictive agent on the same
+  seeds with 1 and then 2 actors on a local Ray of 2 CPUs: episodes per wall second,
+  actors' start-up included. Target: at least 1.7x with 2 actors on 2 cores.
+
+Usage::
+
+    python scripts/bench_env.py [--steps 600] [--rounds 5] [--clients | --only-clients]
 """
 
 from __future__ import annotations
@@ -99,11 +112,100 @@ def decision_rate(env: gym.Env, steps: int, seed: int = 0, warmup: int = 20) -> 
     return done / elapsed
 
 
+def wall_rates(env: gym.Env, steps: int, seed: int) -> tuple[float, float]:  # type: ignore[type-arg]
+    """(Decision steps per wall second, resets not included; mean reset wall seconds)."""
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    env.reset(seed=seed)
+    resets, reset_s, elapsed = 1, time.perf_counter() - t0, 0.0
+    for k in range(steps):
+        action = env.action_space.sample() if rng.random() < 0.5 else 2
+        t0 = time.perf_counter()
+        _, _, term, trunc, _ = env.step(action)
+        elapsed += time.perf_counter() - t0
+        if (term or trunc) and k < steps - 1:
+            t0 = time.perf_counter()
+            env.reset()
+            reset_s += time.perf_counter() - t0
+            resets += 1
+    return steps / elapsed, reset_s / resets
+
+
+def bench_second_env(steps: int, rounds: int) -> None:
+    """The first env on libsumo, a second in this process, and one over traci."""
+    mode = "predicted"
+    first = gym.make("Roundabout-v0", obs_mode=mode)
+    second = gym.make("Roundabout-v0", obs_mode=mode)
+    over_traci = gym.make("Roundabout-v0", obs_mode=mode, backend="traci")
+    envs = {"first env (libsumo)": first, "second env (helper process)": second,
+            "an env over traci": over_traci}  # fmt: skip
+    for env in envs.values():
+        env.reset(seed=0)
+        for _ in range(20):
+            env.step(2)
+    kinds = {name: type(env.unwrapped._sim).__name__ for name, env in envs.items()}
+    rate: dict[str, list[float]] = defaultdict(list)
+    reset: dict[str, list[float]] = defaultdict(list)
+    per_round = max(1, steps // rounds)
+    for r in range(rounds):
+        for name, env in envs.items():
+            steps_s, reset_s = wall_rates(env, per_round if "traci" not in name else
+                                          max(1, per_round // 4), seed=r)  # fmt: skip
+            rate[name].append(steps_s)
+            reset[name].append(reset_s)
+    for env in envs.values():
+        env.close()
+    print(f"Roundabout-v0 {mode}, decision steps per wall second and reset time, median of "
+          f"{rounds} rounds:")  # fmt: skip
+    for name in envs:
+        print(f"  {name:28s} {np.median(rate[name]):7.1f} steps/s  "
+              f"reset {1e3 * np.median(reset[name]):6.0f} ms  ({kinds[name]})")  # fmt: skip
+    base = rate["first env (libsumo)"]
+    for name in ("second env (helper process)", "an env over traci"):
+        cost = float(np.median([b / o for b, o in zip(base, rate[name], strict=True)]))
+        target = " (target <= 2x: " + ("MET)" if cost <= 2.0 else "NOT MET)") if (
+            "helper" in name) else ""  # fmt: skip
+        print(f"  {name} costs {cost:.2f}x the first env's decision step{target}")
+
+
+def bench_ray(seeds: int) -> None:
+    """evaluate_on_ray with 1 and 2 actors on a local Ray of 2 CPUs."""
+    from agents.evaluate import agent_spec
+    from agents.on_ray import connected, evaluate_on_ray
+
+    spec = agent_spec("scripted-predictive")
+    with connected(None, 2, RuntimeError):
+        evaluate_on_ray(spec, [0], workers=1)  # Ray's own first start-up, untimed
+        per_s = {}
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            results = evaluate_on_ray(spec, list(range(seeds)), workers=workers)
+            per_s[workers] = len(results) / (time.perf_counter() - t0)
+    ratio = per_s[2] / per_s[1]
+    print(
+        f"evaluate --ray, scripted-predictive on Roundabout-v0, {seeds} seeds, actors' "
+        "start-up included:"
+    )
+    for workers, v in per_s.items():
+        print(f"  {workers} actor{'s' if workers > 1 else ''}: {v:5.2f} episodes/s")
+    verdict = "MET" if ratio >= 1.7 else "NOT MET"
+    print(f"  2 actors run {ratio:.2f}x the episodes per second of 1 (target >= 1.7x: {verdict})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=600, help="timed steps per mode in all")
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--clients", action="store_true", help="also the clients' cases")
+    ap.add_argument("--only-clients", action="store_true", help="only the clients' cases")
+    ap.add_argument(
+        "--ray-seeds", type=int, default=100, help="episodes per Ray run (default 100, as evaluate)"
+    )
     args = ap.parse_args()
+    if args.only_clients:
+        bench_second_env(args.steps, args.rounds)
+        bench_ray(args.ray_seeds)
+        return
     sc = get_scenario("paper")
     sim = SumoSimulation(SumoConfig(sc.net_file, (sc.routes("medium"),)))
     sim.start(seed=1)
@@ -173,6 +275,9 @@ def main() -> None:
         print(f"  {name:9s} {1e3 * spent[name] / steps:7.2f}")
     print(f"  {'rest':9s} {1e3 * (total - sum(spent.values())) / steps:7.2f}")
     print(f"  {'total':9s} {1e3 * total / steps:7.2f}")
+    if args.clients:
+        bench_second_env(args.steps, args.rounds)
+        bench_ray(args.ray_seeds)
 
 
 if __name__ == "__main__":
