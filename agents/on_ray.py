@@ -262,7 +262,7 @@ def _save(algo: Any, path: Path) -> None:
     """Save atomically: a crash mid-save leaves the previous checkpoint in place."""
     tmp = path.with_name(path.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
-    algo.save_to_path(str(tmp))
+    algo.save_to_path(str(tmp.resolve()))  # RLlib reads a relative path as a bad URI
     old = path.with_name(path.name + ".old")
     if path.exists():
         path.rename(old)
@@ -291,7 +291,11 @@ def train_rllib(
         from ray.rllib.algorithms.algorithm import Algorithm
         from tensorboardX import SummaryWriter
 
-        algo = Algorithm.from_checkpoint(str(start)) if start else _ppo_config(cfg).build_algo()
+        algo = (
+            Algorithm.from_checkpoint(str(start.resolve()))
+            if start
+            else _ppo_config(cfg).build_algo()
+        )
         writer = SummaryWriter(str(out / "tb"))
         t0, wall0 = time.perf_counter(), float(doc.get("wall_seconds", 0.0))
         steps = done_before = int(doc.get("trained_timesteps", 0))
@@ -342,7 +346,7 @@ class RLlibPolicy:
         path = checkpoint.joinpath(*MODULE_PATH)
         if not path.is_dir():
             raise EvaluationError(f"{checkpoint}: not an RLlib checkpoint (no {path})")
-        self.module = RLModule.from_checkpoint(str(path))
+        self.module = RLModule.from_checkpoint(str(path.resolve()))
         self.observation_space = self.module.observation_space
         self.action_space = self.module.action_space
         self._flatten = isinstance(env.observation_space, spaces.Dict)

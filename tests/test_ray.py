@@ -90,10 +90,12 @@ TRAIN = ["train", "--engine", "rllib", "--algo", "ppo", "--obs-mode", "truth", "
 
 @pytest.fixture(scope="module")
 def rllib_run(local_ray, tmp_path_factory):  # type: ignore[no-untyped-def]
-    """A run of two iterations (2 runners x 256 steps each)."""
-    out = tmp_path_factory.mktemp("rllib") / "run"
-    assert cli.main([*TRAIN, "--out", str(out), "--timesteps", "600"]) == 0
-    return out
+    """A run of two iterations (2 runners x 256 steps each), given a relative --out."""
+    base = tmp_path_factory.mktemp("rllib")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(base)
+        assert cli.main([*TRAIN, "--out", "run", "--timesteps", "600"]) == 0
+    return base / "run"
 
 
 def _progress_steps(out: Path) -> list[int]:
