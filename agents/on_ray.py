@@ -47,6 +47,7 @@ import importlib
 import logging
 import os
 import shutil
+import socket
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -101,6 +102,7 @@ def connected(address: str | None, num_cpus: int | None, error: type[Exception])
         kwargs["num_cpus"] = max(num_cpus or 0, os.cpu_count() or 1)
     else:
         kwargs["address"] = address
+        _check_reachable(address or os.environ["RAY_ADDRESS"], address is None, error)
     try:
         ray.init(**kwargs)
     except (ConnectionError, ValueError, RuntimeError) as exc:
@@ -110,6 +112,28 @@ def connected(address: str | None, num_cpus: int | None, error: type[Exception])
         yield ray
     finally:
         ray.shutdown()
+
+
+def _check_reachable(address: str, from_env: bool, error: type[Exception]) -> None:
+    """Raise ``error`` if nothing listens at a ``HOST:PORT`` Ray address (5 s at most).
+
+    ``ray.init`` on an address where nothing listens retries for ever, printing its C++
+    client's warnings; this says in one line what is wrong instead. ``auto`` and other
+    forms are left to Ray.
+    """
+    where = f"RAY_ADDRESS={address}" if from_env else address
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or address == "auto":
+        return
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=5.0):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        raise error(
+            f"{where}: no Ray cluster answers there ({reason}); start one with "
+            "`ray start --head` and give the address it prints"
+        ) from None
 
 
 def ray_version() -> str:
@@ -236,6 +260,9 @@ def _ppo_config(cfg: TrainConfig) -> Any:
         .training(**training)
         .rl_module(model_config={"fcnet_hiddens": hp["fcnet_hiddens"]})
         .learners(num_learners=0)
+        # a runner that fails ends the run, with its error: a restart would hide a broken
+        # env (and Ray logs an error line for actors it may restart)
+        .fault_tolerance(restart_failed_env_runners=False)
         .debugging(seed=cfg.seed)
     )
 
@@ -287,6 +314,7 @@ def train_rllib(
     # RLlib warns on every build that PPO runs on its new API stack, which is chosen here
     logging.getLogger("ray.rllib.algorithms.algorithm_config").setLevel(logging.ERROR)
     with connected(address, cfg.n_envs + 1, TrainingError):
+        write_json(doc, out / CONFIG)
         register_envs()
         from ray.rllib.algorithms.algorithm import Algorithm
         from tensorboardX import SummaryWriter
@@ -346,7 +374,14 @@ class RLlibPolicy:
         path = checkpoint.joinpath(*MODULE_PATH)
         if not path.is_dir():
             raise EvaluationError(f"{checkpoint}: not an RLlib checkpoint (no {path})")
-        self.module = RLModule.from_checkpoint(str(path.resolve()))
+        # RLlib's own checkpoint loader builds the module in a way it calls deprecated
+        quiet = logging.getLogger("ray.rllib.core.rl_module.rl_module")
+        level = quiet.level
+        quiet.setLevel(logging.ERROR)
+        try:
+            self.module = RLModule.from_checkpoint(str(path.resolve()))
+        finally:
+            quiet.setLevel(level)
         self.observation_space = self.module.observation_space
         self.action_space = self.module.action_space
         self._flatten = isinstance(env.observation_space, spaces.Dict)

@@ -282,8 +282,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             doc = _config_doc(cfg, env, prior)
         from agents.on_ray import rllib_hyperparameters, train_rllib
 
-        doc["hyperparameters"] = rllib_hyperparameters(cfg.n_envs)
-        write_json(doc, cfg_path)
+        doc["hyperparameters"] = rllib_hyperparameters(cfg.n_envs)  # written once Ray is up
 
         return train_rllib(cfg, out, doc, resume, cfg.ray_address)
     algo_cls = _algo_class(cfg.algo)

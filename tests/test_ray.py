@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -17,6 +20,28 @@ from agents.on_ray import connected, evaluate_on_ray, make_rllib_env  # noqa: E4
 from agents.train import TrainConfig, TrainingError  # noqa: E402
 
 FAST = ["--env-option", "warmup=5.0"]
+
+
+def _cli(args: list[str], **env: str) -> subprocess.CompletedProcess[str]:
+    """The command in a process of its own, with a time limit: Ray's own wait never ends."""
+    code = "import sys; from agents.cli import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
+                          timeout=120, env={**os.environ, **env})  # fmt: skip
+
+
+def test_an_address_where_no_ray_answers_is_one_line_at_once(tmp_path: Path) -> None:
+    res = _cli(["evaluate", "--ray", "127.0.0.1:1", "--agent", "cautious", "--episodes", "2"])
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.strip() == (
+        "roundabout evaluate: error: 127.0.0.1:1: no Ray cluster answers there (Connection "
+        "refused); start one with `ray start --head` and give the address it prints"
+    )
+    out = tmp_path / "run"
+    res = _cli(["train", "--engine", "rllib", "--out", str(out), "--timesteps", "10", *FAST],
+               RAY_ADDRESS="no-such-host.invalid:6379")  # fmt: skip
+    assert res.returncode == 2, res.stderr
+    assert "error: RAY_ADDRESS=no-such-host.invalid:6379: no Ray cluster answers" in res.stderr
+    assert not (out / "config.json").exists()  # nothing half-made to --resume from
 
 
 @pytest.fixture(scope="module")
