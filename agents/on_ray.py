@@ -70,6 +70,18 @@ CHECKPOINTS = "checkpoints"
 MODULE_PATH = ("learner_group", "learner", "rl_module", "default_policy")
 
 
+@contextlib.contextmanager
+def _quiet(logger: str) -> Iterator[None]:
+    """Only errors from ``logger`` while the block runs (RLlib's warnings about itself)."""
+    log = logging.getLogger(logger)
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
 def require_ray(error: type[Exception]) -> Any:
     """The ``ray`` module, or ``error`` saying how to install it."""
     try:
@@ -99,6 +111,9 @@ def connected(address: str | None, num_cpus: int | None, error: type[Exception])
         "runtime_env": {"env_vars": {"PYTHONPATH": _pythonpath()}},
     }
     if address is None and not os.environ.get("RAY_ADDRESS"):
+        # "local": a new Ray of this process's own, even where `ray start` left one
+        # (ray.init() would join it, or fail on a stale record of one that has gone)
+        kwargs["address"] = "local"
         kwargs["num_cpus"] = max(num_cpus or 0, os.cpu_count() or 1)
     else:
         kwargs["address"] = address
@@ -106,8 +121,8 @@ def connected(address: str | None, num_cpus: int | None, error: type[Exception])
     try:
         ray.init(**kwargs)
     except (ConnectionError, ValueError, RuntimeError) as exc:
-        where = address or os.environ.get("RAY_ADDRESS")
-        raise error(f"cannot connect to the Ray cluster at {where}: {exc}") from None
+        where = address or os.environ.get("RAY_ADDRESS") or "a local Ray"
+        raise error(f"cannot start or join Ray ({where}): {exc}") from None
     try:
         yield ray
     finally:
@@ -375,13 +390,8 @@ class RLlibPolicy:
         if not path.is_dir():
             raise EvaluationError(f"{checkpoint}: not an RLlib checkpoint (no {path})")
         # RLlib's own checkpoint loader builds the module in a way it calls deprecated
-        quiet = logging.getLogger("ray.rllib.core.rl_module.rl_module")
-        level = quiet.level
-        quiet.setLevel(logging.ERROR)
-        try:
+        with _quiet("ray._common.deprecation"):
             self.module = RLModule.from_checkpoint(str(path.resolve()))
-        finally:
-            quiet.setLevel(level)
         self.observation_space = self.module.observation_space
         self.action_space = self.module.action_space
         self._flatten = isinstance(env.observation_space, spaces.Dict)
