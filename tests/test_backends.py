@@ -15,12 +15,15 @@ import numpy as np
 import pytest
 
 import roundabout_env  # noqa: F401  (registers the ids)
+from predictor.roadmap import load_sumo_net
+from roundabout_env import sumo_adapter as sa
 from roundabout_env.scenarios import get_scenario
 from roundabout_env.sumo_adapter import (
     ProcessSimulation,
     SimulationError,
     SumoConfig,
     SumoSimulation,
+    VehicleStates,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,24 +58,107 @@ def test_process_backend_gives_libsumos_traffic_while_libsumo_runs_here() -> Non
     assert not remote.running
 
 
-def test_process_backend_drives_the_ego_and_reports_its_crash() -> None:
-    sims = [SumoSimulation(_config()), SumoSimulation(_config(backend="process"))]
-    runs = []
-    for sim in sims:
-        sim.start(seed=2)
-        try:
-            sim.advance(300)
-            edges = sim.vehicle_route(sim.states().ids[0])  # a route the net can drive
-            sim.add_ego(edges, depart_speed=5.0)
-            # full speed from the start: without safety checks it drives into whatever is ahead
-            steps = sim.drive_ego([15.0] * 300)
-            runs.append((len(steps), steps[-1][0].xy.copy(), steps[-1][1]))
-            assert sim.colliding_vehicles() == steps[-1][1]
-        finally:
-            sim.close()
-    assert runs[0][0] == runs[1][0] < 300  # it stopped early, at the same step
-    np.testing.assert_array_equal(runs[0][1], runs[1][1])
-    assert runs[0][2] == runs[1][2]
+def _bare(**kw: object) -> SumoConfig:
+    return SumoConfig(get_scenario("paper").net_file, (), **kw)  # type: ignore[arg-type]
+
+
+def _a_route() -> tuple[str, ...]:
+    return next(iter(load_sumo_net(get_scenario("paper").net_file).od_routes().values()))
+
+
+@pytest.mark.parametrize("backend", ["libsumo", "process"])
+def test_drive_ego_stops_at_the_crash_and_reports_it(backend: str) -> None:
+    """A stopped car 50 m ahead of the ego at 10 m/s with no safety checks: it hits it."""
+    sim = SumoSimulation(_bare(backend=backend))
+    sim.start(seed=1)
+    try:
+        route = _a_route()
+        sim.add_vehicle("blocker", route, depart_pos=60.0)
+        sim.set_speed("blocker", 0.0)
+        sim.add_ego(route, depart_pos=10.0, depart_speed=10.0)
+        assert "ego" in sim.step().ids
+        steps = sim.drive_ego([10.0] * 150)
+        assert len(steps) < 150 and "ego" in steps[-1][1]  # it stopped at the crash
+        assert all("ego" not in hit for _, hit in steps[:-1])
+        assert sim.colliding_vehicles() == steps[-1][1]
+    finally:
+        sim.close()
+
+
+def test_process_steps_report_their_collisions() -> None:
+    sim = SumoSimulation(_bare(backend="process"))
+    sim.start(seed=1)
+    try:
+        route = _a_route()
+        sim.add_vehicle("blocker", route, depart_pos=60.0)
+        sim.set_speed("blocker", 0.0)
+        sim.add_ego(route, depart_pos=10.0, depart_speed=10.0)
+        crashed: set[str] = set()
+        for _ in range(150):
+            sim.set_ego_speed(10.0)
+            sim.step()
+            crashed |= sim.colliding_vehicles()
+        assert "ego" in crashed
+    finally:
+        sim.close()
+
+
+def test_at_exit_ends_every_helper(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(sa, "_IDLE_WORKERS", [])
+    monkeypatch.setattr(sa, "_ALL_WORKERS", [])
+    sim = SumoSimulation(_bare(backend="process"))
+    sim.start(seed=1)
+    assert isinstance(sim, ProcessSimulation) and sim._worker is not None
+    proc = sim._worker.proc
+    sim.close()  # idle now, kept for the next simulation
+    assert proc.poll() is None
+    sa._at_exit()
+    assert proc.poll() is not None
+
+
+def test_a_forked_child_gets_no_helper_of_its_parent() -> None:
+    sim = SumoSimulation(_bare(backend="process"))
+    sim.start(seed=1)
+    sim.close()  # its helper is idle now
+    assert sa._IDLE_WORKERS
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.write(w, pickle.dumps((len(sa._IDLE_WORKERS), len(sa._ALL_WORKERS))))
+        os._exit(0)
+    os.close(w)
+    with os.fdopen(r, "rb") as f:
+        got = pickle.loads(f.read())
+    os.waitpid(pid, 0)
+    assert got == (0, 0)
+
+
+def test_the_second_env_keeps_the_step_length() -> None:
+    a = gym.make("Roundabout-v0", warmup=5.0, step_length=0.05)
+    b = gym.make("Roundabout-v0", warmup=5.0, step_length=0.05)
+    try:
+        o1, _ = a.reset(seed=3)
+        o2, _ = b.reset(seed=3)
+        assert b.unwrapped._sim.config.step_length == 0.05
+        np.testing.assert_array_equal(o1, o2)
+    finally:
+        a.close()
+        b.close()
+
+
+def test_a_collision_in_the_step_the_ego_leaves_is_no_success() -> None:
+    env = gym.make("Roundabout-v0", warmup=5.0)
+    try:
+        env.reset(seed=0)
+        inner = env.unwrapped
+        t = inner._states.time + 0.1
+        gone = VehicleStates(t, (), np.zeros((0, 2)), np.zeros(0), np.zeros(0), (),
+                             np.zeros(0), np.zeros(0))  # fmt: skip
+        inner._sim.drive_ego = lambda speeds: [(gone, {"ego"})]
+        _, _, term, _, info = env.step(2)
+        assert term and info["collision"] and not info["is_success"]
+    finally:
+        env.close()
 
 
 def test_process_backend_errors_come_back_as_the_adapters_own() -> None:

@@ -64,6 +64,8 @@ def test_the_view_holds_the_ego_anywhere_and_the_ring_ahead_of_it() -> None:
             if radius < gap <= ring_seen:  # the ring's near side is in view, with the ego
                 near_side = centre + (radius - 1.0) * way
                 assert _inside(limits, near_side, angle, margin=0.0), (gap, angle)
+    for gap in (150.0, 300.0, 600.0):  # far out, the view stays a view, not the whole net
+        assert render.view(road, centre + np.array([gap, 0.0]))[1] <= MAX_HALF_VIEW
 
 
 def _episode(env: gym.Env[Any, Any], seed: int, forward: bool) -> tuple[int, float]:

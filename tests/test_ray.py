@@ -44,6 +44,32 @@ def test_an_address_where_no_ray_answers_is_one_line_at_once(tmp_path: Path) -> 
     assert not (out / "config.json").exists()  # nothing half-made to --resume from
 
 
+def test_train_hands_the_ray_address_to_rllib(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import agents.on_ray as on_ray
+
+    seen = []
+
+    def spy(cfg, out, doc, resume, address=None):  # type: ignore[no-untyped-def]
+        seen.append(address)
+        return {**doc, "trained_timesteps": 0, "wall_seconds": 0.0}
+
+    monkeypatch.setattr(on_ray, "train_rllib", spy)
+    assert cli.main(["train", "--engine", "rllib", "--obs-mode", "truth", *FAST, "--out",
+                     str(tmp_path / "r"), "--timesteps", "10", "--no-progress",
+                     "--ray-address", "10.1.2.3:6379"]) == 0  # fmt: skip
+    assert seen == ["10.1.2.3:6379"]
+
+
+def test_the_run_of_an_rllib_final_checkpoint_is_its_parent(tmp_path: Path) -> None:
+    from agents.train import _run_dir, load_run_config
+
+    (tmp_path / "run" / "rllib").mkdir(parents=True)
+    doc = {"engine": "rllib", "algo": "ppo", "obs_mode": "truth", "env_id": "Roundabout-v0"}
+    (tmp_path / "run" / "config.json").write_text(json.dumps(doc))
+    assert _run_dir(tmp_path / "run" / "rllib") == tmp_path / "run"
+    assert load_run_config(tmp_path / "run" / "rllib")["engine"] == "rllib"
+
+
 @pytest.fixture(scope="module")
 def local_ray():  # type: ignore[no-untyped-def]
     """One local Ray (2 CPUs) for the module: each start costs about 10 s here."""

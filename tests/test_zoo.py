@@ -68,6 +68,7 @@ def test_hyperparams_are_those_of_roundabout_train(algo: str) -> None:
         assert entry["env_kwargs"] == defaults.options, env_id
         assert entry["env_wrapper"] == "agents.train.wrap_for_training"
         assert entry["normalize"] is False
+        assert entry["monitor_kwargs"] == "dict(info_keywords=('is_success',))"  # success rates
         algo_keys = {k: v for k, v in entry.items() if k not in ZOO_KEYS}
         if "policy_kwargs" in algo_keys:
             algo_keys["policy_kwargs"] = eval(algo_keys["policy_kwargs"])  # as rl_zoo3 does
