@@ -209,6 +209,16 @@ def test_rllib_policy_acts_as_its_module_says(rllib_run: Path) -> None:
             assert got == want
             actions.append(got)
             obs, *_ = env.step(got)
+        # a Dict observation is flattened as RLlib's env runner saw it
+        from agents.train import wrap_for_training
+
+        as_dict = wrap_for_training(gym.make("Roundabout-v0", obs_mode="truth", warmup=5.0,
+                                             obs_format="dict"))  # fmt: skip
+        dict_policy = load_model(rllib_run, as_dict)
+        dict_obs, _ = as_dict.reset(seed=4)
+        flat = gym.spaces.flatten(as_dict.observation_space, dict_obs)
+        assert dict_policy.predict(dict_obs)[0] == policy.predict(flat)[0]
+        as_dict.close()
         bad = make_rllib_env("Roundabout-v0", {"obs_mode": "truth", "neighbours": 3})
         with pytest.raises(EvaluationError, match="trained for observations"):
             load_model(rllib_run, bad)
