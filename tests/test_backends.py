@@ -66,16 +66,22 @@ def _a_route() -> tuple[str, ...]:
     return next(iter(load_sumo_net(get_scenario("paper").net_file).od_routes().values()))
 
 
+def _ego_behind_a_stopped_car(backend: str) -> SumoSimulation:
+    """A started SUMO with a car stopped 60 m along a route and the ego 10 m along it."""
+    sim = SumoSimulation(_bare(backend=backend))
+    sim.start(seed=1)
+    route = _a_route()
+    sim.add_vehicle("blocker", route, depart_pos=60.0)
+    sim.set_speed("blocker", 0.0)
+    sim.add_ego(route, depart_pos=10.0, depart_speed=10.0)
+    return sim
+
+
 @pytest.mark.parametrize("backend", ["libsumo", "process"])
 def test_drive_ego_stops_at_the_crash_and_reports_it(backend: str) -> None:
     """A stopped car 50 m ahead of the ego at 10 m/s with no safety checks: it hits it."""
-    sim = SumoSimulation(_bare(backend=backend))
-    sim.start(seed=1)
+    sim = _ego_behind_a_stopped_car(backend)
     try:
-        route = _a_route()
-        sim.add_vehicle("blocker", route, depart_pos=60.0)
-        sim.set_speed("blocker", 0.0)
-        sim.add_ego(route, depart_pos=10.0, depart_speed=10.0)
         assert "ego" in sim.step().ids
         steps = sim.drive_ego([10.0] * 150)
         assert len(steps) < 150 and "ego" in steps[-1][1]  # it stopped at the crash
@@ -86,13 +92,8 @@ def test_drive_ego_stops_at_the_crash_and_reports_it(backend: str) -> None:
 
 
 def test_process_steps_report_their_collisions() -> None:
-    sim = SumoSimulation(_bare(backend="process"))
-    sim.start(seed=1)
+    sim = _ego_behind_a_stopped_car("process")
     try:
-        route = _a_route()
-        sim.add_vehicle("blocker", route, depart_pos=60.0)
-        sim.set_speed("blocker", 0.0)
-        sim.add_ego(route, depart_pos=10.0, depart_speed=10.0)
         crashed: set[str] = set()
         for _ in range(150):
             sim.set_ego_speed(10.0)
