@@ -295,9 +295,12 @@ def test_human_render_draws_into_a_window_without_returning_frames() -> None:
     matplotlib.use("Agg")  # no display on CI: the window is a figure that is never shown
     import matplotlib.pyplot as plt
 
-    env = gym.make("Roundabout-v0", render_mode="human", warmup=10.0)
-    try:
+    # without a display, or on Agg, it says so once and draws all the same (at make when
+    # there is no display, at the first frame on Agg: tests/test_frames.py)
+    with pytest.warns(UserWarning, match="cannot show frames here"):
+        env = gym.make("Roundabout-v0", render_mode="human", warmup=10.0)
         env.reset(seed=2)  # reset and step draw by themselves in human mode
+    try:
         window = env.unwrapped._window
         assert window is not None and plt.fignum_exists(window.number)
         env.step(2)
