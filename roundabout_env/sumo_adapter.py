@@ -533,8 +533,7 @@ class SumoSimulation:
 
     def set_speed(self, vehicle_id: str, speed: float) -> None:
         """Command a vehicle's speed (m/s) from the next step on."""
-        if not math.isfinite(speed) or speed < 0:
-            raise ValueError(f"speed must be finite and >= 0 m/s, got {speed!r}")
+        _check_speed(speed)
         self._require().vehicle.setSpeed(vehicle_id, float(speed))
 
     def set_ego_speed(self, speed: float) -> None:
@@ -603,10 +602,14 @@ class ProcessSimulation(SumoSimulation):
     def running(self) -> bool:
         return self._worker is not None and self._pid == os.getpid()
 
-    def _call(self, op: str, *args: Any, **kwargs: Any) -> Any:
+    def _here(self) -> _Worker:
+        """The helper of this simulation, if it runs and was started by this process."""
         if self._worker is None or self._pid != os.getpid():
             raise SimulationError("the simulation is not running: call start() first")
-        return self._worker.call(op, *args, **kwargs)
+        return self._worker
+
+    def _call(self, op: str, *args: Any, **kwargs: Any) -> Any:
+        return self._here().call(op, *args, **kwargs)
 
     @override
     def start(self, seed: int | None = None, rng: np.random.Generator | None = None) -> None:
@@ -674,8 +677,7 @@ class ProcessSimulation(SumoSimulation):
     @override
     def drive_ego(self, speeds: Sequence[float]) -> list[tuple[VehicleStates, set[str]]]:
         for speed in speeds:
-            if not math.isfinite(speed) or speed < 0:
-                raise ValueError(f"speed must be finite and >= 0 m/s, got {speed!r}")
+            _check_speed(speed)
         out: list[tuple[VehicleStates, set[str]]] = self._call("drive_ego", list(speeds))
         if out:
             self._colliding = out[-1][1]
@@ -683,11 +685,8 @@ class ProcessSimulation(SumoSimulation):
 
     @override
     def set_speed(self, vehicle_id: str, speed: float) -> None:
-        if not math.isfinite(speed) or speed < 0:
-            raise ValueError(f"speed must be finite and >= 0 m/s, got {speed!r}")
-        if self._worker is None or self._pid != os.getpid():
-            raise SimulationError("the simulation is not running: call start() first")
-        self._worker.post("set_speed", vehicle_id, float(speed))
+        _check_speed(speed)
+        self._here().post("set_speed", vehicle_id, float(speed))
 
     @override
     def vehicle_route(self, vehicle_id: str) -> tuple[str, ...]:
@@ -804,6 +803,12 @@ def _after_fork_in_child() -> None:
 
 
 os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+def _check_speed(speed: float) -> None:
+    """Raise ValueError unless ``speed`` is a finite, non-negative m/s value."""
+    if not math.isfinite(speed) or speed < 0:
+        raise ValueError(f"speed must be finite and >= 0 m/s, got {speed!r}")
 
 
 def _import_backend(name: str) -> Any:
