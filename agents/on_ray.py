@@ -342,11 +342,8 @@ def train_rllib(
         writer = SummaryWriter(str(out / "tb"))
         t0, wall0 = time.perf_counter(), float(doc.get("wall_seconds", 0.0))
         steps = done_before = int(doc.get("trained_timesteps", 0))
-        next_checkpoint = (
-            (steps // cfg.checkpoint_every + 1) * cfg.checkpoint_every
-            if (cfg.checkpoint_every)
-            else None
-        )
+        every = cfg.checkpoint_every
+        saved = steps // every if every else 0  # checkpoints due so far, counted in steps
         try:
             while steps < cfg.timesteps:
                 result = algo.train()
@@ -363,9 +360,9 @@ def train_rllib(
                 if cfg.progress:
                     ret = runners.get("episode_return_mean", float("nan"))
                     print(f"{steps}/{cfg.timesteps} steps, mean episode return {ret:.2f}")
-                if next_checkpoint is not None and steps >= next_checkpoint:
+                if every and steps // every > saved:
                     _save(algo, out / CHECKPOINTS / f"step_{steps}")
-                    next_checkpoint = (steps // cfg.checkpoint_every + 1) * cfg.checkpoint_every
+                    saved = steps // every
             _save(algo, out / FINAL)
         finally:
             writer.close()
