@@ -1,10 +1,15 @@
 """Trajectory tables: the CSV interchange format, its validation, atomic output and noise.
 
 A trajectory table has one row per track and time (see docs/conventions.md):
-``track_id,time,x,y,heading`` are required; ``speed,yaw_rate,lane_id,policy`` are
-optional ground-truth columns; any other column is kept as an *extra* (``std_*`` columns
-as numbers, the rest as text) so that a command that only changes a few columns writes
-the others back unchanged.
+``track_id,time,x,y,heading`` are required; ``speed,yaw_rate,lane_id,policy,indicator``
+are optional ground-truth columns; any other column is kept as an *extra* (``std_*``
+columns as numbers, the rest as text) so that a command that only changes a few columns
+writes the others back unchanged.
+
+``indicator`` is the turn indicator a car shows (``none``, ``right``, ``left`` in the
+file; held as the int8 codes 0, 1, 2 of :mod:`predictor.indicators`): SUMO's ground truth
+from ``roundabout record --indicator``, or what a sensor saw after ``roundabout noisify``
+with an indicator model. A file without it reads as before (``Tracks.indicator`` None).
 
 Units: time s, x and y m, heading rad (counter-clockwise from +x), speed m/s,
 yaw_rate rad/s.
@@ -25,8 +30,11 @@ from typing import IO, Any, BinaryIO, Literal, TextIO, overload
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from predictor.indicators import INDICATOR_NAMES, IndicatorModel, sense
+
 __all__ = [
     "DEFAULT_FLOAT_FORMATS",
+    "INDICATORS",
     "NUMERIC_COLUMNS",
     "OPTIONAL_COLUMNS",
     "POLICIES",
@@ -46,6 +54,7 @@ __all__ = [
     "located",
     "noisify",
     "read_tracks",
+    "sense_indicators",
     "wrap_angle",
     "write_tracks",
 ]
@@ -58,7 +67,7 @@ IndexArray = NDArray[np.intp]
 REQUIRED_COLUMNS: tuple[str, ...] = ("track_id", "time", "x", "y", "heading")
 """Columns every trajectory file must have, in output order."""
 
-OPTIONAL_COLUMNS: tuple[str, ...] = ("speed", "yaw_rate", "lane_id", "policy")
+OPTIONAL_COLUMNS: tuple[str, ...] = ("speed", "yaw_rate", "lane_id", "policy", "indicator")
 """Optional ground-truth columns, in output order (after the required ones)."""
 
 NUMERIC_COLUMNS: frozenset[str] = frozenset({"time", "x", "y", "heading", "speed", "yaw_rate"})
@@ -66,6 +75,10 @@ NUMERIC_COLUMNS: frozenset[str] = frozenset({"time", "x", "y", "heading", "speed
 
 POLICIES: tuple[str, ...] = ("lane_keep", "merge")
 """The allowed values of the ``policy`` column."""
+
+INDICATORS: tuple[str, ...] = INDICATOR_NAMES
+"""The allowed values of the ``indicator`` column, in code order (``none`` is 0, ``right``
+1, ``left`` 2: :data:`predictor.indicators.INDICATOR_NAMES`)."""
 
 DEFAULT_FLOAT_FORMATS: Mapping[str, str] = {
     "time": "%.6f",
@@ -229,6 +242,8 @@ class Tracks:
         yaw_rate: (N,) float64 yaw rate, rad/s, or None.
         lane_id: (N,) str lane id, or None.
         policy: (N,) str policy (``lane_keep`` or ``merge``), or None.
+        indicator: (N,) int8 turn indicator codes (0 none, 1 right, 2 left), or None;
+            given as codes or as the names ``none``, ``right``, ``left``.
         extra: Other columns in output order, each (N,): ``std_*`` columns float64, columns
             read from a file otherwise str; int, bool and float arrays are accepted too.
     """
@@ -242,6 +257,7 @@ class Tracks:
     yaw_rate: FloatArray | None = None
     lane_id: StrArray | None = None
     policy: StrArray | None = None
+    indicator: NDArray[np.int8] | None = None
     extra: Mapping[str, NDArray[Any]] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -261,6 +277,8 @@ class Tracks:
             if value is None:
                 continue
             set_(self, name, _column(name, np.asarray(value, dtype=np.str_), n))
+        if self.indicator is not None:
+            set_(self, "indicator", _column("indicator", _indicator_codes(self.indicator), n))
         extra: dict[str, NDArray[Any]] = {}
         for name, value in self.extra.items():
             if not isinstance(name, str) or not name.strip():
@@ -373,6 +391,7 @@ class Tracks:
             yaw_rate=pick(self.yaw_rate),
             lane_id=pick(self.lane_id),
             policy=pick(self.policy),
+            indicator=pick(self.indicator),
             extra={k: v[index] for k, v in self.extra.items()},
         )
 
@@ -403,6 +422,35 @@ def _column(name: str, arr: NDArray[Any], n: int) -> NDArray[Any]:
     if arr.shape != (n,):
         raise ValueError(f"column {name!r} has shape {arr.shape}, expected ({n},)")
     return arr
+
+
+def _indicator_codes(value: ArrayLike) -> NDArray[np.int8]:
+    """int8 codes of an indicator column given as codes or names; ValueError at a bad row."""
+    arr = np.asarray(value)
+    if arr.dtype.kind in "UO":
+        names = arr.astype(np.str_)
+        codes = np.zeros(names.shape, dtype=np.int8)
+        known = np.zeros(names.shape, dtype=bool)
+        for code, name in enumerate(INDICATORS):
+            hit = names == name
+            codes[hit], known[hit] = code, True
+        if not np.all(known):
+            i = int(np.argmax(~known.reshape(-1)))
+            raise ValueError(
+                f"unknown indicator {str(names.reshape(-1)[i])!r} at row {i}; expected one of "
+                f"{INDICATORS}"
+            )
+        return codes
+    if arr.dtype.kind not in "iu" and arr.size:
+        raise ValueError(f"column 'indicator' must hold codes or names, got dtype {arr.dtype}")
+    bad = ((arr < 0) | (arr >= len(INDICATORS))).reshape(-1)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise ValueError(
+            f"unknown indicator code {arr.reshape(-1)[i].item()!r} at row {i}; "
+            "expected 0 (none), 1 (right) or 2 (left)"
+        )
+    return arr.astype(np.int8, copy=False)
 
 
 def _step_tolerance(step: float) -> float:
@@ -558,10 +606,11 @@ def read_tracks(path: StrPath) -> Tracks:
     file exists and is UTF-8 text with a header line; the required columns
     ``track_id,time,x,y,heading`` are present and no column name is repeated; every row has
     as many fields as the header; numeric columns (time, x, y, heading, speed, yaw_rate,
-    ``std_*``) hold finite numbers; ``policy`` is ``lane_keep`` or ``merge``; track ids are
-    not empty. Rows of different tracks may be interleaved, but each track's own rows must
-    have strictly increasing time, with a uniform step where a gap of a whole number of
-    steps (missing measurements) is allowed; all tracks must share that step (tolerance
+    ``std_*``) hold finite numbers; ``policy`` is ``lane_keep`` or ``merge``;
+    ``indicator`` is ``none``, ``right`` or ``left``; track ids are not empty. Rows of
+    different tracks may be interleaved, but each track's own rows must have strictly
+    increasing time, with a uniform step where a gap of a whole number of steps (missing
+    measurements) is allowed; all tracks must share that step (tolerance
     :data:`TIME_STEP_RTOL` of the step, at least :data:`TIME_STEP_ATOL` s, per step), and
     the step must be plausible for seconds, from :data:`TIME_STEP_MIN` (1 ms) to
     :data:`TIME_STEP_MAX` (10 s): a step of 100 is refused as time in milliseconds, with
@@ -638,6 +687,7 @@ def _parse(name: str, reader: Any) -> Tracks:
     id_col = header.index("track_id")
     time_col = header.index("time")
     policy_col = header.index("policy") if "policy" in seen else -1
+    indicator_col = header.index("indicator") if "indicator" in seen else -1
     numeric = [j for j, c in enumerate(header) if _is_numeric_column(c)]
     rows: list[list[str]] = []
     lines: list[int] = []
@@ -645,10 +695,10 @@ def _parse(name: str, reader: Any) -> Tracks:
         if not _blank(fields):
             rows.append(fields)
             lines.append(reader.line_num)
-    columns = _fast_columns(rows, ncol, numeric, id_col, time_col, policy_col)
+    columns = _fast_columns(rows, ncol, numeric, id_col, time_col, policy_col, indicator_col)
     if columns is None:  # something is wrong: find and name it, row by row
         columns = _checked_columns(name, header, rows, lines, numeric, id_col, time_col,
-                                   policy_col)  # fmt: skip
+                                   policy_col, indicator_col)  # fmt: skip
     floats, texts = columns
     arrays: dict[str, NDArray[Any]] = {
         c: floats[j] if j in floats else texts[j] for j, c in enumerate(header)
@@ -663,6 +713,7 @@ def _parse(name: str, reader: Any) -> Tracks:
         yaw_rate=arrays.pop("yaw_rate", None),
         lane_id=arrays.pop("lane_id", None),
         policy=arrays.pop("policy", None),
+        indicator=arrays.pop("indicator", None),
         extra=arrays,
     )
     try:
@@ -679,13 +730,14 @@ def _fast_columns(
     id_col: int,
     time_col: int,
     policy_col: int,
+    indicator_col: int,
 ) -> tuple[dict[int, NDArray[np.float64]], dict[int, NDArray[np.str_]]] | None:
     """The columns of a valid table by whole-column conversions; None if anything is off.
 
     Checks what :func:`_checked_columns` checks (field counts, finite numbers, non-empty
-    track ids, known policies, time increasing within each track), but a column at a
-    time, so a valid file of 70,000 rows reads in a fraction of the row-by-row time; on
-    any failure the row-by-row pass finds and names it.
+    track ids, known policies and indicators, time increasing within each track), but a
+    column at a time, so a valid file of 70,000 rows reads in a fraction of the row-by-row
+    time; on any failure the row-by-row pass finds and names it.
     """
     if any(len(f) != ncol for f in rows):
         return None
@@ -708,6 +760,11 @@ def _fast_columns(
         if not np.all(np.isin(pol, POLICIES)):
             return None
         texts[policy_col] = pol
+    if indicator_col >= 0:
+        ind = np.char.strip(texts[indicator_col])
+        if not np.all(np.isin(ind, INDICATORS)):
+            return None
+        texts[indicator_col] = ind
     if len(rows) > 1:
         order = np.lexsort((np.arange(len(rows)), ids))  # by track, then file order
         same = ids[order][1:] == ids[order][:-1]
@@ -725,6 +782,7 @@ def _checked_columns(
     id_col: int,
     time_col: int,
     policy_col: int,
+    indicator_col: int,
 ) -> tuple[dict[int, NDArray[np.float64]], dict[int, NDArray[np.str_]]]:
     """The columns, row by row, raising a :class:`TrackFileError` at the first bad value."""
     ncol = len(header)
@@ -764,6 +822,17 @@ def _checked_columns(
                     column="policy",
                 )
             fields[policy_col] = pol
+        if indicator_col >= 0:
+            ind = fields[indicator_col].strip()
+            if ind not in INDICATORS:
+                raise TrackFileError(
+                    name,
+                    f"unknown indicator {_show(fields[indicator_col])}; expected 'none', "
+                    "'right' or 'left'",
+                    row=line,
+                    column="indicator",
+                )
+            fields[indicator_col] = ind
         t = floats[time_col][-1]
         prev = last.get(tid)
         if prev is not None and t <= prev[0]:
@@ -921,6 +990,11 @@ def _format_column(name: str, arr: NDArray[Any], fmt: str | None) -> list[str]:
     return [str(v) for v in arr.tolist()]
 
 
+def _indicator_names(codes: NDArray[np.int8]) -> list[str]:
+    names = np.array(INDICATORS)
+    return names[codes.astype(np.intp)].tolist()  # type: ignore[no-any-return]
+
+
 def write_tracks(
     tracks: Tracks, path: StrPath, float_format: Mapping[str, str] | None = None
 ) -> None:
@@ -929,7 +1003,8 @@ def write_tracks(
     Columns in :meth:`Tracks.columns` order. Numeric columns use
     :data:`DEFAULT_FLOAT_FORMATS` (``time %.6f``, ``x y %.4f``, ``heading %.6f``,
     ``speed %.4f``, ``yaw_rate %.6f``; other float columns such as ``std_*`` ``%.6f``), so
-    the same table always gives byte-identical files. Lines end with ``\n``.
+    the same table always gives byte-identical files; ``indicator`` codes as their names
+    (``none``, ``right``, ``left``). Lines end with ``\n``.
 
     Args:
         tracks: The table.
@@ -952,7 +1027,12 @@ def write_tracks(
             raise ValueError(f"float_format for {col!r} is not a float format: {fmt!r}") from None
         formats[col] = fmt
     check_writable(path)
-    cells = [_format_column(c, tracks.column(c), formats.get(c)) for c in columns]
+    cells = [
+        _indicator_names(tracks.column(c))
+        if c == "indicator"
+        else _format_column(c, tracks.column(c), formats.get(c))
+        for c in columns
+    ]
     with atomic_output(path, "w") as handle:
         writer = csv.writer(handle, lineterminator="\n")
         writer.writerow(columns)
@@ -1002,6 +1082,7 @@ def noisify(
     heading_std: float = 0.5,
     *,
     rng: np.random.Generator,
+    indicator_model: IndicatorModel | None = None,
 ) -> Tracks:
     """Add the paper's measurement noise (eq. 14) to positions and headings.
 
@@ -1015,29 +1096,87 @@ def noisify(
     track layout. Ground-truth and extra columns (speed, yaw_rate, lane_id, policy, ...)
     are kept unchanged.
 
+    With ``indicator_model``, the ``indicator`` column becomes what a sensor reports
+    (:func:`predictor.indicators.sense`): each track's driver complies (signals at all)
+    with probability ``compliance``, drawn once per track id, so every row of a
+    non-complying driver is ``none``; then each row's lit indicator is missed with
+    ``miss_rate`` and a dark one reported lit (right or left) with ``false_rate``. These
+    draws come after the position noise (one per track in order of first appearance, then
+    :func:`~predictor.indicators.sense` over the rows in row order), so positions are the
+    same with or without the model. Without a model the column is copied unchanged: the
+    ground truth stays the ground truth unless a sensing model is asked for.
+
     Args:
         tracks: The clean table, N rows.
         xy_std: Std of the position noise, m; finite, >= 0.
         heading_std: Std of the heading noise, rad; finite, >= 0.
         rng: The random generator.
+        indicator_model: How indicators are sensed, or None to keep them.
 
     Returns:
-        A new table with noisy x, y (m) and heading (rad).
+        A new table with noisy x, y (m) and heading (rad), and sensed indicators.
 
     Raises:
-        ValueError: A negative or non-finite std.
-        TypeError: ``rng`` is not a ``numpy.random.Generator``.
+        ValueError: A negative or non-finite std, or an ``indicator_model`` for a table
+            without the ``indicator`` column.
+        TypeError: ``rng`` is not a ``numpy.random.Generator``, or ``indicator_model`` is
+            not an :class:`~predictor.indicators.IndicatorModel`.
     """
     xy_std = _check_std("xy_std", xy_std)
     heading_std = _check_std("heading_std", heading_std)
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    if indicator_model is not None:
+        if not isinstance(indicator_model, IndicatorModel):
+            raise TypeError(
+                "indicator_model must be a predictor.indicators.IndicatorModel, got "
+                f"{type(indicator_model).__name__}"
+            )
+        if tracks.indicator is None:
+            raise ValueError(
+                "an indicator model needs the indicator column, which this table lacks "
+                "(roundabout record --indicator writes it)"
+            )
     noise = rng.standard_normal((len(tracks), 3))
+    indicator = tracks.indicator
+    if indicator_model is not None and indicator is not None:
+        indicator = sense_indicators(tracks.track_id, indicator, indicator_model, rng)
     return tracks.replace(
         x=tracks.x + xy_std * noise[:, 0],
         y=tracks.y + xy_std * noise[:, 1],
         heading=wrap_angle(tracks.heading + heading_std * noise[:, 2]),
+        indicator=indicator,
     )
+
+
+def sense_indicators(
+    track_id: ArrayLike,
+    indicator: NDArray[np.int8],
+    model: IndicatorModel,
+    rng: np.random.Generator,
+) -> NDArray[np.int8]:
+    """What a sensor reports of the true ``indicator`` codes of rows of ``track_id``.
+
+    Compliance is drawn once per track id (``rng.random`` per distinct id, in order of
+    first appearance: a driver complies when it is below ``model.compliance``), then
+    :func:`predictor.indicators.sense` draws the detections of all rows.
+
+    Args:
+        track_id: (N,) track id of each row.
+        indicator: (N,) int8 true codes.
+        model: Compliance and detection rates.
+        rng: The random generator.
+
+    Returns:
+        (N,) int8 sensed codes.
+    """
+    ids = np.asarray(track_id, dtype=np.str_)
+    _, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")  # distinct ids in order of first appearance
+    draws = np.empty(len(first))
+    draws[order] = rng.random(len(first))
+    complies = draws[inverse.reshape(-1)] < model.compliance
+    return sense(indicator, complies, model, rng)
 
 
 def perturb_process(

@@ -784,3 +784,166 @@ def test_check_time_structure_of_a_table() -> None:
     with pytest.raises(tracks_mod.TimeStructureError) as info:
         tracks_mod.check_time_structure(table([0.0, 0.2, 0.1]))
     assert info.value.step is None and "time not increasing" in info.value.reason
+
+
+# --------------------------------------------------------------------------- indicator column
+
+
+def _with_indicator(n_per_track: int = 5, ids: tuple[str, ...] = ("a", "b")) -> Tracks:
+    t = make_tracks(n_per_track, ids)
+    codes = np.arange(len(t)) % 3  # none, right, left, none, ...
+    return t.replace(indicator=codes.astype(np.int8))
+
+
+def test_indicator_column_round_trips_as_names(tmp_path: Path) -> None:
+    original = _with_indicator()
+    assert original.indicator is not None and original.indicator.dtype == np.int8
+    path = tmp_path / "out.csv"
+    write_tracks(original, path)
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    # after the other optional columns, before the extras
+    assert header[5:] == ["speed", "yaw_rate", "lane_id", "policy", "indicator", "std_x", "note"]
+    col = header.index("indicator")
+    written = [line.split(",")[col] for line in lines[1:4]]
+    assert written == ["none", "right", "left"]
+    back = read_tracks(path)
+    assert back.columns() == original.columns()
+    assert back.indicator is not None and back.indicator.dtype == np.int8
+    np.testing.assert_array_equal(back.indicator, original.indicator)
+    # kept by select, replace and noisify (without a model: unchanged)
+    np.testing.assert_array_equal(back.select([4, 1]).indicator, original.indicator[[4, 1]])
+    np.testing.assert_array_equal(back.replace(x=back.x + 1).indicator, original.indicator)
+    noisy = noisify(back, rng=np.random.default_rng(0))
+    assert noisy.indicator is back.indicator
+
+
+def test_a_file_without_the_indicator_column_reads_and_writes_as_before(tmp_path: Path) -> None:
+    text = "track_id,time,x,y,heading,policy\na,0.0,0,0,0,merge\na,0.1,1,0,0,lane_keep\n"
+    t = read_tracks(write(tmp_path, text))
+    assert t.indicator is None and "indicator" not in t.columns()
+    write_tracks(t, tmp_path / "again.csv")
+    assert (tmp_path / "again.csv").read_text().splitlines()[
+        0
+    ] == "track_id,time,x,y,heading,policy"
+    assert t.select([1]).indicator is None
+    assert noisify(t, rng=np.random.default_rng(0)).indicator is None
+
+
+def test_indicator_names_are_read_with_surrounding_spaces_as_policies_are(tmp_path: Path) -> None:
+    text = "track_id,time,x,y,heading,indicator\na,0.0,0,0,0, right\na,0.1,0,0,0,left \n"
+    t = read_tracks(write(tmp_path, text))
+    assert t.indicator is not None
+    np.testing.assert_array_equal(t.indicator, [1, 2])
+
+
+@pytest.mark.parametrize(
+    ("value", "shown"), [("blinking", "'blinking'"), ("", "''"), ("Right", "'Right'"), ("1", "'1'")]
+)
+def test_a_bad_indicator_names_file_line_and_column(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, value: str, shown: str
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    rows = [f"a,{i / 10:.1f},{i},0,0,none\n" for i in range(3)] + [f"a,0.3,3,0,0,{value}\n"]
+    Path("tracks.csv").write_text("track_id,time,x,y,heading,indicator\n" + "".join(rows))
+    with pytest.raises(TrackFileError) as info:
+        read_tracks("tracks.csv")
+    assert str(info.value) == (
+        f"tracks.csv: line 5, column 'indicator': unknown indicator {shown}; "
+        "expected 'none', 'right' or 'left'"
+    )
+    assert (info.value.row, info.value.column) == (5, "indicator")
+
+
+def test_tracks_validates_indicator_codes_and_names() -> None:
+    base = {"track_id": ["a", "a"], "time": [0, 0.1], "x": [0, 0], "y": [0, 0], "heading": [0, 0]}
+    by_name = Tracks(**base, indicator=["left", "none"])  # type: ignore[arg-type]
+    assert by_name.indicator is not None
+    np.testing.assert_array_equal(by_name.indicator, [2, 0])
+    with pytest.raises(ValueError, match="unknown indicator 'up' at row 1"):
+        Tracks(**base, indicator=["none", "up"])  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="unknown indicator code 3 at row 0"):
+        Tracks(**base, indicator=np.array([3, 0]))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="column 'indicator' has shape"):
+        Tracks(**base, indicator=np.zeros(3, np.int8))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="standard column"):
+        Tracks(**base, extra={"indicator": np.array(["none", "none"])})  # type: ignore[arg-type]
+
+
+def _drivers(n_tracks: int, rows: int, code: int = 1) -> Tracks:
+    n = n_tracks * rows
+    return Tracks(
+        track_id=np.repeat([f"car{k}" for k in range(n_tracks)], rows),
+        time=np.tile(np.arange(rows) * 0.1, n_tracks),
+        x=np.zeros(n),
+        y=np.zeros(n),
+        heading=np.zeros(n),
+        indicator=np.full(n, code, dtype=np.int8),
+    )
+
+
+def _binomial_bounds(n: int, p: float) -> tuple[float, float]:
+    """Counts outside these have probability below 1e-6 (either side) for Binomial(n, p)."""
+    from scipy.stats import binom
+
+    lo, hi = binom.interval(1.0 - 2e-6, n, p)
+    return float(lo), float(hi)
+
+
+def test_noisify_draws_indicator_compliance_once_per_driver() -> None:
+    from predictor.indicators import IndicatorModel
+
+    t = _drivers(400, 30)  # every driver shows right all along
+    model = IndicatorModel(compliance=0.3, miss_rate=0.0, false_rate=0.0)
+    sensed = noisify(t, rng=np.random.default_rng(11), indicator_model=model).indicator
+    assert sensed is not None
+    per_driver = sensed.reshape(400, 30)
+    # a driver is all right (complies, no detection errors here) or all dark: never mixed
+    lit = per_driver.all(axis=1)
+    assert np.all(lit | (per_driver == 0).all(axis=1))
+    lo, hi = _binomial_bounds(400, 0.3)
+    assert lo <= lit.sum() <= hi
+    # the same seed draws the same drivers, another seed others
+    again = noisify(t, rng=np.random.default_rng(11), indicator_model=model).indicator
+    np.testing.assert_array_equal(again, sensed)
+    other = noisify(t, rng=np.random.default_rng(12), indicator_model=model).indicator
+    assert not np.array_equal(other, sensed)
+
+
+def test_noisify_detection_rates_are_the_models() -> None:
+    from predictor.indicators import IndicatorModel
+
+    model = IndicatorModel(compliance=1.0, miss_rate=0.2, false_rate=0.05)
+    right = _drivers(50, 400, code=1)
+    seen = noisify(right, rng=np.random.default_rng(3), indicator_model=model).indicator
+    assert seen is not None and set(np.unique(seen)) <= {0, 1}  # a lit one is missed, not flipped
+    lo, hi = _binomial_bounds(len(right), 0.2)
+    assert lo <= np.sum(seen == 0) <= hi
+    dark = _drivers(50, 400, code=0)
+    seen = noisify(dark, rng=np.random.default_rng(4), indicator_model=model).indicator
+    assert seen is not None
+    lo, hi = _binomial_bounds(len(dark), 0.05)
+    assert lo <= np.sum(seen != 0) <= hi
+    # a false detection is right or left, equally
+    lo, hi = _binomial_bounds(int(np.sum(seen != 0)), 0.5)
+    assert lo <= np.sum(seen == 1) <= hi
+
+
+def test_noisify_with_an_indicator_model_keeps_the_position_noise() -> None:
+    from predictor.indicators import IndicatorModel
+
+    t = _with_indicator(20)
+    plain = noisify(t, rng=np.random.default_rng(8))
+    sensed = noisify(t, rng=np.random.default_rng(8), indicator_model=IndicatorModel())
+    for name in ("x", "y", "heading"):
+        np.testing.assert_array_equal(getattr(sensed, name), getattr(plain, name))
+    np.testing.assert_array_equal(plain.indicator, t.indicator)
+
+
+def test_noisify_indicator_model_needs_the_column_and_a_model() -> None:
+    from predictor.indicators import IndicatorModel
+
+    with pytest.raises(ValueError, match="needs the indicator column"):
+        noisify(make_tracks(), rng=np.random.default_rng(0), indicator_model=IndicatorModel())
+    with pytest.raises(TypeError, match="IndicatorModel"):
+        noisify(_with_indicator(), rng=np.random.default_rng(0), indicator_model=0.5)  # type: ignore[arg-type]
