@@ -33,6 +33,15 @@ Position is the vehicle's geometric centre, not SUMO's front bumper: SUMO report
 front bumper and computes its angle from the front and rear positions, so the centre
 ``front - length/2 * (cos h, sin h)`` is the point whose velocity points along that
 heading, which is what the CTRV model assumes.
+
+Turn indicators (``VehicleStates.indicator``) are SUMO's signals (``VAR_SIGNALS``, in the
+same subscription) as the codes of :mod:`predictor.indicators`: ``1`` right when bit 0
+(``VEH_SIGNAL_BLINKER_RIGHT``) alone is set, ``2`` left when bit 1
+(``VEH_SIGNAL_BLINKER_LEFT``) alone is, else ``0`` none. SUMO lights one side at a time
+(7 s before a turn, before and during a lane change, before a parking stop); hazard
+lights, which it shows on a car stopped off the rightmost lane as bit 2
+(``VEH_SIGNAL_BLINKER_EMERGENCY``), and both blinker bits at once (only TraCI's
+``setSignals`` sets those) point nowhere, so they read as none.
 """
 
 from __future__ import annotations
@@ -48,7 +57,7 @@ import subprocess
 import sys
 import weakref
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any, Literal
@@ -68,9 +77,19 @@ VAR_ANGLE = 0x43
 VAR_LENGTH = 0x44
 VAR_LANE_ID = 0x51
 VAR_LANEPOSITION = 0x56
+VAR_SIGNALS = 0x5B
 VAR_DEPARTED_VEHICLES_IDS = 0x74
 VAR_ARRIVED_VEHICLES_IDS = 0x7A
-VEHICLE_VARS = (VAR_POSITION, VAR_ANGLE, VAR_SPEED, VAR_LANE_ID, VAR_LANEPOSITION)
+VEHICLE_VARS = (VAR_POSITION, VAR_ANGLE, VAR_SPEED, VAR_LANE_ID, VAR_LANEPOSITION, VAR_SIGNALS)
+
+#: Indicator code (0 none, 1 right, 2 left) of SUMO's signal bits 0-2 (right blinker,
+#: left blinker, emergency blinker): one side alone is that side, anything else none.
+_INDICATOR_OF_SIGNALS = (0, 1, 2, 0, 0, 0, 0, 0)
+
+
+def indicator_of_signals(signals: Sequence[int]) -> NDArray[np.int8]:
+    """Indicator codes (0 none, 1 right, 2 left) of SUMO signal integers (module docstring)."""
+    return np.array([_INDICATOR_OF_SIGNALS[int(s) & 7] for s in signals], dtype=np.int8)
 
 
 class SimulationError(RuntimeError):
@@ -159,6 +178,9 @@ class VehicleStates:
         lane: (N,) SUMO lane id of the front bumper (junction lanes start with ':').
         length: (N,) vehicle lengths, m.
         lane_position: (N,) distance of the front bumper from the start of its lane, m.
+        indicator: (N,) int8 turn indicator codes, 0 none, 1 right, 2 left
+            (:data:`predictor.indicators.INDICATOR_NAMES`), from SUMO's signals (module
+            docstring). Left out, all none (states built by hand).
     """
 
     time: float
@@ -169,6 +191,18 @@ class VehicleStates:
     lane: tuple[str, ...]
     length: NDArray[np.float64]
     lane_position: NDArray[np.float64]
+    indicator: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, dtype=np.int8))
+
+    def __post_init__(self) -> None:
+        n, ind = len(self.ids), self.indicator
+        if isinstance(ind, np.ndarray) and ind.dtype == np.int8 and ind.shape == (n,):
+            return  # the adapter's own (the fast path: states are made every step)
+        ind = np.asarray(ind, dtype=np.int8)
+        if ind.shape == (0,) and n:
+            ind = np.zeros(n, dtype=np.int8)
+        if ind.shape != (n,):
+            raise ValueError(f"indicator has shape {ind.shape}, expected ({n},)")
+        object.__setattr__(self, "indicator", ind)
 
     def index(self, vehicle_id: str) -> int:
         """Row of ``vehicle_id``; KeyError if it is not in the simulation now."""
@@ -403,6 +437,7 @@ class SumoSimulation:
             tuple(r[VAR_LANE_ID] for r in rows),
             [self._lengths.get(v, 0.0) for v in ids],
             [r[VAR_LANEPOSITION] for r in rows],
+            [_INDICATOR_OF_SIGNALS[r[VAR_SIGNALS] & 7] for r in rows],
         )
 
     def states_by_polling(self) -> VehicleStates:
@@ -422,6 +457,7 @@ class SumoSimulation:
             tuple(veh.getLaneID(v) for v in ids),
             [veh.getLength(v) for v in ids],
             [veh.getLanePosition(v) for v in ids],
+            [_INDICATOR_OF_SIGNALS[veh.getSignals(v) & 7] for v in ids],
         )
 
     @staticmethod
@@ -434,24 +470,31 @@ class SumoSimulation:
         lanes: tuple[str, ...],
         lengths: list[float],
         lane_positions: list[float],
+        indicators: list[int],
     ) -> VehicleStates:
         n = len(ids)
-        front_xy = np.array(front, dtype=np.float64).reshape(n, 2)
-        length = np.array(lengths, dtype=np.float64)
-        heading = sumo_angle_to_heading(np.array(angle, dtype=np.float64))
-        half = 0.5 * length
-        centre = np.column_stack(
-            [front_xy[:, 0] - half * np.cos(heading), front_xy[:, 1] - half * np.sin(heading)]
-        )
+        # one conversion for the per-vehicle numbers, and the centre computed in place:
+        # the adapter's cost per step is mostly numpy's per-call overhead
+        num = np.array([angle, speed, lengths, lane_positions, indicators], dtype=np.float64)
+        num = num.reshape(5, n)
+        heading = sumo_angle_to_heading(num[0])
+        length = num[2]
+        offset = np.empty((n, 2))
+        np.cos(heading, out=offset[:, 0])
+        np.sin(heading, out=offset[:, 1])
+        offset *= (0.5 * length)[:, None]
+        centre = np.array(front, dtype=np.float64).reshape(n, 2)
+        centre -= offset
         return VehicleStates(
             time,
             ids,
             centre,
             heading,
-            np.array(speed, dtype=np.float64),
+            num[1],
             lanes,
             length,
-            np.array(lane_positions, dtype=np.float64),
+            num[3],
+            num[4].astype(np.int8),
         )
 
     def step_raw(self) -> None:
@@ -840,5 +883,6 @@ __all__ = [
     "SumoStartError",
     "VehicleStates",
     "heading_to_sumo_angle",
+    "indicator_of_signals",
     "sumo_angle_to_heading",
 ]

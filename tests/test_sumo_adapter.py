@@ -221,3 +221,90 @@ def test_ego_commands_are_validated() -> None:
         assert s.speed[s.index("ego")] == pytest.approx(5.0)
     finally:
         sim.close()
+
+
+def _code_of_signals(signals: int) -> int:
+    """The adapter's documented reading of SUMO's signal bits, written out independently."""
+    right, left, hazard = bool(signals & 1), bool(signals & 2), bool(signals & 4)
+    if hazard or (right and left):
+        return 0
+    return 1 if right else 2 if left else 0
+
+
+def test_indicators_are_sumos_signals_read_by_subscription() -> None:
+    import libsumo
+
+    sim = SumoSimulation(_config())
+    sim.start(seed=3)
+    try:
+        codes: list[int] = []
+        for k in range(1500):
+            s = sim.step()
+            assert s.indicator.dtype == np.int8 and s.indicator.shape == (len(s.ids),)
+            if k % 10 == 9:
+                truth = [_code_of_signals(libsumo.vehicle.getSignals(v)) for v in s.ids]
+                np.testing.assert_array_equal(s.indicator, truth)
+                np.testing.assert_array_equal(sim.states_by_polling().indicator, truth)
+                codes += truth
+        # SUMO signals right before every right turn (onto the ring, off it): both are seen
+        assert codes.count(1) > 100 and codes.count(0) > 100
+    finally:
+        sim.close()
+
+
+def test_hazard_lights_and_both_blinkers_read_as_no_indicator() -> None:
+    import libsumo
+
+    sim = SumoSimulation(_config())
+    sim.start(seed=3)
+    try:
+        for _ in range(300):
+            s = sim.step()
+        cars = s.ids[:4]
+        assert len(cars) == 4
+        # TraCI's signals replace SUMO's own for the next step: emergency blinker (bit 2),
+        # both blinkers, right alone, left alone
+        for car, signals in zip(cars, (4, 3, 1, 2), strict=True):
+            libsumo.vehicle.setSignals(car, signals)
+        s = sim.step()
+        assert [libsumo.vehicle.getSignals(c) & 7 for c in cars] == [4, 3, 1, 2]
+        assert [int(s.indicator[s.index(c)]) for c in cars] == [0, 0, 1, 2]
+    finally:
+        sim.close()
+
+
+def test_vehicle_states_built_by_hand_have_no_indicators_unless_given() -> None:
+    from roundabout_env.sumo_adapter import VehicleStates, indicator_of_signals
+
+    def states(**kw: object) -> VehicleStates:
+        return VehicleStates(0.0, ("a", "b"), np.zeros((2, 2)), np.zeros(2), np.zeros(2),
+                             ("l", "l"), np.ones(2), np.zeros(2), **kw)  # type: ignore[arg-type]  # fmt: skip
+
+    none = states()
+    assert none.indicator.dtype == np.int8
+    np.testing.assert_array_equal(none.indicator, [0, 0])
+    np.testing.assert_array_equal(states(indicator=[1, 2]).indicator, [1, 2])
+    with pytest.raises(ValueError, match=r"indicator has shape \(3,\), expected \(2,\)"):
+        states(indicator=np.zeros(3, np.int8))
+    np.testing.assert_array_equal(
+        indicator_of_signals([0, 1, 2, 3, 4, 5, 8, 9, 10 | 4]), [0, 1, 2, 0, 0, 0, 0, 1, 0]
+    )
+
+
+def test_every_backend_reads_the_same_indicators() -> None:
+    sims = [SumoSimulation(_config(backend=b)) for b in ("libsumo", "process", "traci")]
+    for sim in sims:
+        sim.start(seed=9)
+    try:
+        lit = 0
+        for k in range(400):
+            states = [sim.step() for sim in sims]
+            if k % 20 == 19:
+                assert states[0].ids == states[1].ids == states[2].ids
+                for other in states[1:]:
+                    np.testing.assert_array_equal(other.indicator, states[0].indicator)
+                lit += int(np.count_nonzero(states[0].indicator))
+        assert lit > 0
+    finally:
+        for sim in sims:
+            sim.close()
