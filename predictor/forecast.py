@@ -107,12 +107,27 @@ class ForecastParams:
     speed_tau: float = 1.5
     max_accel: float = 2.0
     max_decel: float = 3.5
+    interaction: bool = True
+    vehicle_length: float = 5.0
+    min_gap: float = 2.5
+    time_headway: float = 1.0
+    critical_gap: float = 1.0
+    conflict_probability: float = 0.5
+    speed_factor: float = 1.0
 
     def __post_init__(self) -> None:
         require_positive(self, "horizon", "dt", "accel_std", "lateral_std", "lookahead_time",
                          "lookahead_min", "ds", "max_angle", "comfort_decel",
-                         "merge_evidence_reach",
-                         "speed_tau", "max_accel", "max_decel")  # fmt: skip
+                         "merge_evidence_reach", "speed_tau", "max_accel", "max_decel",
+                         "vehicle_length", "min_gap", "time_headway", "critical_gap",
+                         "conflict_probability", "speed_factor")  # fmt: skip
+        if not isinstance(self.interaction, bool):
+            raise ValueError(
+                f"ForecastParams.interaction must be True or False, got {self.interaction!r}"
+            )
+        if self.conflict_probability > 1.0:
+            raise ValueError("ForecastParams.conflict_probability must be at most 1, got "
+                             f"{self.conflict_probability!r}")  # fmt: skip
         if self.horizon > 5.0 + 1e-9:
             raise ValueError(f"ForecastParams.horizon must be at most 5 s, got {self.horizon!r}")
 
@@ -149,11 +164,18 @@ class CarContext:
         entry_arm: Arm it came from (None if unknown).
         exits_passed: Exits it has passed on the ring.
         merge_probability: CHAMP's current merge posterior, if known.
+        exit_signal: Likelihood ratio of "leaves at the next exit" over "stays on" from
+            the car's turn indicator (:func:`predictor.indicators.exit_likelihood_ratio`),
+            if indicators are sensed; used on the ring.
+        exit_arm: The arm the car will leave by, when it is known (the ego's own route):
+            its hypotheses are that route only.
     """
 
     entry_arm: int | None = None
     exits_passed: int = 0
     merge_probability: float | None = None
+    exit_signal: float | None = None
+    exit_arm: int | None = None
 
 
 class Forecaster:
@@ -197,7 +219,9 @@ class Forecaster:
         self._var_across: FloatArray = prm.lateral_std**2 * np.minimum(t, 1.0)
         self._sim = np.array([prm.ds, 1.0 / prm.ds, prm.dt, prm.lookahead_time,
                               prm.lookahead_min, prm.speed_tau, prm.max_accel,
-                              prm.max_decel])  # fmt: skip
+                              prm.max_decel, prm.vehicle_length, prm.min_gap,
+                              prm.time_headway, prm.critical_gap, prm.comfort_decel,
+                              prm.conflict_probability, prm.speed_factor])  # fmt: skip
         self._tables()
 
     # ------------------------------------------------------------------ lane tables
@@ -215,6 +239,9 @@ class Forecaster:
                  "ring_connection": _RING}  # fmt: skip
         n = len(self._lane_ids)
         self._kind = np.empty(n, dtype=np.intp)
+        self._raw_kind = np.array([_RAW_KINDS.index(road.lane(lid).kind)
+                                   if road.lane(lid).kind in _RAW_KINDS else len(_RAW_KINDS)
+                                   for lid in self._lane_ids], dtype=np.intp)  # fmt: skip
         self._lane_arm = np.empty(n, dtype=np.intp)
         self._next_exit = np.empty(n, dtype=np.intp)
         self._lane_len = np.empty(n)
@@ -241,6 +268,14 @@ class Forecaster:
         self._route_of = np.full((n, cols), -1, dtype=np.intp)
         self._ready = np.zeros(n, dtype=np.bool_)
         self._route_list: list[FloatArray] = []
+        # per route: its lanes (indices; -1 beyond the map) and the arc length at which
+        # each begins, m (the route's arc length runs from the start of its first lane)
+        self._lanes_list: list[list[tuple[int, float]]] = []
+        self._route_lanes: dict[tuple[str, int | None], list[tuple[int, float]]] = {}
+        self._last_lanes: list[tuple[str, float]] = []
+        self._rl_off = np.zeros(1, dtype=np.intp)
+        self._rl_lane = np.zeros(0, dtype=np.intp)
+        self._rl_u = np.zeros(0)
         self._flat: FloatArray = np.zeros((0, 3))
         self._rstart = np.zeros(0, dtype=np.intp)
         self._rlen = np.zeros(0, dtype=np.intp)
@@ -264,13 +299,19 @@ class Forecaster:
             else:
                 arms = [arm]
             for a in arms:
-                route = self._cached_route(self._lane_ids[lane], None if a == _NONE else a)
+                exit_arm = None if a == _NONE else a
+                route = self._cached_route(self._lane_ids[lane], exit_arm)
                 self._route_of[lane, a + 1] = len(self._route_list)
                 self._route_list.append(route)
+                self._lanes_list.append(self._route_lanes[(self._lane_ids[lane], exit_arm)])
             self._ready[lane] = True
         self._flat = np.ascontiguousarray(np.concatenate(self._route_list))
         self._rlen = np.array([len(r) for r in self._route_list], dtype=np.intp)
         self._rstart = np.concatenate([[0], np.cumsum(self._rlen)[:-1]]).astype(np.intp)
+        counts = [len(x) for x in self._lanes_list]
+        self._rl_off = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
+        self._rl_lane = np.array([ln for x in self._lanes_list for ln, _ in x], dtype=np.intp)
+        self._rl_u = np.array([u for x in self._lanes_list for _, u in x], dtype=np.float64)
 
     def _lane_match(
         self,
@@ -315,9 +356,9 @@ class Forecaster:
             lanes = np.array([self._lane_index[match[0]]], dtype=np.intp)
             s = float(match[1])
         self._prepare(lanes)
-        entry, passed, merge = _context_arrays([context])
+        entry, passed, merge, signal, known = _context_arrays([context])
         _, code, arm, col, prob = _hypotheses(
-            lanes, np.array([s]), entry, passed, merge, self._kind, self._lane_arm,
+            lanes, np.array([s]), entry, passed, merge, signal, known, self._kind, self._lane_arm,
             self._next_exit, self._lane_len, self._chain_off, self._chain_len,
             self._chain_found, self._dests, self._has_exit, self.params.merge_evidence_reach,
         )  # fmt: skip
@@ -346,7 +387,16 @@ class Forecaster:
         if route is None:
             length = 60.0 + 25.0 * self.params.horizon + self.road.lane(lane_id).length
             pts, limits = self._follow(lane_id, -1.0, exit_arm, length)
+            self._route_lanes[key] = [
+                (self._lane_index.get(lid, _NONE), u) for lid, u in self._last_lanes
+            ]
             xy, vmax = self._resample(pts, limits)
+            if self.params.interaction:
+                # a limit binds from where the car's front bumper reaches its lane (as in
+                # SUMO, whose vehicle position is the front bumper): half a length before
+                # the lane begins for the car's centre
+                shift = round(0.5 * self.params.vehicle_length / self.params.ds)
+                vmax = np.concatenate([vmax[shift:], np.repeat(vmax[-1:], shift)])
             allow = vmax.copy()
             two_b_ds = 2.0 * self.params.comfort_decel * self.params.ds
             for i in range(len(allow) - 2, -1, -1):
@@ -414,6 +464,9 @@ class Forecaster:
         limit = lane.speed if lane.speed is not None else math.nan
         speeds = [np.full(int(np.sum(keep)), limit)]
         total = float(cum[-1] - s)
+        # the lanes along the route and the arc length (from s) at which each begins
+        self._last_lanes = [(lane_id, -max(s, 0.0))]
+        start = float(cum[-1]) - max(s, 0.0)
         cur = lane_id
         guard = 0
         while total < length and guard < 64:
@@ -441,7 +494,10 @@ class Forecaster:
             pts.append(shape[1:])
             limit = nxt_lane.speed if nxt_lane.speed is not None else math.nan
             speeds.append(np.full(len(shape) - 1, limit))
-            total += float(np.sum(np.hypot(*np.diff(shape, axis=0).T)))
+            seg_len = float(np.sum(np.hypot(*np.diff(shape, axis=0).T)))
+            total += seg_len
+            self._last_lanes.append((nxt, start))
+            start += seg_len
             cur = nxt
         ahead = [p for p in pts if len(p)]
         last = self.road.lane(cur).shape
@@ -449,6 +505,7 @@ class Forecaster:
         d = d / max(float(np.hypot(*d)), 1e-9)
         end = ahead[-1][-1] if ahead else last[-1]
         tail = end + max(length - total, 5.0) * d
+        self._last_lanes.append(("", start))  # straight on beyond the map
         spd = [v for v in speeds if len(v)]
         tail_speed = spd[-1][-1:] if spd else np.array([limit])
         return np.vstack([*ahead, tail[None]]), np.concatenate([*spd, tail_speed])
@@ -470,8 +527,9 @@ class Forecaster:
         covs: FloatArray,
         contexts: Sequence[CarContext] | None = None,
         match: tuple[IntArray, FloatArray] | None = None,
+        targets: IntArray | None = None,
     ) -> list[list[Hypothesis]]:
-        """Hypotheses of every car.
+        """Hypotheses of every car (or of ``targets``), the cars forecast as one scene.
 
         Args:
             states: (N, 5) UKF states ``[x m, y m, theta rad, v m/s, omega rad/s]``.
@@ -481,9 +539,14 @@ class Forecaster:
                 ``list(road.lanes)`` and (N,) arc positions on them, m, as
                 :meth:`RoadMap.nearest_lane` gives them with ``params.max_angle``
                 (default: matched here). Only the policy model uses it.
+            targets: Indices of the cars whose hypotheses are wanted (default: all).
+                With ``params.interaction`` every car is traffic to the others (a
+                leader to follow, a ring car to yield to), targets or not: pass the
+                whole scene, e.g. the ego with its known route (``CarContext.exit_arm``).
 
         Returns:
-            Per car, its hypotheses (probabilities summing to 1), most likely first.
+            Per car (of ``targets``, in their order), its hypotheses (probabilities
+            summing to 1), most likely first.
         """
         states = np.ascontiguousarray(states, dtype=np.float64).reshape(-1, 5)
         covs = np.ascontiguousarray(covs, dtype=np.float64).reshape(-1, 5, 5)
@@ -496,11 +559,17 @@ class Forecaster:
             raise ValueError(f"{n} states but {len(covs)} covariances")
         if contexts is not None and len(contexts) != n:
             raise ValueError(f"{n} states but {len(contexts)} contexts")
+        if targets is None:
+            wanted = np.arange(n, dtype=np.intp)
+        else:
+            wanted = np.asarray(targets, dtype=np.intp).reshape(-1)
+            if wanted.size and (int(wanted.min()) < 0 or int(wanted.max()) >= n):
+                raise ValueError(f"forecast: a target index is outside the {n} cars")
         prm = self.params
         if self.model != "policy":
             mean, cov = _forecast_ctrv(
-                states, covs, self.model == "ctrv", self._wm, self._wc, self._var_along,
-                self._var_across, prm.dt, prm.steps,
+                states[wanted], covs[wanted], self.model == "ctrv", self._wm, self._wc,
+                self._var_along, self._var_across, prm.dt, prm.steps,
             )  # fmt: skip
             name = self.model
             return [[Hypothesis(name, None, 1.0, m, c)] for m, c in zip(mean, cov, strict=True)]
@@ -508,36 +577,58 @@ class Forecaster:
             entry = np.full(n, _NONE, dtype=np.intp)
             passed = np.zeros(n, dtype=np.intp)
             merge = np.full(n, np.nan)
+            signal = np.full(n, np.nan)
+            known = np.full(n, _NONE, dtype=np.intp)
         else:
-            entry, passed, merge = _context_arrays(contexts)
+            entry, passed, merge, signal, known = _context_arrays(contexts)
         lanes, along = self._lane_match(states, match)
         self._prepare(lanes)
+        target = np.zeros(n, dtype=np.bool_)
+        target[wanted] = True
         offsets, code, arm, prob, mean, cov = _forecast_policy(
-            states, covs, lanes, along, entry, passed, merge, self._kind, self._lane_arm,
-            self._next_exit, self._lane_len, self._chain_off, self._chain_len,
-            self._chain_found, self._dests, self._has_exit, prm.merge_evidence_reach,
-            self._route_of, self._rstart, self._rlen, self._flat, self._wm, self._wc,
-            self._var_along, self._var_across, self._sim, prm.steps,
+            states, covs, lanes, along, entry, passed, merge, signal, known, target,
+            self._kind, self._lane_arm, self._next_exit, self._lane_len, self._chain_off,
+            self._chain_len, self._chain_found, self._dests, self._has_exit,
+            prm.merge_evidence_reach, self._route_of, self._rstart, self._rlen, self._flat,
+            self._rl_off, self._rl_lane, self._rl_u, self._raw_kind, prm.interaction,
+            self._wm, self._wc, self._var_along, self._var_across, self._sim, prm.steps,
         )  # fmt: skip
         names = self._names
-        hyps = [
-            Hypothesis(names[c], None if a == _NONE else a, p, m, v)
-            for c, a, p, m, v in zip(
-                code.tolist(), arm.tolist(), prob.tolist(), mean, cov, strict=True
-            )
-        ]
         bounds = offsets.tolist()
-        return [hyps[bounds[i] : bounds[i + 1]] for i in range(n)]
+        out = []
+        codes, arms, probs = code.tolist(), arm.tolist(), prob.tolist()
+        for i in wanted.tolist():
+            out.append([
+                Hypothesis(names[codes[r]], None if arms[r] == _NONE else arms[r], probs[r],
+                           mean[r], cov[r])
+                for r in range(bounds[i], bounds[i + 1])
+            ])  # fmt: skip
+        return out
 
 
+#: CHAMP's merge posterior counts as evidence clipped to [0.1, 0.9] (a likelihood ratio of
+#: at most 9 either way): near an exit it is often near 0 or 1 and wrong, which overruled a
+#: lit indicator (paper scenario, 200 s, compliance 1: exit choice 0.89 unclipped, 0.99
+#: clipped; without indicators 0.567 both ways).
+MERGE_CLAMP = 0.1
 _NONE = -1  # "no arm" in the integer tables
+# lane kinds of the interaction tables (road.lanes' kinds; anything else is "other")
+_RAW_KINDS = ("approach", "entry_connection", "ring", "ring_connection", "exit_connection",
+              "exit")  # fmt: skip
+_K_ENTRY, _K_RING, _K_RING_CONNECTION = 1, 2, 3
 _STAY = -1  # hypothesis codes: an exit arm's index, or one of these
 _LANE_KEEP = -2
 _APPROACH, _RING, _OTHER = 0, 1, 2  # lane kinds of the hypothesis kernel
 
 
-def _context_arrays(contexts: Sequence[CarContext]) -> tuple[IntArray, IntArray, FloatArray]:
-    """Entry arms (N,; -1 unknown), exits passed (N,) and merge posteriors (N,; NaN unknown)."""
+def _context_arrays(
+    contexts: Sequence[CarContext],
+) -> tuple[IntArray, IntArray, FloatArray, FloatArray, IntArray]:
+    """The contexts as arrays.
+
+    Entry arms (N,; -1 unknown), exits passed (N,), merge posteriors (N,; NaN unknown),
+    indicator likelihood ratios (N,; NaN unknown) and known exit arms (N,; -1 unknown).
+    """
     n = len(contexts)
     entry = np.fromiter(
         (_NONE if c.entry_arm is None else c.entry_arm for c in contexts), np.intp, n
@@ -548,7 +639,11 @@ def _context_arrays(contexts: Sequence[CarContext]) -> tuple[IntArray, IntArray,
         np.float64,
         n,
     )
-    return entry, passed, merge
+    signal = np.fromiter(
+        (math.nan if c.exit_signal is None else c.exit_signal for c in contexts), np.float64, n
+    )
+    known = np.fromiter((_NONE if c.exit_arm is None else c.exit_arm for c in contexts), np.intp, n)
+    return entry, passed, merge, signal, known
 
 
 # ---------------------------------------------------------------------- kernels
@@ -599,9 +694,13 @@ def _clip(a: float, lo: float, hi: float) -> float:
 
 @njit
 def _exit_probability(
-    n_arms: int, entry: int, exit_arm: int, passed: int, merge: float, near: bool
+    n_arms: int, entry: int, exit_arm: int, passed: int, merge: float, near: bool, signal: float
 ) -> float:
-    """P(leave at ``exit_arm``): ``geometric_prior``, with ``ExitIntentModel.combine`` near it."""
+    """P(leave at ``exit_arm``): ``geometric_prior`` and the evidence.
+
+    The prior's odds times the indicator's likelihood ratio ``signal`` (NaN: none), then
+    ``ExitIntentModel.combine`` with CHAMP's merge posterior near the exit.
+    """
     if entry == _NONE:
         p = 1.0 / max(n_arms - 1, 1)
     elif exit_arm == entry:
@@ -609,12 +708,15 @@ def _exit_probability(
     else:
         remaining = n_arms - 1 - passed
         p = 1.0 / remaining if remaining > 0 else 1.0
+    if signal == signal and 0.0 < p < 1.0 and signal > 0.0:
+        odds = p / (1.0 - p) * signal
+        p = odds / (1.0 + odds)
     if merge == merge and near and 0.0 < p < 1.0:
         # CHAMP's merge posterior says whether the car is merging now: evidence about this
         # exit only where a merge into it can have begun. Its likelihood ratio replaces
         # CHAMP's prior of 0.5 for merge by p.
         eps = 1e-9
-        m = min(max(merge, eps), 1 - eps)
+        m = min(max(merge, MERGE_CLAMP), 1 - MERGE_CLAMP)
         q = min(max(p, eps), 1 - eps)
         logit = math.log(q / (1 - q)) + math.log(m / (1 - m)) - math.log(0.5 / (1 - 0.5))
         p = 1.0 / (1.0 + math.exp(-logit))
@@ -628,6 +730,8 @@ def _hypotheses(
     entry: IntArray,
     passed: IntArray,
     merge: FloatArray,
+    signal: FloatArray,
+    known: IntArray,
     kind: IntArray,
     lane_arm: IntArray,
     next_exit: IntArray,
@@ -647,6 +751,8 @@ def _hypotheses(
         entry: (N,) its entry arm (-1 unknown).
         passed: (N,) exits it has passed.
         merge: (N,) CHAMP's merge posterior (NaN unknown).
+        signal: (N,) the indicator's likelihood ratio for the next exit (NaN unknown).
+        known: (N,) the arm the car is known to leave by (-1 unknown).
         kind: (L,) lane kinds (approach, ring or other).
         lane_arm: (L,) each lane's arm (-1 none).
         next_exit: (L,) arm of the next exit along the ring (-1 none).
@@ -678,13 +784,15 @@ def _hypotheses(
         if k == _APPROACH:
             e = lane_arm[lane] if entry[i] == _NONE else entry[i]
             count = 0
+            sure = False  # the known exit is one of the routes
             for d in dests:
                 if d != e:
                     count += 1
+                    sure = sure or d == known[i]
             p = 1.0 / count
             for d in dests:
-                if d != e:
-                    code[r], arm[r], col[r], prob[r] = d, d, d + 1, p
+                if d != e and (not sure or d == known[i]):
+                    code[r], arm[r], col[r], prob[r] = d, d, d + 1, 1.0 if sure else p
                     r += 1
         elif k == _RING:
             nxt = next_exit[lane]
@@ -701,7 +809,12 @@ def _hypotheses(
                 n_arms = dests.shape[0]
                 if entry[i] != _NONE and not has_exit[entry[i]]:
                     n_arms += 1
-                p = _exit_probability(n_arms, entry[i], nxt, passed[i], merge[i], near)
+                if known[i] != _NONE:
+                    p = 1.0 if known[i] == nxt else 0.0
+                else:
+                    p = _exit_probability(
+                        n_arms, entry[i], nxt, passed[i], merge[i], near, signal[i]
+                    )
                 if p > 0:
                     code[r], arm[r], col[r], prob[r] = nxt, nxt, nxt + 1, p
                     r += 1
@@ -906,6 +1019,189 @@ def _same_run(
 
 
 @njit
+def _idm(
+    v: float, v_lead: float, gap: float, a: float, b: float, headway: float, s0: float
+) -> float:
+    """IDM's interaction term ``a (1 - (s*/s)^2)``, bumper gap ``gap`` m to a car at ``v_lead``."""
+    s = _max(gap, 0.1)
+    star = s0 + _max(0.0, v * headway + v * (v - v_lead) / (2.0 * math.sqrt(a * b)))
+    r = star / s
+    return a * (1.0 - r * r)
+
+
+@njit
+def _locate(rl_lane: IntArray, rl_u: FloatArray, lo: int, hi: int, u: float) -> int:
+    """Entry of a route's lane list (rows ``lo:hi``) that arc length ``u`` lies on."""
+    e = lo
+    while e + 1 < hi and rl_u[e + 1] <= u:
+        e += 1
+    return e
+
+
+@njit
+def _interaction_tables(
+    n: int,
+    offsets: IntArray,
+    rq: IntArray,
+    prob: FloatArray,
+    along: FloatArray,
+    speed: FloatArray,
+    rl_off: IntArray,
+    rl_lane: IntArray,
+    rl_u: FloatArray,
+    raw_kind: IntArray,
+    horizon: float,
+    conflict_p: float,
+) -> tuple[FloatArray, FloatArray, IntArray, IntArray, IntArray, IntArray, FloatArray]:
+    """Who can interact with whom: each car's yield line and merge, leader candidates, foes.
+
+    Per car, from its most likely route (its routes share the way to the ring): the arc
+    length of its yield line (the start of its entry connection; NaN when it has none
+    ahead) and of its merge (the first ring lane after it). Per hypothesis row, the other
+    cars whose routes, as far as they can drive in the horizon, share a lane with the
+    row's route (leader candidates). Per car with a merge ahead, its foes: the cars that
+    reach that ring lane from the ring with probability at least ``conflict_p`` (summed
+    over their hypotheses), and the arc length of the lane's start on their routes.
+
+    Returns yield_u (N,), merge_u (N,), cand_off (R + 1,), cand_car, foe_off (N + 1,),
+    foe_car, foe_u.
+    """
+    n_rows = rq.shape[0]
+    yield_u = np.full(n, np.nan)
+    merge_u = np.full(n, np.nan)
+    merge_lane = np.full(n, -1, dtype=np.intp)
+    for i in range(n):
+        q = rq[offsets[i]]
+        seen_entry = False
+        for e in range(rl_off[q], rl_off[q + 1]):
+            k = raw_kind[rl_lane[e]] if rl_lane[e] >= 0 else -1
+            if k == _K_ENTRY and not seen_entry:
+                seen_entry = True
+                if e > rl_off[q]:  # not on it yet: the yield line is ahead
+                    yield_u[i] = rl_u[e]
+            elif seen_entry and (k == _K_RING or k == _K_RING_CONNECTION):
+                if yield_u[i] == yield_u[i]:
+                    merge_u[i], merge_lane[i] = rl_u[e], rl_lane[e]
+                else:
+                    yield_u[i] = np.nan
+                break
+            elif seen_entry and k != _K_ENTRY:
+                yield_u[i] = np.nan
+                break
+        if merge_lane[i] < 0:
+            yield_u[i] = np.nan
+    # leader candidates per row
+    cand_off = np.empty(n_rows + 1, dtype=np.intp)
+    cap = 16 * n_rows + 16
+    cand_car = np.empty(cap, dtype=np.intp)
+    c = 0
+    for i in range(n):
+        for r in range(offsets[i], offsets[i + 1]):
+            cand_off[r] = c
+            q = rq[r]
+            for j in range(n):
+                if j == i:
+                    continue
+                qj = rq[offsets[j]]
+                reach = along[j] + speed[j] * horizon + 10.0
+                hit = False
+                for ej in range(rl_off[qj], rl_off[qj + 1]):
+                    if rl_u[ej] > reach:
+                        break
+                    lane = rl_lane[ej]
+                    if lane < 0:
+                        continue
+                    for e in range(rl_off[q], rl_off[q + 1]):
+                        if rl_lane[e] == lane:
+                            hit = True
+                            break
+                    if hit:
+                        break
+                if hit:
+                    if c >= cand_car.shape[0]:
+                        grown = np.empty(2 * cand_car.shape[0], dtype=np.intp)
+                        grown[:c] = cand_car[:c]
+                        cand_car = grown
+                    cand_car[c] = j
+                    c += 1
+    cand_off[n_rows] = c
+    # foes of each car's merge
+    foe_off = np.empty(n + 1, dtype=np.intp)
+    foe_car = np.empty(n * n + 1, dtype=np.intp)
+    foe_u = np.empty(n * n + 1)
+    f = 0
+    for i in range(n):
+        foe_off[i] = f
+        target = merge_lane[i]
+        if target < 0:
+            continue
+        for j in range(n):
+            if j == i:
+                continue
+            p, u_at = 0.0, math.nan
+            for t in range(offsets[j], offsets[j + 1]):
+                qt = rq[t]
+                for e in range(rl_off[qt] + 1, rl_off[qt + 1]):
+                    if rl_lane[e] == target:
+                        before = rl_lane[e - 1]
+                        kb = raw_kind[before] if before >= 0 else -1
+                        if kb == _K_RING or kb == _K_RING_CONNECTION:
+                            p += prob[t]
+                            u_at = rl_u[e]
+                        break
+            if p >= conflict_p and u_at == u_at:
+                foe_car[f], foe_u[f] = j, u_at
+                f += 1
+    foe_off[n] = f
+    return yield_u, merge_u, cand_off, cand_car[:c], foe_off, foe_car[:f], foe_u[:f]
+
+
+@njit
+def _limit_accel(
+    u: float,
+    v: float,
+    k: int,
+    i: int,
+    lead_pos: FloatArray,
+    lead_v: FloatArray,
+    c_lo: int,
+    c_hi: int,
+    foe_t: FloatArray,
+    yield_u: float,
+    merge_u: float,
+    sim: FloatArray,
+) -> float:
+    """The interaction's limit on a car's acceleration at arc length ``u`` m, speed ``v`` m/s.
+
+    IDM's interaction term behind the nearest leader ahead (candidates ``c_lo:c_hi``,
+    their arc length on this route at step ``k``, NaN off it, and speed), and, before the
+    yield line, stopping at it unless the gap is accepted: the first foe reaches the merge
+    (``foe_t[i, k]`` s from step k) at least ``critical_gap`` after the car, accelerating
+    at ``max_accel``, has cleared it by its length. A car that could not stop there with
+    ``max_decel`` goes on. ``inf`` when nothing limits it.
+    """
+    max_acc, max_dec = sim[6], sim[7]
+    length, s0, headway, crit, b = sim[8], sim[9], sim[10], sim[11], sim[12]
+    acc = math.inf
+    best, vl = math.inf, 0.0
+    for c in range(c_lo, c_hi):
+        g = lead_pos[c, k] - u
+        if g > 0.0 and g < best:
+            best, vl = g, lead_v[c, k]
+    if best < math.inf:
+        acc = _idm(v, vl, best - length, max_acc, b, headway, s0)
+    if yield_u == yield_u and u < yield_u:
+        d = merge_u - u + length
+        t_i = (math.sqrt(v * v + 2.0 * max_acc * d) - v) / max_acc
+        if foe_t[i, k] < t_i + crit:
+            stop = yield_u - u - 0.5 * length  # front bumper to the yield line, m
+            # it goes on only if it would stop with its centre past the line
+            if v * v <= 2.0 * max_dec * _max(stop + 0.5 * length, 0.01):
+                acc = min(acc, _idm(v, 0.0, stop + s0, max_acc, b, headway, s0))
+    return acc
+
+
+@njit
 def _forecast_policy(
     states: FloatArray,
     covs: FloatArray,
@@ -914,6 +1210,9 @@ def _forecast_policy(
     entry: IntArray,
     passed: IntArray,
     merge: FloatArray,
+    signal: FloatArray,
+    known: IntArray,
+    target: BoolArray,
     kind: IntArray,
     lane_arm: IntArray,
     next_exit: IntArray,
@@ -928,6 +1227,11 @@ def _forecast_policy(
     rstart: IntArray,
     rlen: IntArray,
     flat: FloatArray,
+    rl_off: IntArray,
+    rl_lane: IntArray,
+    rl_u: FloatArray,
+    raw_kind: IntArray,
+    interact: bool,
     wm: FloatArray,
     wc: FloatArray,
     var_along: FloatArray,
@@ -943,9 +1247,18 @@ def _forecast_policy(
     allowed speed times the driver's factor (its speed over the allowed speed at t0;
     only above 2 m/s and with known limits), and pure pursuit steers it to the route
     point one lookahead ahead. ``sim`` holds ds, 1 / ds, dt, lookahead time, lookahead
-    minimum, speed time constant, largest acceleration and deceleration. A hypothesis
-    that would repeat an earlier one of the same car bit for bit (:func:`_same_run`)
-    takes its forecast.
+    minimum, speed time constant, largest acceleration and deceleration, then the
+    interaction's vehicle length, minimum gap, time headway, critical gap, comfortable
+    deceleration and conflict probability.
+
+    With ``interact``, first every car's most likely hypothesis is simulated along its
+    route, all cars together step by step (the scene: arc length and speed only), each
+    limited by :func:`_limit_accel` against the others' scene state at that step; then
+    every hypothesis x sigma point is limited the same way against the scene. Only the
+    ``target`` cars' hypotheses are simulated (the others' rows are left unset). A
+    hypothesis that would repeat an earlier one of the same car bit for bit
+    (:func:`_same_run`; with ``interact`` only where neither has a leader candidate) takes
+    its forecast.
 
     Returns:
         offsets (N + 1,), per hypothesis (R,) its code, exit arm and probability, and its
@@ -953,10 +1266,11 @@ def _forecast_policy(
     """
     ds, inv_ds, dt, look_t, look_min = sim[0], sim[1], sim[2], sim[3], sim[4]
     inv_tau, max_acc, max_dec = 1.0 / sim[5], sim[6], sim[7]
+    n = lanes.shape[0]
     sig = _sigma_points(states, covs, 4)
     offsets, code_raw, arm_raw, col_raw, prob_raw = _hypotheses(
-        lanes, along, entry, passed, merge, kind, lane_arm, next_exit, lane_len, chain_off,
-        chain_len, chain_found, dests, has_exit, reach,
+        lanes, along, entry, passed, merge, signal, known, kind, lane_arm, next_exit, lane_len,
+        chain_off, chain_len, chain_found, dests, has_exit, reach,
     )  # fmt: skip
     order, prob = _rank(offsets, prob_raw)
     n_hyp = order.shape[0]
@@ -965,16 +1279,10 @@ def _forecast_policy(
     arm = np.empty(n_hyp, dtype=np.intp)
     mean = np.empty((n_hyp, steps, 2))
     cov = np.empty((n_hyp, steps, 2, 2))
-    px, py = np.empty((s_count, steps)), np.empty((s_count, steps))
-    hc, hs = np.empty(steps), np.empty(steps)  # cos, sin of the central point's heading
-    # per sigma point: position m, heading's cos and sin, speed m/s, arc length m, ...
-    x, y, c, s = np.empty(s_count), np.empty(s_count), np.empty(s_count), np.empty(s_count)
-    v, prog, factor = np.empty(s_count), np.empty(s_count), np.empty(s_count)
-    known = np.empty(s_count, dtype=np.bool_)
-    # per hypothesis: flat index before its path, its last path point, farthest point used
+    # per hypothesis: its route, the flat index before its path, its last path point
+    rq = np.empty(n_hyp, dtype=np.intp)
     bases, lasts = np.empty(n_hyp, dtype=np.intp), np.empty(n_hyp, dtype=np.intp)
-    reach_used = np.empty(n_hyp, dtype=np.intp)
-    for i in range(lanes.shape[0]):
+    for i in range(n):
         for r in range(offsets[i], offsets[i + 1]):
             src = order[r]
             code[r], arm[r] = code_raw[src], arm_raw[src]
@@ -982,13 +1290,130 @@ def _forecast_policy(
             m = rlen[q]
             first = min(int(along[i] / ds) + 1, m - 1)
             # the path: the car's position, then route points first .. m - 1
-            base = rstart[q] + first - 1  # path point p >= 1 is flat[base + p]
-            last = m - first
-            bases[r], lasts[r], reach_used[r] = base, last, -1
-            twin = _same_run(flat, bases, lasts, reach_used, offsets[i], r)
+            rq[r], bases[r], lasts[r] = q, rstart[q] + first - 1, m - first
+    # ------------------------------------------------------------------ the scene
+    n_cand = 0
+    cand_off = np.zeros(n_hyp + 1, dtype=np.intp)
+    cand_car = np.zeros(0, dtype=np.intp)
+    yield_u = np.full(n, np.nan)
+    merge_u = np.full(n, np.nan)
+    foe_t = np.full((n, steps + 1), math.inf)
+    lead_pos = np.zeros((0, steps + 1))
+    lead_v = np.zeros((0, steps + 1))
+    if interact and n > 1:
+        yield_u, merge_u, cand_off, cand_car, foe_off, foe_car, foe_u = _interaction_tables(
+            n, offsets, rq, prob, along, states[:, 3], rl_off, rl_lane, rl_u, raw_kind,
+            steps * dt, sim[13],
+        )  # fmt: skip
+        n_cand = cand_car.shape[0]
+        sc_u = np.empty((n, steps + 1))
+        sc_v = np.empty((n, steps + 1))
+        sc_lane = np.empty((n, steps + 1), dtype=np.intp)
+        sc_s = np.empty((n, steps + 1))
+        ent = np.empty(n, dtype=np.intp)
+        fac = np.empty(n)
+        free = np.empty(n, dtype=np.bool_)
+        for i in range(n):
+            q = rq[offsets[i]]
+            sc_u[i, 0], sc_v[i, 0] = along[i], _max(states[i, 3], 0.0)
+            ent[i] = _locate(rl_lane, rl_u, rl_off[q], rl_off[q + 1], along[i])
+            sc_lane[i, 0], sc_s[i, 0] = rl_lane[ent[i]], along[i] - rl_u[ent[i]]
+            allow0 = flat[bases[offsets[i]] + 1, 2]
+            free[i] = math.isfinite(allow0)
+            fac[i] = sim[14]
+        pos_k = np.empty((n_cand, 1))
+        vel_k = np.empty((n_cand, 1))
+        for k in range(steps):
+            # the others as they are at step k: candidates' arc lengths on each route
+            for i in range(n):
+                r = offsets[i]
+                q = rq[r]
+                for cc in range(cand_off[r], cand_off[r + 1]):
+                    j = cand_car[cc]
+                    pos_k[cc, 0], vel_k[cc, 0] = math.nan, sc_v[j, k]
+                    lane = sc_lane[j, k]
+                    if lane < 0:
+                        continue
+                    for e in range(rl_off[q], rl_off[q + 1]):
+                        if rl_lane[e] == lane:
+                            pos_k[cc, 0] = rl_u[e] + sc_s[j, k]
+                            break
+                for f in range(foe_off[i], foe_off[i + 1]):
+                    j = foe_car[f]
+                    d = foe_u[f] - sc_u[j, k]
+                    if d > 0.0:
+                        foe_t[i, k] = min(foe_t[i, k], d / _max(sc_v[j, k], 0.5))
+            for i in range(n):
+                r = offsets[i]
+                u, v = sc_u[i, k], sc_v[i, k]
+                acc = math.inf
+                if free[i]:
+                    p = min(int((u - along[i]) * inv_ds), lasts[r])
+                    here = flat[bases[r] + 1, 2] if p == 0 else flat[bases[r] + p, 2]
+                    acc = (fac[i] * here - v) * inv_tau
+                lim = _limit_accel(u, v, 0, i, pos_k, vel_k, cand_off[r],
+                                   cand_off[r + 1], foe_t[:, k:], yield_u[i], merge_u[i],
+                                   sim)  # fmt: skip
+                acc = min(acc, lim)
+                if acc == math.inf:
+                    acc = 0.0
+                acc = _clip(acc, -max_dec, max_acc)
+                v_new = _max(v + acc * dt, 0.0)
+                sc_v[i, k + 1] = v_new
+                sc_u[i, k + 1] = u + v_new * dt
+            for i in range(n):
+                q = rq[offsets[i]]
+                ent[i] = _locate(rl_lane, rl_u, ent[i], rl_off[q + 1], sc_u[i, k + 1])
+                sc_lane[i, k + 1] = rl_lane[ent[i]]
+                sc_s[i, k + 1] = sc_u[i, k + 1] - rl_u[ent[i]]
+        # the last step's foe times, and every candidate's place on each row's route
+        for i in range(n):
+            for f in range(foe_off[i], foe_off[i + 1]):
+                j = foe_car[f]
+                d = foe_u[f] - sc_u[j, steps]
+                if d > 0.0:
+                    foe_t[i, steps] = min(foe_t[i, steps], d / _max(sc_v[j, steps], 0.5))
+        lead_pos = np.full((n_cand, steps + 1), math.nan)
+        lead_v = np.empty((n_cand, steps + 1))
+        for i in range(n):
+            if not target[i]:
+                continue
+            for r in range(offsets[i], offsets[i + 1]):
+                q = rq[r]
+                for cc in range(cand_off[r], cand_off[r + 1]):
+                    j = cand_car[cc]
+                    for k in range(steps + 1):
+                        lead_v[cc, k] = sc_v[j, k]
+                        lane = sc_lane[j, k]
+                        if lane < 0:
+                            continue
+                        for e in range(rl_off[q], rl_off[q + 1]):
+                            if rl_lane[e] == lane:
+                                lead_pos[cc, k] = rl_u[e] + sc_s[j, k]
+                                break
+    # ------------------------------------------------------------------ every hypothesis
+    px, py = np.empty((s_count, steps)), np.empty((s_count, steps))
+    hc, hs = np.empty(steps), np.empty(steps)  # cos, sin of the central point's heading
+    # per sigma point: position m, heading's cos and sin, speed m/s, arc length m, ...
+    x, y, c, s = np.empty(s_count), np.empty(s_count), np.empty(s_count), np.empty(s_count)
+    v, prog, factor = np.empty(s_count), np.empty(s_count), np.empty(s_count)
+    known_limit = np.empty(s_count, dtype=np.bool_)
+    reach_used = np.full(n_hyp, -1, dtype=np.intp)  # per hypothesis: farthest point used
+    for i in range(n):
+        if not target[i]:
+            continue
+        for r in range(offsets[i], offsets[i + 1]):
+            base, last = bases[r], lasts[r]
+            c_lo, c_hi = cand_off[r], cand_off[r + 1]
+            twin = -1
+            if c_lo == c_hi:
+                twin = _same_run(flat, bases, lasts, reach_used, offsets[i], r)
+                if twin >= 0 and cand_off[twin] != cand_off[twin + 1]:
+                    twin = -1
             if twin >= 0:  # the route differs from an earlier one only beyond what it used
                 mean[r], cov[r], reach_used[r] = mean[twin], cov[twin], reach_used[twin]
                 continue
+            interacting = interact and (c_lo < c_hi or yield_u[i] == yield_u[i])
             allow0 = flat[base + 1, 2]
             limited = math.isfinite(allow0)
             used = 0  # the farthest path point looked at
@@ -997,18 +1422,31 @@ def _forecast_policy(
                 c[j], s[j] = math.cos(sig[i, j, 2]), math.sin(sig[i, j, 2])  # of the heading
                 # the driver's own speed relative to what the road allows (SUMO's
                 # speedFactor); a car slower than 2 m/s (queued, yielding) keeps its speed
-                known[j] = limited and v[j] > 2.0
-                factor[j] = _clip(v[j] / (allow0 if limited else 1.0), 0.6, 1.4)
+                # (with ``interact``: the drivers' mean factor, and every car drives on)
+                known_limit[j] = limited and (v[j] > 2.0 or interacting)
+                if interact:
+                    factor[j] = sim[14]
+                else:
+                    factor[j] = _clip(v[j] / (allow0 if limited else 1.0), 0.6, 1.4)
                 prog[j] = 0.0  # arc length travelled along the route, m
             for k in range(steps):
                 # the sigma points side by side: independent chains of work for the CPU
                 for j in range(s_count):
                     vj, pj = v[j], prog[j]
-                    if known[j]:
-                        p = min(int(pj * inv_ds), last)
-                        here = allow0 if p == 0 else flat[base + p, 2]
-                        acc = _clip((factor[j] * here - vj) * inv_tau, -max_dec, max_acc)
-                        vj = _max(vj + acc * dt, 0.0)
+                    if known_limit[j] or interacting:
+                        acc = math.inf
+                        if known_limit[j]:
+                            p = min(int(pj * inv_ds), last)
+                            here = allow0 if p == 0 else flat[base + p, 2]
+                            acc = (factor[j] * here - vj) * inv_tau
+                        if interacting:
+                            lim = _limit_accel(along[i] + pj, vj, k, i, lead_pos,
+                                               lead_v, c_lo, c_hi, foe_t, yield_u[i],
+                                               merge_u[i], sim)  # fmt: skip
+                            acc = min(acc, lim)
+                        if acc != math.inf:
+                            acc = _clip(acc, -max_dec, max_acc)
+                            vj = _max(vj + acc * dt, 0.0)
                     look = _max(vj * look_t, look_min)
                     p = int((pj + look) * inv_ds)
                     if p < 0:  # NaN: a speed limit missing beyond the first point

@@ -56,6 +56,7 @@ from predictor._jit import njit
 from predictor.champ import BatchChamp, ChampParams, Segment
 from predictor.exit_intent import junction_arm
 from predictor.forecast import CarContext, Forecaster, ForecastParams, Hypothesis, Model
+from predictor.indicators import RIGHT, IndicatorModel, exit_likelihood_ratio
 from predictor.lanematch import LaneMatcher
 from predictor.policies import ESTIMATE_RESIDUALS, POLICY_NAMES, PolicyLibrary, PolicyParams
 from predictor.roadmap import Lane, RoadMap
@@ -124,6 +125,11 @@ class Frame:
         ended: The tracks that ended in this frame (stale, or ended by the caller since
             the last frame), by id, with CHAMP's MAP segmentation of their samples (empty
             without CHAMP).
+        exit_signal: (N,) the turn indicator's likelihood ratio of "leaves at the next
+            exit" over "stays" (:func:`~predictor.indicators.exit_likelihood_ratio` of the
+            right-indicator detections in the car's last ``IndicatorModel.window`` s of
+            measured frames on the ring); NaN off the ring or before its first
+            indicator reading; None when no indicators are given at all.
     """
 
     time: float
@@ -141,6 +147,7 @@ class Frame:
     exits_passed: IntArray
     births: Mapping[str, Birth] = field(default_factory=dict)
     ended: Mapping[str, list[Segment]] = field(default_factory=dict)
+    exit_signal: FloatArray | None = None
 
     @property
     def policies(self) -> list[str]:
@@ -154,10 +161,12 @@ class Frame:
         stack does not segment (NaN in the frame).
         """
         idx = slice(None) if cars is None else cars
+        n = len(self.entry_arm[idx])
+        signal = [math.nan] * n if self.exit_signal is None else self.exit_signal[idx].tolist()
         return [
-            CarContext(None if e < 0 else e, p, None if m != m else m)
-            for e, p, m in zip(self.entry_arm[idx].tolist(), self.exits_passed[idx].tolist(),
-                               self.merge_probability[idx].tolist(), strict=True)
+            CarContext(None if e < 0 else e, p, None if m != m else m, None if q != q else q)
+            for e, p, m, q in zip(self.entry_arm[idx].tolist(), self.exits_passed[idx].tolist(),
+                                  self.merge_probability[idx].tolist(), signal, strict=True)
         ]  # fmt: skip
 
 
@@ -172,8 +181,14 @@ class _Context:
 
     _FIELDS = (("entry", -1), ("junction", -1), ("at_entry", 0), ("before", 0), ("stayed", 0))
 
-    def __init__(self, capacity: int = 16) -> None:
+    def __init__(self, capacity: int = 16, window: int = 10) -> None:
         self.slot: dict[str, int] = {}
+        self.window = window
+        # the right-indicator detections of each car's last ``window`` measured frames
+        # on the ring (a ring buffer per slot), how many it holds and where the next goes
+        self.signal = np.zeros((capacity, window), dtype=np.bool_)
+        self.signal_count = np.zeros(capacity, dtype=np.intp)
+        self.signal_next = np.zeros(capacity, dtype=np.intp)
         self.entry = np.full(capacity, -1, dtype=np.intp)
         self.junction = np.full(capacity, -1, dtype=np.intp)
         self.at_entry = np.zeros(capacity, dtype=bool)
@@ -192,10 +207,15 @@ class _Context:
                     for name, fill in self._FIELDS:
                         old = getattr(self, name)
                         setattr(self, name, np.concatenate([old, np.full(cap, fill, old.dtype)]))
+                    self.signal = np.concatenate([self.signal, np.zeros_like(self.signal)])
+                    self.signal_count = np.concatenate([self.signal_count, np.zeros(cap, np.intp)])
+                    self.signal_next = np.concatenate([self.signal_next, np.zeros(cap, np.intp)])
                     self.free = list(range(2 * cap - 1, cap - 1, -1))
                 s = self.slot[car] = self.free.pop()
                 for name, fill in self._FIELDS:
                     getattr(self, name)[s] = fill
+                self.signal[s] = False
+                self.signal_count[s] = self.signal_next[s] = 0
             out[i] = s
         return out
 
@@ -203,6 +223,28 @@ class _Context:
         s = self.slot.pop(car, None)
         if s is not None:
             self.free.append(s)
+
+    def indicators(
+        self, slots: IntArray, codes: NDArray[np.int8], on_ring: NDArray[np.bool_]
+    ) -> None:
+        """Take one frame's indicator readings ``codes`` (-1: not measured) of ``slots``.
+
+        Off the ring a car's buffer empties (its signal there says nothing about the ring's
+        exits); on the ring a measured frame adds whether it showed the right indicator.
+        """
+        off = slots[~on_ring]
+        self.signal[off] = False
+        self.signal_count[off] = 0
+        self.signal_next[off] = 0
+        take = on_ring & (codes >= 0)
+        s = slots[take]
+        self.signal[s, self.signal_next[s]] = codes[take] == RIGHT
+        self.signal_next[s] = (self.signal_next[s] + 1) % self.window
+        self.signal_count[s] = np.minimum(self.signal_count[s] + 1, self.window)
+
+    def detections(self, slots: IntArray) -> tuple[IntArray, IntArray]:
+        """Right-indicator detections and frames held, per slot."""
+        return self.signal[slots].sum(axis=1).astype(np.intp), self.signal_count[slots]
 
 
 class PredictionStack:
@@ -223,6 +265,9 @@ class PredictionStack:
         map_aid: False: the tracker runs without the map (the plain filter), while CHAMP,
             the context and the forecasts still use it; for a map that is only roughly
             where the lanes are.
+        indicator_model: How the turn indicators given to :meth:`step` were sensed
+            (driver compliance, detection errors, the window of frames counted), for
+            their likelihood ratio (default :class:`~predictor.indicators.IndicatorModel`).
     """
 
     def __init__(
@@ -238,11 +283,15 @@ class PredictionStack:
         filtered: bool = True,
         segment: bool = True,
         map_aid: bool = True,
+        indicator_model: IndicatorModel | None = None,
     ) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise StackError(f"dt must be a positive number of seconds, got {dt!r}")
         self.road = road
         self.dt = float(dt)
+        self.indicator_model = indicator_model or IndicatorModel()
+        self._window = max(1, round(self.indicator_model.window / self.dt))
+        self._indicators = False  # whether any frame brought indicators
         self._aid = road if map_aid else None
         self.tracker = Tracker(dt, filter_params, self._aid) if filtered else None
         self.champ: BatchChamp | None = None
@@ -261,7 +310,7 @@ class PredictionStack:
             )
             self._lane_junction = np.array([_junction(road, ln) for ln in lanes], dtype=np.intp)
         self._filter_params = filter_params
-        self._ctx = _Context()
+        self._ctx = _Context(window=self._window)
         self._ids: tuple[str, ...] = ()
         self._frame: Frame | None = None
         self._ended: dict[str, list[Segment]] = {}
@@ -276,7 +325,8 @@ class PredictionStack:
             self.tracker = Tracker(self.dt, self._filter_params, self._aid)
         if self.champ is not None:
             self.champ = BatchChamp(self.champ.library, self.dt, self.champ.params)
-        self._ctx = _Context()
+        self._ctx = _Context(window=self._window)
+        self._indicators = False
         self._ids = ()
         self._frame = None
         self._ended = {}
@@ -292,12 +342,20 @@ class PredictionStack:
         """Ids of the cars with an estimate now."""
         return self._ids
 
-    def step(self, time: float, ids: Sequence[str], z: FloatArray) -> Frame:
+    def step(
+        self,
+        time: float,
+        ids: Sequence[str],
+        z: FloatArray,
+        indicators: NDArray[np.integer] | None = None,
+    ) -> Frame:
         """Take one sensor frame: measurements ``z: (M, 3)`` ``[x m, y m, theta rad]`` of ``ids``.
 
         Every tracked car is predicted to ``time``, the measured ones updated, new ids
         start tracks and stale tracks end (see :class:`~predictor.tracker.Tracker`); then
-        CHAMP and the context take every car's new estimate.
+        CHAMP and the context take every car's new estimate. ``indicators`` (M,) are the
+        sensed turn indicators of ``ids`` (codes of :mod:`predictor.indicators`), if any:
+        they give the frame's ``exit_signal``.
 
         Raises:
             StackError: the stack has no tracker (``filtered=False``).
@@ -306,12 +364,21 @@ class PredictionStack:
         """
         if self.tracker is None:
             raise StackError("this stack has no tracker (filtered=False): use observe()")
+        codes = None
+        if indicators is not None:
+            codes = np.asarray(indicators).reshape(-1)
+            if len(codes) != len(ids):
+                raise StackError(f"{len(ids)} ids but {len(codes)} indicator readings")
+            if codes.size and (int(codes.min()) < 0 or int(codes.max()) > 2):
+                raise StackError("indicator codes must be 0 (none), 1 (right) or 2 (left)")
         est = self.tracker.step(time, ids, z)
         births: dict[str, Birth] = {}
         if self.tracker.backfill:
             births = self._replay_births(self.tracker.backfill)
             self.tracker.backfill = {}
-        return self._advance(est, births)
+        return self._advance(
+            est, births, None if codes is None else dict(zip(ids, codes.tolist(), strict=True))
+        )
 
     def observe(
         self, time: float, ids: Sequence[str], x: FloatArray, P: FloatArray | None = None
@@ -351,7 +418,9 @@ class PredictionStack:
             for i, car in enumerate(born)
         }
 
-    def _advance(self, est: Estimates, births: dict[str, Birth]) -> Frame:
+    def _advance(
+        self, est: Estimates, births: dict[str, Birth], indicators: dict[str, int] | None = None
+    ) -> Frame:
         ids = est.ids
         now = set(ids)
         for car in [c for c in self._ids if c not in now]:  # in order: slots reused alike
@@ -368,9 +437,25 @@ class PredictionStack:
         merge = np.where(policy == _MERGE, post, 1.0 - post)
         if self.champ is None:
             merge = np.full(n, np.nan)
+        signal = None
+        if indicators is not None:
+            self._indicators = True
+        if self._indicators and self.road is not None:
+            slots = self._ctx.slots(list(ids))
+            codes = np.array([indicators.get(car, -1) if indicators else -1 for car in ids],
+                             dtype=np.int8)  # fmt: skip
+            kind = self._lane_kind[lane]
+            on_ring = (kind == _RING) | (kind == _RING_CONNECTION)
+            self._ctx.indicators(slots, codes, on_ring)
+            on, frames = self._ctx.detections(slots)
+            signal = np.where(
+                on_ring & (frames > 0),
+                exit_likelihood_ratio(on, frames, self.indicator_model),
+                np.nan,
+            )
         self._frame = Frame(
             est.time, ids, est.x, est.P, est.measured, est.mode_probabilities, policy, post,
-            merge, lane, along, entry, passed, births, ended,
+            merge, lane, along, entry, passed, births, ended, signal,
         )  # fmt: skip
         return self._frame
 
@@ -421,19 +506,29 @@ class PredictionStack:
 
     # ------------------------------------------------------------------ outputs
     def forecast(
-        self, frame: Frame | None = None, cars: IntArray | None = None
+        self,
+        frame: Frame | None = None,
+        cars: IntArray | None = None,
+        traffic: tuple[FloatArray, Sequence[CarContext]] | None = None,
     ) -> list[list[Hypothesis]]:
         """Forecast hypotheses of the cars of ``frame`` (default: the last), most likely first.
+
+        Every car of the frame is traffic to the others (with the interaction-aware
+        forecaster, ``ForecastParams.interaction``), whether it is forecast or not.
 
         Args:
             frame: A frame of this stack (default: the last one).
             cars: Indices of the frame's cars to forecast (default: all), (K,).
+            traffic: More cars that the forecast cars react to but that are not
+                forecast: their states (M, 5) ``[x, y, theta, v, omega]`` and contexts,
+                e.g. the ego with its own route (``CarContext(exit_arm=...)``).
 
         Returns:
             Per car (in the order of ``cars``), its hypotheses, most likely first.
 
         Raises:
-            StackError: no map, or no frame yet.
+            StackError: no map, no frame yet, or ``traffic`` states and contexts that
+                do not match.
         """
         if self.forecaster is None:
             raise StackError("forecasts need a road map")
@@ -443,10 +538,22 @@ class PredictionStack:
         idx = np.arange(len(frame.ids)) if cars is None else np.asarray(cars, dtype=np.intp)
         if idx.size == 0:
             return []
-        return self.forecaster.forecast(
-            frame.x[idx], frame.P[idx], frame.contexts(idx),
-            match=(frame.lane[idx], frame.along[idx]),
-        )  # fmt: skip
+        x, P, ctx = frame.x, frame.P, frame.contexts()
+        lane, along = frame.lane, frame.along
+        if traffic is not None:
+            tx = np.asarray(traffic[0], dtype=np.float64).reshape(-1, 5)
+            if len(tx) != len(traffic[1]):
+                raise StackError(f"traffic: {len(tx)} states but {len(traffic[1])} contexts")
+            if len(tx):
+                assert self._matcher is not None
+                t_lane, _, t_along = self._matcher.match(
+                    tx[:, :2], tx[:, 2], self.forecaster.params.max_angle
+                )
+                x = np.concatenate([x, tx])
+                P = np.concatenate([P, np.repeat(_CLEAN_COV[None], len(tx), axis=0)])
+                ctx = [*ctx, *traffic[1]]
+                lane, along = np.concatenate([lane, t_lane]), np.concatenate([along, t_along])
+        return self.forecaster.forecast(x, P, ctx, match=(lane, along), targets=idx)
 
     def segments(self, track_id: str) -> list[Segment]:
         """CHAMP's MAP segmentation of ``track_id``'s samples so far (sample indices)."""
@@ -511,6 +618,7 @@ class PredictionStack:
                         f"at t={float(tracks.time[idx[lost]]):g} s would get no estimate"
                     )
         states = _table_states(tracks) if self.tracker is None else None
+        codes = _indicator_codes(tracks)
         sample_rows: dict[str, list[int]] = {}  # per car: the table row of each CHAMP sample
         for k in range(total):
             rows = order[starts[k] : starts[k + 1]]
@@ -518,7 +626,7 @@ class PredictionStack:
             time = t0 + k * dt
             if states is None:
                 z = np.column_stack([tracks.x[rows], tracks.y[rows], tracks.heading[rows]])
-                frame = self.step(time, ids, z)
+                frame = self.step(time, ids, z, None if codes is None else codes[rows])
             else:
                 frame = self.observe(time, ids, states[rows])
             row_of = dict(zip(ids, rows.tolist(), strict=True))
@@ -566,6 +674,19 @@ class TableStep:
     birth_rows: Mapping[str, IntArray]
     ended: Mapping[str, list[Segment]]
     ended_rows: Mapping[str, IntArray]
+
+
+def _indicator_codes(tracks: Tracks) -> NDArray[np.int8] | None:
+    """The table's ``indicator`` column as codes (None without the column)."""
+    from predictor.indicators import indicator_codes
+
+    col = getattr(tracks, "indicator", None)
+    if col is None:
+        return None
+    arr = np.asarray(col)
+    if arr.dtype.kind in "iu":
+        return arr.astype(np.int8)
+    return indicator_codes(arr)
 
 
 def _junction(road: RoadMap, lane: Lane) -> int:

@@ -28,10 +28,11 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 
 import numpy as np
 
-from predictor.forecast import Forecaster, ForecastParams
+from predictor.forecast import Forecaster, ForecastParams, Hypothesis
 from predictor.roadmap import load_sumo_net
 from predictor.stack import PredictionStack
 from predictor.tracks import noisify
@@ -57,7 +58,28 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--horizon", type=float, default=3.0)
     ap.add_argument("--every", type=float, default=1.0)
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a ForecastParams field of the interaction-aware model (repeatable)",
+    )
+    ap.add_argument(
+        "--models",
+        default="cv,ctrv,policy,interaction",
+        help="comma-separated models to score (default: all four)",
+    )
     args = ap.parse_args()
+    overrides: dict[str, float] = {}
+    for item in args.set:
+        name, _, value = item.partition("=")
+        if name not in ForecastParams.__dataclass_fields__ or not value:
+            ap.error(f"--set {item!r}: expected a ForecastParams field NAME=VALUE")
+        try:
+            overrides[name] = float(value)
+        except ValueError:
+            ap.error(f"--set {item!r}: {value!r} is not a number")
     sc = get_scenario(args.scenario)
     road = load_sumo_net(sc.net_file)
     truth = record(sc, args.seconds, seed=args.seed, road=road)
@@ -77,37 +99,39 @@ def main() -> None:
     for _, idx in noisy.groups():
         pos[idx], size[idx] = np.arange(len(idx)), len(idx)
     stack = PredictionStack(road, dt, forecast_params=params)
+    every_model = {
+        "cv": lambda: Forecaster(road, params, "cv"),
+        "ctrv": lambda: Forecaster(road, params, "ctrv"),
+        "policy": lambda: Forecaster(road, replace(params, interaction=False)),
+        "interaction": lambda: Forecaster(road, replace(params, **overrides)),
+    }
+    names = args.models.split(",")
+    if "cv" not in names or any(m not in every_model for m in names):
+        ap.error(f"--models: a comma-separated subset of {', '.join(every_model)} with cv")
+    models = {m: every_model[m]() for m in names}
     cases: list[tuple[str, int]] = []  # (track, k) forecast origins
-    xs, ps, ctx, lanes, alongs = [], [], [], [], []
+    hyps: dict[str, list[list[Hypothesis]]] = {m: [] for m in models}
+    elapsed = dict.fromkeys(models, 0.0)
     for step in stack.frames(noisy):
         f, rows = step.frame, step.car_rows
         k = np.where(rows >= 0, pos[rows], -1)
         sel = np.flatnonzero((k >= 8) & (k < size[rows] - h) & ((k - 8) % every == 0))
-        if sel.size:
-            cases += [(f.ids[i], int(k[i])) for i in sel]
-            xs.append(f.x[sel])
-            ps.append(f.P[sel])
-            ctx += f.contexts(sel)
-            lanes.append(f.lane[sel])
-            alongs.append(f.along[sel])
-    order = sorted(range(len(cases)), key=lambda i: (ids.index(cases[i][0]), cases[i][1]))
-    cases = [cases[i] for i in order]
-    ctx = [ctx[i] for i in order]
-    x_all, p_all = np.concatenate(xs)[order], np.concatenate(ps)[order]
-    lane_all, along_all = np.concatenate(lanes)[order], np.concatenate(alongs)[order]
+        if sel.size == 0:
+            continue
+        cases += [(f.ids[i], int(k[i])) for i in sel]
+        ctx = f.contexts()
+        for name, fc in models.items():
+            t0 = time.perf_counter()
+            # every car of the frame is traffic to the others; forecasts of ``sel``
+            hyps[name] += fc.forecast(f.x, f.P, ctx, match=(f.lane, f.along), targets=sel)
+            elapsed[name] += time.perf_counter() - t0
     print(f"{args.scenario}, {args.seconds:g} s: {len(ids)} passages, {len(cases)} forecasts of "
           f"{args.horizon:g} s from the causal map-aided UKF (paper noise)")  # fmt: skip
-    for model in ("cv", "ctrv", "policy"):
-        fc = Forecaster(road, params, model)  # type: ignore[arg-type]
-        t0 = time.perf_counter()
-        hyps = []
-        for a in range(0, len(cases), 200):  # batched calls of 200 cars
-            sl = slice(a, a + 200)
-            hyps += fc.forecast(x_all[sl], p_all[sl], ctx[sl], match=(lane_all[sl], along_all[sl]))
-        elapsed = time.perf_counter() - t0
+    fde: dict[str, float] = {}
+    for model in models:
         stats: dict[str, dict[str, list[float]]] = {}
         choice, inside = [], []
-        for (t, k), hy in zip(cases, hyps, strict=True):
+        for (t, k), hy in zip(cases, hyps[model], strict=True):
             idx = groups[t]
             fut = np.column_stack(
                 [truth.x[idx[k + 1 : k + 1 + h]], truth.y[idx[k + 1 : k + 1 + h]]]
@@ -117,8 +141,15 @@ def main() -> None:
             err = np.hypot(*(best.mean - fut).T)
             errs = [np.hypot(*(x.mean - fut).T) for x in hy]
             last = idx[k + h]
+            head = truth.heading[idx[k + 1 : k + 1 + h]]
+            d = best.mean - fut
+            along = d[:, 0] * np.cos(head) + d[:, 1] * np.sin(head)  # + ahead of the truth
+            across = -d[:, 0] * np.sin(head) + d[:, 1] * np.cos(head)
             rec = {f"ADE{(m + 1) * dt:g}s": float(err[: m + 1].mean()) for m in marks}
             rec |= {f"FDE{(m + 1) * dt:g}s": float(err[m]) for m in marks}
+            rec["along"] = float(abs(along[-1]))
+            rec["bias"] = float(along[-1])
+            rec["across"] = float(abs(across[-1]))
             rec["minADE"] = float(min(e.mean() for e in errs))
             rec["minFDE"] = float(min(e[-1] for e in errs))
             rec["miss"] = float(
@@ -127,10 +158,10 @@ def main() -> None:
             for z in ("all", zone):
                 for key, val in rec.items():
                     stats.setdefault(z, {}).setdefault(key, []).append(val)
-            if model == "policy":
+            if model in ("policy", "interaction"):
                 closest = min(hy, key=lambda x: float(np.hypot(*(x.mean[-1] - fut[-1]))))
-                d = fut - closest.mean
-                md = np.einsum("hi,hi->h", d, np.linalg.solve(closest.cov, d[..., None])[..., 0])
+                dd = fut - closest.mean
+                md = np.einsum("hi,hi->h", dd, np.linalg.solve(closest.cov, dd[..., None])[..., 0])
                 inside.append(float(np.mean(md < 5.991)))
                 lane = road.lane(str(truth.lane_id[idx[k]]))
                 if lane.kind == "ring" and len(hy) > 1:
@@ -143,19 +174,25 @@ def main() -> None:
                     if near_exit:
                         said_leave = best is leave
                         choice.append(float(said_leave == (leave.exit_arm == taken)))
-        print(f"\n== {model}  ({elapsed / len(cases) * 1e3:.2f} ms per car forecast)")
+        print(f"\n== {model}  ({elapsed[model] / len(cases) * 1e3:.3f} ms per car forecast, "
+              "the whole frame as the scene)")  # fmt: skip
         keys = [f"ADE{(m + 1) * dt:g}s" for m in marks] + [f"FDE{(m + 1) * dt:g}s" for m in marks]
-        keys += ["minADE", "minFDE", "miss"]
+        keys += ["along", "bias", "across", "minADE", "minFDE", "miss"]
         print(f"{'zone':10s} {'n':>6s} " + " ".join(f"{k:>7s}" for k in keys))
         for zone in ("all", "approach", "junction", "ring", "exit"):
             if zone in stats:
                 s = stats[zone]
                 n = len(s["miss"])
                 print(f"{zone:10s} {n:6d} " + " ".join(f"{np.mean(s[k]):7.2f}" for k in keys))
-        if model == "policy":
+        fde[model] = float(np.mean(stats["all"][keys[len(marks) * 2 - 1]]))
+        if model in ("policy", "interaction"):
             print(f"exit choice on the ring within 2 s of an exit: {np.mean(choice):.3f} "
                   f"({len(choice)} forecasts)")  # fmt: skip
             print(f"calibration: {np.mean(inside):.3f} of true positions inside the 95% region")
+    print(
+        f"\nFDE at {args.horizon:g} s over constant velocity: "
+        + ", ".join(f"{m} {fde[m] / fde['cv']:.2f}x" for m in models if m != "cv")
+    )
 
 
 if __name__ == "__main__":

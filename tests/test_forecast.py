@@ -88,7 +88,7 @@ def test_batched_forecast_equals_one_at_a_time() -> None:
     rows = [20, 80, 140, 200]
     states = np.vstack([_state(xy[i], float(heading[i]), 7.0) for i in rows])
     covs = np.repeat(COV, len(rows), axis=0)
-    fc = Forecaster(road)
+    fc = Forecaster(road, ForecastParams(interaction=False))  # cars that ignore each other
     batch = fc.forecast(states, covs)
     for i, hyps in enumerate(batch):
         single = fc.forecast(states[i : i + 1], covs[i : i + 1])[0]
@@ -138,7 +138,7 @@ def test_same_answers_as_the_per_car_forecaster(scenario: str) -> None:
         return ref[f"{scenario}/{key}"]
 
     road = load_sumo_net(get_scenario(scenario).net_file)
-    fc = Forecaster(road)
+    fc = Forecaster(road, ForecastParams(interaction=False))  # the per-car code's model
     lane_index = {lid: i for i, lid in enumerate(road.lanes)}
     frame, ids, fc_frame, fc_id = col("frame"), col("id"), col("fc_frame"), col("fc_id")
     frames = np.unique(fc_frame)

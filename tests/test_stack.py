@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from predictor.champ import ChampParams
-from predictor.forecast import forecast_table
+from predictor.forecast import ForecastParams, forecast_table
 from predictor.policies import ESTIMATE_RESIDUALS, POLICY_NAMES
 from predictor.roadmap import RoadMap, load_sumo_net
 from predictor.segmentation import segment_tracks
@@ -114,7 +114,8 @@ def test_forecast_command_gives_the_old_answers(reference: dict, name: str) -> N
     """
     ref = reference
     tracks = _measurements(ref, name, ref[f"{name}/cli_rows"])
-    rows = forecast_table(tracks, _road(name), every=1.0, filter_params=REFERENCE_AID)
+    rows = forecast_table(tracks, _road(name), every=1.0, filter_params=REFERENCE_AID,
+                          params=ForecastParams(interaction=False))  # fmt: skip
 
     def table(track, t0, hyp, prob, xy):  # (track, t0) -> {hypothesis: (p, rows (30, 6))}
         out: dict = {}
