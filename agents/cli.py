@@ -93,6 +93,16 @@ def _non_negative_float(text: str) -> float:
     return value
 
 
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= value <= 1.0:  # NaN fails too
+        raise argparse.ArgumentTypeError(f"must be a probability in [0, 1], got {text}")
+    return value
+
+
 def _int_at_least(low: int) -> Callable[[str], int]:
     def parse(text: str) -> int:
         try:
@@ -191,6 +201,7 @@ def cmd_record(args: argparse.Namespace) -> int:
         step_length=args.step,
         backend=args.backend,
         road=road,
+        indicator=args.indicator,
     )
     if len(tracks) == 0:
         raise CliError(f"no vehicle entered the net in {args.seconds:g} s; record for longer")
@@ -272,20 +283,44 @@ def _plot(tracks, road, path: str, title: str) -> None:  # type: ignore[no-untyp
 
 
 def cmd_noisify(args: argparse.Namespace) -> int:
-    """``roundabout noisify``: add the paper's measurement noise (eq. 14)."""
+    """``roundabout noisify``: add the paper's measurement noise (eq. 14).
+
+    With any of ``--indicator-compliance``, ``--indicator-miss``, ``--indicator-false``
+    the ``indicator`` column is sensed (the others at
+    :class:`~predictor.indicators.IndicatorModel`'s defaults); without them it is copied.
+    """
+    import dataclasses
+
     import numpy as np
 
+    from predictor.indicators import IndicatorModel
     from predictor.tracks import check_writable, noisify, read_tracks, write_tracks
 
     check_writable(args.out)
+    rates = {"compliance": args.indicator_compliance, "miss_rate": args.indicator_miss,
+             "false_rate": args.indicator_false}  # fmt: skip
+    given = {k: v for k, v in rates.items() if v is not None}
+    model = dataclasses.replace(IndicatorModel(), **given) if given else None
     tracks = read_tracks(args.input)
     if len(tracks) == 0:
         raise CliError(f"{args.input}: the file has no rows")
-    noisy = noisify(tracks, args.xy_std, args.heading_std, rng=np.random.default_rng(args.seed))
+    if model is not None and tracks.indicator is None:
+        raise CliError(
+            f"{args.input}: no indicator column to sense (--indicator-* options); "
+            "roundabout record --indicator writes it"
+        )
+    noisy = noisify(tracks, args.xy_std, args.heading_std, rng=np.random.default_rng(args.seed),
+                    indicator_model=model)  # fmt: skip
     write_tracks(noisy, args.out)
+    sensed = ""
+    if model is not None:
+        sensed = (
+            f", indicators sensed (compliance {model.compliance:g}, miss {model.miss_rate:g}, "
+            f"false {model.false_rate:g})"
+        )
     print(
         f"added noise (xy std {args.xy_std:g} m, heading std {args.heading_std:g} rad, "
-        f"seed {args.seed}) to {len(noisy)} rows -> {args.out}"
+        f"seed {args.seed}{sensed}) to {len(noisy)} rows -> {args.out}"
     )
     return 0
 
@@ -771,6 +806,10 @@ def build_parser() -> _Parser:
         help="SUMO in this process (libsumo, default) or over a socket (traci)",
     )  # fmt: skip
     p.add_argument("--plot", help="also write a picture of the tracks (PNG, SVG, PDF)")
+    p.add_argument(
+        "--indicator", action="store_true",
+        help="also write the indicator column: SUMO's turn signals (none, right, left)",
+    )  # fmt: skip
     p.set_defaults(func=cmd_record)
 
     p = sub.add_parser("noisify", help="add the paper's measurement noise (eq. 14)")
@@ -779,6 +818,19 @@ def build_parser() -> _Parser:
     p.add_argument("--heading-std", type=_non_negative_float, default=0.5, help="heading std, rad")
     p.add_argument("--seed", type=_seed, required=True, help="noise seed (same seed, same CSV)")
     p.add_argument("--out", required=True, help="output CSV")
+    p.add_argument(
+        "--indicator-compliance", type=_probability, metavar="P",
+        help="sense the indicator column: share of drivers who signal, drawn per track "
+        "(default 0.5 once any --indicator-* is given; none given: indicators copied)",
+    )  # fmt: skip
+    p.add_argument(
+        "--indicator-miss", type=_probability, metavar="P",
+        help="P(a lit indicator is missed) per row (default 0.2 when sensing)",
+    )  # fmt: skip
+    p.add_argument(
+        "--indicator-false", type=_probability, metavar="P",
+        help="P(a dark indicator is seen lit) per row (default 0.02 when sensing)",
+    )  # fmt: skip
     p.set_defaults(func=cmd_noisify)
 
     p = sub.add_parser("estimate", help="UKF state estimates (with std columns) of every track")

@@ -13,6 +13,12 @@ track with columns ``track_id,time,x,y,heading,speed,yaw_rate,lane_id,policy``:
   lane from the net's topology (:class:`predictor.roadmap.RoadMap`): ``merge`` on
   a junction connection from an approach onto the ring or from the ring to an exit,
   ``lane_keep`` everywhere else.
+- ``indicator`` (only with ``indicator=True``, ``roundabout record --indicator``): the
+  turn indicator SUMO shows, ``none``, ``right`` or ``left``
+  (:mod:`roundabout_env.sumo_adapter` reads it). SUMO signals a turn 7 s before its
+  junction, so a ring car shows right all along the ring edge before its exit, and an
+  approaching car shows right before it turns onto the ring. Off by default: the files of
+  ``record`` keep the columns every consumer of them has read so far.
 
 Track ids are integers in order of first appearance, so the same seed gives the same
 table; rows are ordered by track, then time.
@@ -44,6 +50,7 @@ def record(
     backend: Backend = "libsumo",
     road: RoadMap | None = None,
     front: bool = False,
+    indicator: bool = False,
 ) -> Tracks:
     """Simulate ``seconds`` of traffic and return every vehicle's ground-truth track.
 
@@ -59,6 +66,8 @@ def record(
             ``--fcd-output`` and ``traci.vehicle.getPosition`` give), as extra columns:
             ``length`` (m), ``front_x``, ``front_y`` (m: half a length ahead of the
             centre along the heading) and ``front_lane_id`` (the front bumper's lane).
+        indicator: Also return the ``indicator`` column (SUMO's turn signals, the
+            ground truth of :attr:`~predictor.tracks.Tracks.indicator`).
 
     Raises:
         RecordingError: ``seconds`` is not a positive number.
@@ -106,11 +115,12 @@ def record(
                     tuple(centre_lanes),
                     s.length,
                     s.lane,
+                    s.indicator,
                 )
             )
     finally:
         sim.close()
-    return _assemble(chunks, road, step_length, front)
+    return _assemble(chunks, road, step_length, front, indicator)
 
 
 @dataclass(frozen=True)
@@ -123,13 +133,17 @@ class _Chunk:
     lane: tuple[str, ...]
     length: np.ndarray
     front_lane: tuple[str, ...]
+    indicator: np.ndarray
 
 
-def _assemble(chunks: list[_Chunk], road: RoadMap, dt: float, front: bool) -> Tracks:
+def _assemble(
+    chunks: list[_Chunk], road: RoadMap, dt: float, front: bool, indicator: bool
+) -> Tracks:
     if not chunks:
         empty = np.zeros(0)
         none = np.zeros(0, dtype=str)
-        return Tracks(none, empty, empty, empty, empty, empty, empty, none, none)
+        codes = np.zeros(0, dtype=np.int8) if indicator else None
+        return Tracks(none, empty, empty, empty, empty, empty, empty, none, none, codes)
     track = np.concatenate([c.track for c in chunks])
     tick = np.concatenate([c.tick for c in chunks])
     xy = np.concatenate([c.xy for c in chunks])
@@ -138,8 +152,9 @@ def _assemble(chunks: list[_Chunk], road: RoadMap, dt: float, front: bool) -> Tr
     lane = np.array([ln for c in chunks for ln in c.lane], dtype=object)
     length = np.concatenate([np.asarray(c.length, dtype=np.float64) for c in chunks])
     front_lane = np.array([ln for c in chunks for ln in c.front_lane], dtype=object)
+    signals = np.concatenate([c.indicator for c in chunks])
     order = np.lexsort((tick, track))
-    track, tick, xy, heading, speed, lane, length, front_lane = (
+    track, tick, xy, heading, speed, lane, length, front_lane, signals = (
         track[order],
         tick[order],
         xy[order],
@@ -148,6 +163,7 @@ def _assemble(chunks: list[_Chunk], road: RoadMap, dt: float, front: bool) -> Tr
         lane[order],
         length[order],
         front_lane[order],
+        signals[order],
     )
     yaw_rate = np.zeros(len(track))
     bounds = np.flatnonzero(np.diff(track)) + 1
@@ -166,6 +182,7 @@ def _assemble(chunks: list[_Chunk], road: RoadMap, dt: float, front: bool) -> Tr
         yaw_rate=yaw_rate,
         lane_id=lane,
         policy=policy,
+        indicator=signals if indicator else None,
         extra=_front_columns(xy, heading, length, front_lane) if front else {},
     )
 

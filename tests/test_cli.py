@@ -524,3 +524,77 @@ def test_segment_causal_no_map_aid_reaches_the_filter(tmp_path: Path) -> None:
     write_tracks(want, tmp_path / "want.csv")
     assert outs["off"] == (tmp_path / "want.csv").read_text()
     assert outs["on"] != outs["off"]
+
+
+@pytest.fixture(scope="module")
+def with_indicators(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("ind") / "tracks.csv"
+    res = run("record", "--scenario", "paper", "--seconds", "60", "--seed", "1", "--indicator",
+              "--out", str(out))  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    return out
+
+
+def _column(path: Path, name: str) -> list[str]:
+    with path.open(newline="") as f:
+        return [row[name] for row in csv.DictReader(f)]
+
+
+def test_record_indicator_adds_sumos_turn_signals_as_the_last_column(
+    with_indicators: Path,
+) -> None:
+    header = with_indicators.read_text().splitlines()[0]
+    assert header == "track_id,time,x,y,heading,speed,yaw_rate,lane_id,policy,indicator"
+    values = _column(with_indicators, "indicator")
+    assert set(values) == {"none", "right"}  # SUMO signals right turns on a roundabout
+
+
+def test_noisify_copies_indicators_unless_a_sensing_option_is_given(
+    with_indicators: Path, tmp_path: Path
+) -> None:
+    copied, dark, perfect = tmp_path / "c.csv", tmp_path / "d.csv", tmp_path / "p.csv"
+    res = run("noisify", str(with_indicators), "--seed", "2", "--out", str(copied))
+    assert res.returncode == 0, res.stderr
+    assert "indicators sensed" not in res.stdout
+    truth = _column(with_indicators, "indicator")
+    assert _column(copied, "indicator") == truth
+    # nobody signals: all dark; the positions are those of the run without sensing
+    res = run("noisify", str(with_indicators), "--seed", "2", "--indicator-compliance", "0",
+              "--out", str(dark))  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "indicators sensed (compliance 0, miss 0.2, false 0.02)" in res.stdout
+    assert set(_column(dark, "indicator")) <= {"none", "right", "left"}
+    assert _column(dark, "x") == _column(copied, "x")
+    lit = [v != "none" for v in _column(dark, "indicator")]
+    assert 0 < sum(lit) < 0.04 * len(lit)  # only false detections, about 2%
+    # everybody signals, a perfect sensor: the truth
+    res = run("noisify", str(with_indicators), "--seed", "2", "--indicator-compliance", "1",
+              "--indicator-miss", "0", "--indicator-false", "0", "--out", str(perfect))  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert _column(perfect, "indicator") == truth
+
+
+def test_noisify_indicator_options_are_checked_in_one_line(
+    recorded: Path, with_indicators: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "out.csv"
+    bad = [("--indicator-miss", "1.5"), ("--indicator-false", "-0.1"),
+           ("--indicator-compliance", "nan"), ("--indicator-miss", "often")]  # fmt: skip
+    for option, value in bad:
+        res = run("noisify", str(with_indicators), "--seed", "1", option, value, "--out", str(out))
+        _one_error_line(res, option)
+    # a file without the column (a plain record) cannot be sensed: said with its name
+    res = run("noisify", str(recorded), "--seed", "1", "--indicator-miss", "0.1", "--out", str(out))
+    _one_error_line(res, recorded.name, "no indicator column", "record --indicator")
+    assert not out.exists()
+
+
+def test_noisify_help_states_the_indicator_models_defaults() -> None:
+    from agents.cli import build_parser
+    from predictor.indicators import IndicatorModel
+
+    helps = {a.dest: a.help for a in build_parser().commands["noisify"]._actions}
+    d = IndicatorModel()
+    assert f"default {d.compliance:g}" in str(helps["indicator_compliance"])
+    assert f"default {d.miss_rate:g}" in str(helps["indicator_miss"])
+    assert f"default {d.false_rate:g}" in str(helps["indicator_false"])

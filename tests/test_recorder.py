@@ -119,3 +119,53 @@ def test_an_unshipped_geometry_built_from_a_spec_is_labelled_from_its_topology(t
     groups = dict(tracks.groups())
     for tid in passages:
         assert policy_sequence(tracks.policy[groups[tid]]) == PASSAGE_SEQUENCE
+
+
+def _next_kind(road, lanes, j: int) -> str:  # type: ignore[no-untyped-def]
+    """The kind of the first lane after row ``j``'s that the track drives, or 'end'."""
+    later = [lane for lane in lanes[j:] if lane != lanes[j]]
+    return road.lane(str(later[0])).kind if later else "end"
+
+
+def test_ring_cars_show_right_before_their_exit_and_nothing_before_the_next_ring_edge() -> None:
+    sc = get_scenario("paper")
+    road = load_sumo_net(sc.net_file)
+    tracks = record(sc, 150, seed=1, road=road, indicator=True)
+    assert tracks.columns()[-1] == "indicator" and tracks.indicator is not None
+    before_exit, staying, exit_rows = [], [], []
+    for _, idx in tracks.groups():
+        lanes = tracks.lane_id[idx]
+        for j, row in enumerate(idx):
+            kind = road.lane(str(lanes[j])).kind
+            if kind == "ring":
+                nxt = _next_kind(road, lanes, j)
+                if nxt == "exit_connection":
+                    before_exit.append(tracks.indicator[row])
+                elif nxt == "ring_connection":
+                    staying.append(tracks.indicator[row])
+            elif kind == "exit":
+                exit_rows.append(tracks.indicator[row])
+    assert len(before_exit) > 500 and len(staying) > 500 and len(exit_rows) > 500
+    # SUMO's right blinker all along the ring edge before the exit, none before the next
+    # ring edge, none once out on the exit
+    assert np.all(np.array(before_exit) == 1)
+    assert np.all(np.array(staying) == 0)
+    assert np.all(np.array(exit_rows) == 0)
+    # the other columns are those of a recording without indicators
+    plain = record(sc, 150, seed=1, road=road)
+    assert plain.indicator is None
+    for col in plain.columns():
+        np.testing.assert_array_equal(tracks.column(col), plain.column(col))
+
+
+def test_a_recording_with_indicators_round_trips_through_its_csv(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from predictor.tracks import read_tracks, write_tracks
+
+    tracks = record(get_scenario("three-arm"), 60, seed=4, indicator=True)
+    write_tracks(tracks, tmp_path / "t.csv")
+    header = (tmp_path / "t.csv").read_text().splitlines()[0]
+    assert header == "track_id,time,x,y,heading,speed,yaw_rate,lane_id,policy,indicator"
+    back = read_tracks(tmp_path / "t.csv")
+    assert back.indicator is not None and tracks.indicator is not None
+    np.testing.assert_array_equal(back.indicator, tracks.indicator)
+    assert {0, 1} <= set(np.unique(back.indicator).tolist())
