@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from predictor.indicators import IndicatorModel
 from roundabout_env.scenarios import DENSITIES, scenario_names
 from roundabout_env.scenarios.generated import DistributionError, RoundaboutDistribution
 
@@ -22,6 +23,9 @@ from roundabout_env.scenarios.generated import DistributionError, RoundaboutDist
 RANDOM = "random"
 
 ObsMode = Literal["truth", "measured", "predicted"]
+
+#: The indicator sensing the options default to (their reasons: predictor/indicators.py).
+_INDICATOR_DEFAULTS = IndicatorModel()
 ActionType = Literal["discrete", "continuous"]
 
 
@@ -85,6 +89,17 @@ class RoundaboutConfig:
         sensor_range: Radius around the ego within which cars are observed, m.
         xy_std: Position measurement noise, m (``measured``, ``predicted``).
         heading_std: Heading measurement noise, rad.
+        indicator_compliance: Share of the other drivers who signal their exit with the
+            turn indicator (``measured``, ``predicted``; drawn once per driver and episode;
+            ``truth`` sees SUMO's indicators as they are). Default 0.5: field studies of
+            roundabout exits count 30-75% of drivers signalling, 0.5 is the pessimistic
+            middle.
+        indicator_miss: Probability that a lit indicator is not detected, per sensor frame
+            (every SUMO step in ``predicted``, every decision in ``measured``). Default 0.2:
+            a camera classifier that sees a blinking lamp in most frames of a 10 Hz stream.
+        indicator_false: Probability that a dark indicator is detected as lit (right or
+            left), per frame. Default 0.02: a brake light or a reflection is rarely taken
+            for a blinker.
         neighbours: Number K of nearest cars in the observation.
         obs_mode: ``truth``, ``measured`` or ``predicted``.
         obs_format: ``box`` (one flat vector) or ``dict``.
@@ -113,6 +128,9 @@ class RoundaboutConfig:
     sensor_range: float = 60.0
     xy_std: float = 0.5
     heading_std: float = 0.5
+    indicator_compliance: float = _INDICATOR_DEFAULTS.compliance
+    indicator_miss: float = _INDICATOR_DEFAULTS.miss_rate
+    indicator_false: float = _INDICATOR_DEFAULTS.false_rate
     neighbours: int = 6
     obs_mode: ObsMode = "truth"
     obs_format: Literal["box", "dict"] = "box"
@@ -149,6 +167,16 @@ class RoundaboutConfig:
                 or not (math.isfinite(value) and value >= 0)
             ):
                 raise ConfigError(f"option {name!r} must be a number >= 0, got {value!r}")
+        for name in ("indicator_compliance", "indicator_miss", "indicator_false"):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not 0.0 <= value <= 1.0
+            ):
+                raise ConfigError(
+                    f"option {name!r} must be a probability, a number in [0, 1], got {value!r}"
+                )
         ratio = self.decision_period / self.step_length
         if abs(ratio - round(ratio)) > 1e-6:
             raise ConfigError("option 'decision_period' must be a multiple of 'step_length'")
@@ -230,6 +258,15 @@ class RoundaboutConfig:
     def is_random(self) -> bool:
         """Whether each episode draws a new generated roundabout."""
         return self.scenario == RANDOM
+
+    @property
+    def indicator_model(self) -> IndicatorModel:
+        """How the ego senses the other cars' indicators (the three ``indicator_*`` options)."""
+        return IndicatorModel(
+            compliance=self.indicator_compliance,
+            miss_rate=self.indicator_miss,
+            false_rate=self.indicator_false,
+        )
 
     @property
     def substeps(self) -> int:

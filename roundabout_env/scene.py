@@ -7,7 +7,7 @@ per key, which only works for fixed shapes; an object is passed through per envi
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -53,6 +53,10 @@ class Scene(_ArrayEq):
         hypotheses: Per car, its forecast hypotheses, most likely first (probabilities sum
             to 1): the forecaster's routes in ``predicted`` mode, else one constant-velocity
             hypothesis.
+        indicator: (N,) int8 turn indicator each car shows the ego, codes 0 none, 1 right,
+            2 left (:mod:`predictor.indicators`): SUMO's in ``truth`` mode, as sensed
+            (driver compliance, missed and false detections) in ``measured`` and
+            ``predicted``. Left out, all none.
     """
 
     ids: tuple[str, ...]
@@ -63,6 +67,16 @@ class Scene(_ArrayEq):
     merge_probability: FloatArray
     times: FloatArray
     hypotheses: tuple[tuple[Hypothesis, ...], ...]
+    indicator: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, dtype=np.int8))
+
+    def __post_init__(self) -> None:
+        n = len(self.ids)
+        ind = np.asarray(self.indicator, dtype=np.int8)
+        if ind.shape == (0,) and n:
+            ind = np.zeros(n, dtype=np.int8)
+        if ind.shape != (n,):
+            raise ValueError(f"indicator has shape {ind.shape}, expected ({n},)")
+        object.__setattr__(self, "indicator", ind)
 
 
 @dataclass(frozen=True, eq=False)

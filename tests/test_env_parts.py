@@ -349,3 +349,206 @@ def test_an_ego_that_cannot_be_inserted_is_a_user_error_naming_the_edge() -> Non
     with pytest.raises(SumoStartError, match=r"edge 'arm_in' at 50 m within 10 s.*car at 140 m"):
         insert_ego(Jammed(), ("arm_in", "ring"), 50.0)  # type: ignore[arg-type]
     assert len(steps) == 101  # the insertion step and 100 more
+
+
+# ------------------------------------------------------------------ turn indicators
+
+
+def _ring_of_cars(
+    n: int, t: float, code: int | list[int] = 1, radius: float = 20.0
+) -> VehicleStates:
+    """The ego at the origin and ``n`` cars ``c0``.. on a circle about it, showing ``code``."""
+    a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    xy = np.vstack([[0.0, 0.0], np.column_stack([radius * np.cos(a), radius * np.sin(a)])])
+    codes = np.concatenate([[0], np.broadcast_to(np.asarray(code), (n,))]).astype(np.int8)
+    return VehicleStates(
+        time=t, ids=("ego", *(f"c{i}" for i in range(n))), xy=xy, heading=np.zeros(n + 1),
+        speed=np.full(n + 1, 5.0), lane=("nowhere",) * (n + 1), length=np.full(n + 1, 5.0),
+        lane_position=np.zeros(n + 1), indicator=codes,
+    )  # fmt: skip
+
+
+def _binomial_bounds(n: int, p: float) -> tuple[float, float]:
+    """Counts outside these have probability below 1e-6 (either side) for Binomial(n, p)."""
+    from scipy.stats import binom
+
+    lo, hi = binom.interval(1.0 - 2e-6, n, p)
+    return float(lo), float(hi)
+
+
+def test_indicator_options_default_to_the_models_and_are_validated() -> None:
+    from predictor.indicators import IndicatorModel
+    from roundabout_env.config import ConfigError
+
+    cfg = RoundaboutConfig()
+    d = IndicatorModel()
+    assert (cfg.indicator_compliance, cfg.indicator_miss, cfg.indicator_false) == (
+        d.compliance, d.miss_rate, d.false_rate)  # fmt: skip
+    assert cfg.indicator_model == d
+    model = RoundaboutConfig.from_options({"indicator_miss": 0.1}).indicator_model
+    assert model == IndicatorModel(miss_rate=0.1)
+    for name in ("indicator_compliance", "indicator_miss", "indicator_false"):
+        for bad in (1.5, -0.01, math.nan, True, "often"):
+            with pytest.raises(ConfigError, match=f"option '{name}' must be a probability"):
+                RoundaboutConfig.from_options({name: bad})
+    assert RoundaboutConfig(indicator_compliance=0, indicator_false=1).indicator_false == 1
+
+
+def test_scene_indicators_default_to_none_and_must_match_the_cars() -> None:
+    scene = _scene()
+    np.testing.assert_array_equal(scene.indicator, [0, 0])
+    assert scene.indicator.dtype == np.int8
+    with pytest.raises(ValueError, match=r"indicator has shape \(1,\), expected \(2,\)"):
+        Scene(**{**vars(scene), "indicator": np.array([1], np.int8)})
+
+
+def test_truth_perception_sees_sumos_indicators() -> None:
+    cfg = RoundaboutConfig(sensor_range=50.0, indicator_compliance=0.0, indicator_false=1.0)
+    p = Perception(cfg, _paper_road())
+    s = _ring_of_cars(6, 1.0, code=[0, 1, 2, 1, 0, 2])
+    p.reset(np.random.default_rng(0), s)
+    scene = p.sense(s).scene
+    assert scene.ids == tuple(f"c{i}" for i in range(6))
+    np.testing.assert_array_equal(scene.indicator, [0, 1, 2, 1, 0, 2])  # no sensing model
+
+
+def test_measured_perception_draws_compliance_once_per_driver_and_episode() -> None:
+    cfg = RoundaboutConfig(obs_mode="measured", indicator_compliance=0.4, indicator_miss=0.0,
+                           indicator_false=0.0)  # fmt: skip
+    p = MeasuredPerception(cfg, _paper_road())
+    n = 300
+    p.reset(np.random.default_rng(5), _ring_of_cars(n, 0.0))
+    frames = np.array([p.sense(_ring_of_cars(n, 0.5 * k)).scene.indicator for k in range(8)])
+    # every car shows right: a complying driver is seen so in every frame, the others never
+    lit = frames[0] == 1
+    assert np.all(frames == frames[0]) and set(np.unique(frames)) == {0, 1}
+    lo, hi = _binomial_bounds(n, 0.4)
+    assert lo <= lit.sum() <= hi
+    # a driver out of sight and back keeps its draw; a new episode draws again
+    p.sense(_ring_of_cars(n, 4.0, radius=70.0))  # all out of range
+    np.testing.assert_array_equal(p.sense(_ring_of_cars(n, 4.5)).scene.indicator, frames[0])
+    p.reset(np.random.default_rng(6), _ring_of_cars(n, 0.0))
+    assert not np.array_equal(p.sense(_ring_of_cars(n, 0.0)).scene.indicator, frames[0])
+
+
+def test_measured_perception_detects_with_the_configured_rates() -> None:
+    cfg = RoundaboutConfig(obs_mode="measured", indicator_compliance=1.0, indicator_miss=0.25,
+                           indicator_false=0.05)  # fmt: skip
+    p = MeasuredPerception(cfg, _paper_road())
+    n, k = 200, 20
+    p.reset(np.random.default_rng(1), _ring_of_cars(n, 0.0))
+    right = np.array([p.sense(_ring_of_cars(n, 0.5 * j, code=1)).scene.indicator
+                      for j in range(k)])  # fmt: skip
+    assert set(np.unique(right)) <= {0, 1}
+    lo, hi = _binomial_bounds(n * k, 0.25)
+    assert lo <= np.sum(right == 0) <= hi
+    dark = np.array([p.sense(_ring_of_cars(n, 10 + 0.5 * j, code=0)).scene.indicator
+                     for j in range(k)])  # fmt: skip
+    lo, hi = _binomial_bounds(n * k, 0.05)
+    assert lo <= np.sum(dark != 0) <= hi
+    lo, hi = _binomial_bounds(int(np.sum(dark != 0)), 0.5)
+    assert lo <= np.sum(dark == 2) <= hi  # false detections: right or left, equally
+
+
+def test_indicator_sensing_leaves_the_position_noise_as_it_was() -> None:
+    # the indicator draws come from their own generator: the same seed measures the same
+    # positions whatever the indicator options
+    def measured(**options: float) -> np.ndarray:
+        cfg = RoundaboutConfig(obs_mode="measured", **options)  # type: ignore[arg-type]
+        p = MeasuredPerception(cfg, _paper_road())
+        p.reset(np.random.default_rng(3), _ring_of_cars(30, 0.0))
+        return np.array([p.sense(_ring_of_cars(30, 0.5 * j)).scene.xy for j in range(4)])
+
+    base = measured()
+    np.testing.assert_array_equal(base, measured(indicator_compliance=0.0))
+    np.testing.assert_array_equal(base, measured(indicator_compliance=1.0, indicator_miss=0.9))
+    # and the position noise is the perception's rng's draws, one block per decision, as
+    # before there were indicators
+    rng = np.random.default_rng(3)
+    for frame in base:
+        noise = rng.standard_normal((30, 3)) * 0.5
+        np.testing.assert_allclose(frame - _ring_of_cars(30, 0.0).xy[1:], noise[:, :2])
+
+
+class _FakeStack:
+    """Stands in for PredictionStack: records its construction and every frame."""
+
+    def __init__(self, road: object, dt: float, **kwargs: object) -> None:
+        from types import SimpleNamespace
+
+        self.kwargs = kwargs
+        self.frames: list[tuple[float, list[str], np.ndarray, np.ndarray | None]] = []
+        self.frame: object = None
+        self.forecaster = SimpleNamespace(params=SimpleNamespace(dt=0.1, steps=30))
+
+    def reset(self) -> None:
+        self.frames.clear()
+
+    def step(
+        self, time: float, ids: list[str], z: np.ndarray, indicators: np.ndarray | None = None
+    ):  # type: ignore[no-untyped-def]
+        from types import SimpleNamespace
+
+        self.frames.append((time, list(ids), z, indicators))
+        m = len(ids)
+        self.frame = SimpleNamespace(ids=tuple(ids), x=np.column_stack([z, np.zeros((m, 2))]),
+                                     P=np.tile(np.eye(5), (m, 1, 1)),
+                                     merge_probability=np.zeros(m))  # fmt: skip
+        return self.frame
+
+    def forecast(self, est: object) -> list[list[object]]:
+        return [[] for _ in est.ids]  # type: ignore[attr-defined]
+
+
+def test_predicted_perception_gives_the_stack_the_sensed_indicators(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from roundabout_env.envs import perception
+
+    monkeypatch.setattr(perception, "PredictionStack", _FakeStack)
+    cfg = RoundaboutConfig(obs_mode="predicted", indicator_compliance=0.5, indicator_miss=0.0,
+                           indicator_false=0.0)  # fmt: skip
+    p = perception.PredictedPerception(cfg, _paper_road())
+    stack = p.stack
+    assert isinstance(stack, _FakeStack)
+    assert stack.kwargs["indicator_model"] == cfg.indicator_model  # weighed as sensed
+    n = 200
+    p.reset(np.random.default_rng(2), _ring_of_cars(n, 0.0))
+    for k in range(1, 6):
+        p.feed(_ring_of_cars(n, 0.1 * k))
+    assert len(stack.frames) == 6
+    sent = []
+    for _, ids, _z, codes in stack.frames:
+        assert codes is not None and codes.dtype == np.int8 and codes.shape == (len(ids),)
+        assert ids == [f"c{i}" for i in range(n)]
+        sent.append(codes)
+    sent_arr = np.array(sent)
+    # per driver, the same every frame (no detection errors here); about half signal
+    assert np.all(sent_arr == sent_arr[0])
+    lo, hi = _binomial_bounds(n, 0.5)
+    assert lo <= np.sum(sent_arr[0] == 1) <= hi
+    # the scene shows each car's last sensed indicator
+    scene = p.sense(_ring_of_cars(n, 0.5)).scene
+    assert scene.ids == tuple(f"c{i}" for i in range(n))
+    np.testing.assert_array_equal(scene.indicator, sent_arr[-1])
+
+
+def test_the_real_stack_takes_the_perceptions_indicators() -> None:
+    import inspect
+
+    from predictor.stack import PredictionStack
+    from roundabout_env.envs.perception import PredictedPerception
+
+    params = inspect.signature(PredictionStack.step).parameters
+    if (
+        "indicators" not in params
+        or "indicator_model" not in inspect.signature(PredictionStack).parameters
+    ):
+        pytest.skip("PredictionStack does not take indicators yet")
+    cfg = RoundaboutConfig(obs_mode="predicted")
+    p = PredictedPerception(cfg, _paper_road())
+    assert p.stack.indicator_model == cfg.indicator_model
+    p.reset(np.random.default_rng(0), _ring_of_cars(8, 0.0))
+    for k in range(1, 4):
+        p.feed(_ring_of_cars(8, 0.1 * k))  # the stack checks the codes against the ids
+    assert p.stack.frame is not None

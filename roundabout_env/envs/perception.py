@@ -4,6 +4,15 @@ Each turns SUMO's states into a :class:`~roundabout_env.scene.Scene` (world fram
 ``feed`` is called with every SUMO step (the tracker needs them all), ``sense`` once per
 decision. ``truth``: SUMO's states; ``measured``: noisy positions and headings, speed
 from the last two measurements; ``predicted``: the prediction stack on noisy measurements.
+
+Turn indicators (``Scene.indicator``): ``truth`` sees SUMO's as they are. ``measured`` and
+``predicted`` sense them with the config's :class:`~predictor.indicators.IndicatorModel`
+(``indicator_compliance``, ``indicator_miss``, ``indicator_false``): whether a driver
+signals at all is drawn once per driver id and episode, then every sensor frame (each
+decision in ``measured``, each SUMO step in ``predicted``, where the codes go to the
+stack with the positions) misses a lit indicator or sees a dark one lit
+(:func:`predictor.indicators.sense`). These draws come from a generator spawned from the
+episode's ``rng``, so the position noise is the same stream as without indicators.
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from predictor.forecast import ForecastParams
+from predictor.indicators import sense
 from predictor.roadmap import RoadMap
 from predictor.stack import PredictionStack
 from roundabout_env.config import RoundaboutConfig
@@ -41,11 +51,32 @@ class Perception:
     def __init__(self, cfg: RoundaboutConfig, road: RoadMap) -> None:
         self.cfg = cfg
         self.road = road
-        self.rng = np.random.default_rng(0)
+        self.indicator_model = cfg.indicator_model
+        self.reset_noise(np.random.default_rng(0))
 
     def reset(self, rng: np.random.Generator, states: VehicleStates) -> None:
         """Forget the last episode; measurement noise is drawn from ``rng`` from now on."""
+        self.reset_noise(rng)
+
+    def reset_noise(self, rng: np.random.Generator) -> None:
+        """Draw noise from ``rng`` (indicators from a child of it) and forget the drivers."""
         self.rng = rng
+        self._indicator_rng = _child(rng)
+        self._complies: dict[str, bool] = {}
+
+    def sense_indicators(self, ids: Sequence[str], true: NDArray[np.int8]) -> NDArray[np.int8]:
+        """One sensor frame of the indicators ``true`` (codes) of the cars ``ids``.
+
+        A driver seen for the first time this episode complies (signals at all) with
+        probability ``indicator_compliance``, kept for the rest of the episode.
+        """
+        model, rng = self.indicator_model, self._indicator_rng
+        new = [car for car in ids if car not in self._complies]
+        if new:
+            draws = rng.random(len(new)) < model.compliance
+            self._complies.update(zip(new, draws.tolist(), strict=True))
+        complies = np.array([self._complies[car] for car in ids], dtype=bool)
+        return sense(np.asarray(true, dtype=np.int8), complies, model, rng)
 
     def feed(self, states: VehicleStates) -> None:
         """Take one SUMO step's states (only the tracker uses them)."""
@@ -62,7 +93,8 @@ class Perception:
             else 0.0
             for i in idx
         ])  # fmt: skip
-        return self._constant_velocity(ids, x, y, h, v, np.zeros(len(idx)), merge)
+        return self._constant_velocity(ids, x, y, h, v, np.zeros(len(idx)), merge,
+                                       s.indicator[idx])  # fmt: skip
 
     def _in_range(self, s: VehicleStates) -> list[int]:
         e = s.index(EGO)
@@ -83,6 +115,7 @@ class Perception:
         v: FloatArray,
         std: FloatArray,
         merge: FloatArray,
+        indicator: NDArray[np.int8],
     ) -> Percept:
         dt = 0.1
         times = dt * np.arange(1, round(self.cfg.horizon / dt) + 1)
@@ -91,7 +124,7 @@ class Perception:
              y[:, None] + (v * np.sin(h))[:, None] * times], axis=-1,
         )  # fmt: skip
         hyps = tuple((("constant velocity", 1.0, cv[j]),) for j in range(len(ids)))
-        scene = _scene(ids, x, y, h, v, std, std, merge, times, hyps)
+        scene = _scene(ids, x, y, h, v, std, std, merge, times, hyps, indicator)
         cov = np.zeros((len(ids), 2, 2))
         cov[:, 0, 0] = cov[:, 1, 1] = std**2
         return Percept(scene, cov)
@@ -122,7 +155,8 @@ class MeasuredPerception(Perception):
                 v[j] = math.hypot(x[j] - prev[0], y[j] - prev[1]) / cfg.decision_period
         self._last = {car: (x[j], y[j]) for j, car in enumerate(ids)}
         std = np.full(len(idx), cfg.xy_std)
-        return self._constant_velocity(ids, x, y, h, v, std, np.full(len(idx), 0.5))
+        seen = self.sense_indicators(ids, s.indicator[idx])
+        return self._constant_velocity(ids, x, y, h, v, std, np.full(len(idx), 0.5), seen)
 
 
 class PredictedPerception(Perception):
@@ -131,11 +165,14 @@ class PredictedPerception(Perception):
     def __init__(self, cfg: RoundaboutConfig, road: RoadMap) -> None:
         super().__init__(cfg, road)
         # built once: its map tables and route cache are kept between episodes
+        # the stack weighs the indicators by the model they are sensed with
         self.stack = PredictionStack(
-            road, cfg.step_length, forecast_params=ForecastParams(horizon=cfg.horizon)
-        )
+            road, cfg.step_length, forecast_params=ForecastParams(horizon=cfg.horizon),
+            indicator_model=self.indicator_model,
+        )  # fmt: skip
         self._noise_std = np.array([cfg.xy_std, cfg.xy_std, cfg.heading_std])
         self._fresh = True
+        self._seen: dict[str, int] = {}  # each car's indicator as sensed in the last frame
 
     def reset(self, rng: np.random.Generator, states: VehicleStates) -> None:
         """Reset the stack (after the first episode) and feed it the first states."""
@@ -154,7 +191,10 @@ class PredictedPerception(Perception):
         near = np.flatnonzero(in_range)
         noise = self.rng.standard_normal((len(near), 3)) * self._noise_std
         z = np.column_stack([states.xy[near], states.heading[near]]) + noise
-        self.stack.step(states.time, [states.ids[i] for i in near], z)
+        ids = [states.ids[i] for i in near]
+        seen = self.sense_indicators(ids, states.indicator[near])
+        self._seen = dict(zip(ids, seen.tolist(), strict=True))
+        self.stack.step(states.time, ids, z, indicators=seen)
 
     def sense(self, states: VehicleStates) -> Percept:
         """The stack's estimates, std, merge posterior and forecast hypotheses."""
@@ -166,9 +206,10 @@ class PredictedPerception(Perception):
         hypotheses = tuple(
             tuple((hy.name, float(hy.probability), hy.mean) for hy in car) for car in hyps
         )
+        seen = np.array([self._seen.get(car, 0) for car in est.ids], dtype=np.int8)
         scene = _scene(est.ids, est.x[:, 0], est.x[:, 1], est.x[:, 2], est.x[:, 3],
                        np.sqrt(est.P[:, 0, 0]), np.sqrt(est.P[:, 1, 1]), est.merge_probability,
-                       fp.dt * np.arange(1, fp.steps + 1), hypotheses)  # fmt: skip
+                       fp.dt * np.arange(1, fp.steps + 1), hypotheses, seen)  # fmt: skip
         return Percept(scene, est.P[:, :2, :2].copy())
 
 
@@ -190,6 +231,7 @@ def _scene(
     merge: FloatArray,
     times: NDArray[Any],
     hypotheses: tuple[tuple[Hypothesis, ...], ...],
+    indicator: NDArray[np.int8],
 ) -> Scene:
     return Scene(
         ids=tuple(ids),
@@ -200,4 +242,13 @@ def _scene(
         merge_probability=np.asarray(merge, dtype=np.float64),
         times=np.asarray(times, dtype=np.float64),
         hypotheses=hypotheses,
+        indicator=np.asarray(indicator, dtype=np.int8),
     )
+
+
+def _child(rng: np.random.Generator) -> np.random.Generator:
+    """An independent generator derived from ``rng``, without advancing ``rng``."""
+    try:
+        return rng.spawn(1)[0]
+    except TypeError:  # a bit generator without a seed sequence: seed one from a draw
+        return np.random.default_rng(int(rng.integers(2**63)))
