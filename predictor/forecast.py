@@ -276,6 +276,7 @@ class Forecaster:
         self._rl_off = np.zeros(1, dtype=np.intp)
         self._rl_lane = np.zeros(0, dtype=np.intp)
         self._rl_u = np.zeros(0)
+        self._route_pos = np.zeros((0, n), dtype=np.intp)
         self._flat: FloatArray = np.zeros((0, 3))
         self._rstart = np.zeros(0, dtype=np.intp)
         self._rlen = np.zeros(0, dtype=np.intp)
@@ -312,6 +313,13 @@ class Forecaster:
         self._rl_off = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
         self._rl_lane = np.array([ln for x in self._lanes_list for ln, _ in x], dtype=np.intp)
         self._rl_u = np.array([u for x in self._lanes_list for _, u in x], dtype=np.float64)
+        # where each lane first comes on each route (its entry's row in rl_*; -1: not on it)
+        pos = np.full((len(self._lanes_list), len(self._lane_ids)), -1, dtype=np.intp)
+        for q in range(len(self._lanes_list)):
+            for e in range(int(self._rl_off[q + 1]) - 1, int(self._rl_off[q]) - 1, -1):
+                if self._rl_lane[e] >= 0:
+                    pos[q, self._rl_lane[e]] = e
+        self._route_pos = pos
 
     def _lane_match(
         self,
@@ -590,7 +598,8 @@ class Forecaster:
             self._kind, self._lane_arm, self._next_exit, self._lane_len, self._chain_off,
             self._chain_len, self._chain_found, self._dests, self._has_exit,
             prm.merge_evidence_reach, self._route_of, self._rstart, self._rlen, self._flat,
-            self._rl_off, self._rl_lane, self._rl_u, self._raw_kind, prm.interaction,
+            self._rl_off, self._rl_lane, self._rl_u, self._route_pos, self._raw_kind,
+            prm.interaction,
             self._wm, self._wc, self._var_along, self._var_across, self._sim, prm.steps,
         )  # fmt: skip
         names = self._names
@@ -1049,6 +1058,7 @@ def _interaction_tables(
     rl_off: IntArray,
     rl_lane: IntArray,
     rl_u: FloatArray,
+    route_pos: IntArray,
     raw_kind: IntArray,
     horizon: float,
     conflict_p: float,
@@ -1099,23 +1109,27 @@ def _interaction_tables(
         for r in range(offsets[i], offsets[i + 1]):
             cand_off[r] = c
             q = rq[r]
+            # where a leader can matter: ahead of the car, up to what it can drive in the
+            # horizon (accelerating at ~2 m/s^2) plus IDM's reach (~40 m)
+            lo, hi = along[i], along[i] + speed[i] * horizon + horizon * horizon + 40.0
             for j in range(n):
                 if j == i:
                     continue
                 qj = rq[offsets[j]]
-                reach = along[j] + speed[j] * horizon + 10.0
+                reach = along[j] + speed[j] * horizon + horizon * horizon
                 hit = False
-                for ej in range(rl_off[qj], rl_off[qj + 1]):
+                for ej in range(rl_off[qj], rl_off[qj + 1] - 1):
                     if rl_u[ej] > reach:
                         break
                     lane = rl_lane[ej]
-                    if lane < 0:
+                    if lane < 0 or route_pos[q, lane] < 0:
                         continue
-                    for e in range(rl_off[q], rl_off[q + 1]):
-                        if rl_lane[e] == lane:
-                            hit = True
-                            break
-                    if hit:
+                    # the part of this lane that j can be on, in the row's arc length
+                    e = route_pos[q, lane]
+                    a = rl_u[e] + max(along[j], rl_u[ej]) - rl_u[ej]
+                    b = rl_u[e] + min(reach, rl_u[ej + 1]) - rl_u[ej]
+                    if b > lo and a < hi:
+                        hit = True
                         break
                 if hit:
                     if c >= cand_car.shape[0]:
@@ -1140,15 +1154,13 @@ def _interaction_tables(
                 continue
             p, u_at = 0.0, math.nan
             for t in range(offsets[j], offsets[j + 1]):
-                qt = rq[t]
-                for e in range(rl_off[qt] + 1, rl_off[qt + 1]):
-                    if rl_lane[e] == target:
-                        before = rl_lane[e - 1]
-                        kb = raw_kind[before] if before >= 0 else -1
-                        if kb == _K_RING or kb == _K_RING_CONNECTION:
-                            p += prob[t]
-                            u_at = rl_u[e]
-                        break
+                e = route_pos[rq[t], target]
+                if e > rl_off[rq[t]]:
+                    before = rl_lane[e - 1]
+                    kb = raw_kind[before] if before >= 0 else -1
+                    if kb == _K_RING or kb == _K_RING_CONNECTION:
+                        p += prob[t]
+                        u_at = rl_u[e]
             if p >= conflict_p and u_at == u_at:
                 foe_car[f], foe_u[f] = j, u_at
                 f += 1
@@ -1202,6 +1214,25 @@ def _limit_accel(
 
 
 @njit
+def _same_leaders(
+    cand_off: IntArray, cand_car: IntArray, lead_pos: FloatArray, t: int, r: int
+) -> bool:
+    """Whether rows ``t`` and ``r`` see the same leaders at the same places at every step."""
+    n_t, n_r = cand_off[t + 1] - cand_off[t], cand_off[r + 1] - cand_off[r]
+    if n_t != n_r:
+        return False
+    for m in range(n_t):
+        a, b = cand_off[t] + m, cand_off[r] + m
+        if cand_car[a] != cand_car[b]:
+            return False
+        for k in range(lead_pos.shape[1]):
+            x, y = lead_pos[a, k], lead_pos[b, k]
+            if x != y and not (x != x and y != y):
+                return False
+    return True
+
+
+@njit
 def _forecast_policy(
     states: FloatArray,
     covs: FloatArray,
@@ -1230,6 +1261,7 @@ def _forecast_policy(
     rl_off: IntArray,
     rl_lane: IntArray,
     rl_u: FloatArray,
+    route_pos: IntArray,
     raw_kind: IntArray,
     interact: bool,
     wm: FloatArray,
@@ -1257,8 +1289,8 @@ def _forecast_policy(
     every hypothesis x sigma point is limited the same way against the scene. Only the
     ``target`` cars' hypotheses are simulated (the others' rows are left unset). A
     hypothesis that would repeat an earlier one of the same car bit for bit
-    (:func:`_same_run`; with ``interact`` only where neither has a leader candidate) takes
-    its forecast.
+    (:func:`_same_run`, and with ``interact`` the same leaders at the same places,
+    :func:`_same_leaders`) takes its forecast.
 
     Returns:
         offsets (N + 1,), per hypothesis (R,) its code, exit arm and probability, and its
@@ -1302,8 +1334,8 @@ def _forecast_policy(
     lead_v = np.zeros((0, steps + 1))
     if interact and n > 1:
         yield_u, merge_u, cand_off, cand_car, foe_off, foe_car, foe_u = _interaction_tables(
-            n, offsets, rq, prob, along, states[:, 3], rl_off, rl_lane, rl_u, raw_kind,
-            steps * dt, sim[13],
+            n, offsets, rq, prob, along, states[:, 3], rl_off, rl_lane, rl_u, route_pos,
+            raw_kind, steps * dt, sim[13],
         )  # fmt: skip
         n_cand = cand_car.shape[0]
         sc_u = np.empty((n, steps + 1))
@@ -1332,12 +1364,8 @@ def _forecast_policy(
                     j = cand_car[cc]
                     pos_k[cc, 0], vel_k[cc, 0] = math.nan, sc_v[j, k]
                     lane = sc_lane[j, k]
-                    if lane < 0:
-                        continue
-                    for e in range(rl_off[q], rl_off[q + 1]):
-                        if rl_lane[e] == lane:
-                            pos_k[cc, 0] = rl_u[e] + sc_s[j, k]
-                            break
+                    if lane >= 0 and route_pos[q, lane] >= 0:
+                        pos_k[cc, 0] = rl_u[route_pos[q, lane]] + sc_s[j, k]
                 for f in range(foe_off[i], foe_off[i + 1]):
                     j = foe_car[f]
                     d = foe_u[f] - sc_u[j, k]
@@ -1385,12 +1413,8 @@ def _forecast_policy(
                     for k in range(steps + 1):
                         lead_v[cc, k] = sc_v[j, k]
                         lane = sc_lane[j, k]
-                        if lane < 0:
-                            continue
-                        for e in range(rl_off[q], rl_off[q + 1]):
-                            if rl_lane[e] == lane:
-                                lead_pos[cc, k] = rl_u[e] + sc_s[j, k]
-                                break
+                        if lane >= 0 and route_pos[q, lane] >= 0:
+                            lead_pos[cc, k] = rl_u[route_pos[q, lane]] + sc_s[j, k]
     # ------------------------------------------------------------------ every hypothesis
     px, py = np.empty((s_count, steps)), np.empty((s_count, steps))
     hc, hs = np.empty(steps), np.empty(steps)  # cos, sin of the central point's heading
@@ -1405,11 +1429,9 @@ def _forecast_policy(
         for r in range(offsets[i], offsets[i + 1]):
             base, last = bases[r], lasts[r]
             c_lo, c_hi = cand_off[r], cand_off[r + 1]
-            twin = -1
-            if c_lo == c_hi:
-                twin = _same_run(flat, bases, lasts, reach_used, offsets[i], r)
-                if twin >= 0 and cand_off[twin] != cand_off[twin + 1]:
-                    twin = -1
+            twin = _same_run(flat, bases, lasts, reach_used, offsets[i], r)
+            if twin >= 0 and not _same_leaders(cand_off, cand_car, lead_pos, twin, r):
+                twin = -1
             if twin >= 0:  # the route differs from an earlier one only beyond what it used
                 mean[r], cov[r], reach_used[r] = mean[twin], cov[twin], reach_used[twin]
                 continue

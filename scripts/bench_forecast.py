@@ -44,6 +44,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -52,6 +53,8 @@ from predictor.lanematch import LaneMatcher
 from predictor.roadmap import load_sumo_net
 from roundabout_env.recorder import record
 from roundabout_env.scenarios import get_scenario
+
+MOMENTS = (150.0, 120.0, 90.0, 60.0, 30.0)
 
 COLD_COMPILE = """
 import time
@@ -114,7 +117,9 @@ def main() -> None:
     road = load_sumo_net(sc.net_file)
     params = ForecastParams(horizon=args.horizon)
     tracks = record(sc, 200, seed=1, road=road)
-    at = np.flatnonzero(np.isclose(tracks.time, 150.0))
+    # the cars of several moments together: a dense scene in which cars follow and
+    # yield to each other (the interaction-aware model's work grows with them)
+    at = np.concatenate([np.flatnonzero(np.isclose(tracks.time, t)) for t in MOMENTS])
     cols = [tracks.x, tracks.y, tracks.heading, tracks.speed, tracks.yaw_rate]
     all_states = np.column_stack([np.asarray(c)[at] for c in cols])
     small = np.diag([0.04, 0.04, 0.003, 0.1, 0.003])
@@ -122,10 +127,18 @@ def main() -> None:
     Forecaster(road, params).forecast(all_states[:1], small[None])
     first_call = time.perf_counter() - t0
     matcher = LaneMatcher(road)
-    print(f"paper scenario, cars of t = 150 s ({len(at)}) repeated; {args.horizon:g} s at 0.1 s")
+    print(f"paper scenario, the cars of t = {', '.join(f'{t:g}' for t in MOMENTS)} s "
+          f"({len(at)}, repeated beyond); {args.horizon:g} s at 0.1 s")  # fmt: skip
     head = "batched (ms)   per car (us)   match passed (ms)   one call per car (ms)"
-    for model in ("policy", "cv", "ctrv"):
-        fc = Forecaster(road, params, model)
+    models = {
+        "policy, interaction-aware (default)": Forecaster(road, params),
+        "policy, each car alone (interaction=False)": Forecaster(
+            road, replace(params, interaction=False)
+        ),
+        "cv": Forecaster(road, params, "cv"),
+        "ctrv": Forecaster(road, params, "ctrv"),
+    }
+    for model, fc in models.items():
         print(f"\nmodel {model}: {fc._points.num_points} sigma points per hypothesis")
         print(f"{'cars':>5} {'hyps':>5}   {head}")
         for n in args.cars:
