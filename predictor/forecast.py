@@ -92,6 +92,37 @@ class ForecastParams:
             driver's own factor (its speed over the allowed speed at t0), s.
         max_accel: Largest acceleration in the forecast, m/s^2.
         max_decel: Largest deceleration in the forecast, m/s^2.
+        interaction: Forecast the cars as one scene (below); False: each car alone, at
+            its own speed profile (the model before, kept for comparison).
+        vehicle_length: Length of every car (centre-to-centre gaps minus this are the
+            bumper gaps), m; SUMO's default passenger car is 5 m.
+        min_gap: IDM's standstill gap, m (SUMO's ``minGap`` default 2.5 m).
+        time_headway: IDM's time headway, s (SUMO's ``tau`` default 1 s).
+        critical_gap: A car at its yield line enters when the first ring car that will
+            pass its merge arrives there at least this long after it has cleared it, s.
+        conflict_probability: A ring car counts as a conflict at a merge when its
+            hypotheses through the merge add up to at least this.
+        speed_factor: With ``interaction``, every driver's speed over the allowed speed
+            (SUMO's ``speedFactor``, mean 1): the car's own speed at t0 is often a queue's
+            or a curve's, and estimating the factor from it left accelerating cars behind.
+        merge_evidence_clip: CHAMP's merge posterior counts as evidence clipped to
+            ``[clip, 1 - clip]`` (a likelihood ratio of at most 9 at 0.1): near an exit it
+            is often near 0 or 1 and wrong, which overruled a lit indicator (paper
+            scenario, 200 s, compliance 1: exit choice 0.89 with 1e-9, 0.99 with 0.1;
+            without indicators 0.567 either way).
+
+    The interaction-aware model (``interaction``, the default): every car's most likely
+    route is simulated first, all cars together (arc length and speed, 0.1 s steps);
+    then each hypothesis x sigma point drives its route with its acceleration limited by
+    IDM's interaction term behind the nearest car ahead on its lanes (at that car's
+    scene position and speed), and, before its yield line (the start of its entry
+    connection), by stopping there unless the gap is accepted (``critical_gap``; a car
+    that could not stop with its centre before the line goes on). Speed limits bind
+    from where the front bumper reaches a lane, as in SUMO. Measured on the paper
+    scenario (200 s, paper noise, ``scripts/evaluate_forecast.py --set ...``): FDE at
+    3 s 4.36 m alone -> 3.25 m; critical gap 0.5 / 1 / 1.5 / 2.5 s: 3.25 / 3.25 / 3.27 /
+    3.31 m (approach zone 2.93 / 2.93 / 2.98 / 3.08 m); the driver's factor from its own
+    speed instead of 1: 4.04 m, 1.05: 3.46 m.
     """
 
     horizon: float = 3.0
@@ -114,17 +145,21 @@ class ForecastParams:
     critical_gap: float = 1.0
     conflict_probability: float = 0.5
     speed_factor: float = 1.0
+    merge_evidence_clip: float = 0.1
 
     def __post_init__(self) -> None:
         require_positive(self, "horizon", "dt", "accel_std", "lateral_std", "lookahead_time",
                          "lookahead_min", "ds", "max_angle", "comfort_decel",
                          "merge_evidence_reach", "speed_tau", "max_accel", "max_decel",
                          "vehicle_length", "min_gap", "time_headway", "critical_gap",
-                         "conflict_probability", "speed_factor")  # fmt: skip
+                         "conflict_probability", "speed_factor", "merge_evidence_clip")  # fmt: skip
         if not isinstance(self.interaction, bool):
             raise ValueError(
                 f"ForecastParams.interaction must be True or False, got {self.interaction!r}"
             )
+        if self.merge_evidence_clip >= 0.5:
+            raise ValueError("ForecastParams.merge_evidence_clip must be below 0.5, got "
+                             f"{self.merge_evidence_clip!r}")  # fmt: skip
         if self.conflict_probability > 1.0:
             raise ValueError("ForecastParams.conflict_probability must be at most 1, got "
                              f"{self.conflict_probability!r}")  # fmt: skip
@@ -221,7 +256,8 @@ class Forecaster:
                               prm.lookahead_min, prm.speed_tau, prm.max_accel,
                               prm.max_decel, prm.vehicle_length, prm.min_gap,
                               prm.time_headway, prm.critical_gap, prm.comfort_decel,
-                              prm.conflict_probability, prm.speed_factor])  # fmt: skip
+                              prm.conflict_probability, prm.speed_factor,
+                              prm.merge_evidence_clip])  # fmt: skip
         self._tables()
 
     # ------------------------------------------------------------------ lane tables
@@ -369,6 +405,7 @@ class Forecaster:
             lanes, np.array([s]), entry, passed, merge, signal, known, self._kind, self._lane_arm,
             self._next_exit, self._lane_len, self._chain_off, self._chain_len,
             self._chain_found, self._dests, self._has_exit, self.params.merge_evidence_reach,
+            self.params.merge_evidence_clip,
         )  # fmt: skip
         result = []
         for c, a, q, p in zip(
@@ -615,11 +652,6 @@ class Forecaster:
         return out
 
 
-#: CHAMP's merge posterior counts as evidence clipped to [0.1, 0.9] (a likelihood ratio of
-#: at most 9 either way): near an exit it is often near 0 or 1 and wrong, which overruled a
-#: lit indicator (paper scenario, 200 s, compliance 1: exit choice 0.89 unclipped, 0.99
-#: clipped; without indicators 0.567 both ways).
-MERGE_CLAMP = 0.1
 _NONE = -1  # "no arm" in the integer tables
 # lane kinds of the interaction tables (road.lanes' kinds; anything else is "other")
 _RAW_KINDS = ("approach", "entry_connection", "ring", "ring_connection", "exit_connection",
@@ -703,7 +735,14 @@ def _clip(a: float, lo: float, hi: float) -> float:
 
 @njit
 def _exit_probability(
-    n_arms: int, entry: int, exit_arm: int, passed: int, merge: float, near: bool, signal: float
+    n_arms: int,
+    entry: int,
+    exit_arm: int,
+    passed: int,
+    merge: float,
+    near: bool,
+    signal: float,
+    clip: float,
 ) -> float:
     """P(leave at ``exit_arm``): ``geometric_prior`` and the evidence.
 
@@ -725,7 +764,7 @@ def _exit_probability(
         # exit only where a merge into it can have begun. Its likelihood ratio replaces
         # CHAMP's prior of 0.5 for merge by p.
         eps = 1e-9
-        m = min(max(merge, MERGE_CLAMP), 1 - MERGE_CLAMP)
+        m = min(max(merge, clip), 1 - clip)
         q = min(max(p, eps), 1 - eps)
         logit = math.log(q / (1 - q)) + math.log(m / (1 - m)) - math.log(0.5 / (1 - 0.5))
         p = 1.0 / (1.0 + math.exp(-logit))
@@ -751,6 +790,7 @@ def _hypotheses(
     dests: IntArray,
     has_exit: BoolArray,
     reach: float,
+    clip: float,
 ) -> tuple[IntArray, IntArray, IntArray, IntArray, FloatArray]:
     """Every car's route hypotheses and their probabilities (before normalisation).
 
@@ -772,6 +812,7 @@ def _hypotheses(
         dests: Arms with an exit, in arm order.
         has_exit: (A,) whether each arm has an exit.
         reach: ``ForecastParams.merge_evidence_reach``, m.
+        clip: ``ForecastParams.merge_evidence_clip``.
 
     Returns:
         offsets (N + 1,): car i's hypotheses are rows ``offsets[i]:offsets[i + 1]``; per
@@ -822,7 +863,7 @@ def _hypotheses(
                     p = 1.0 if known[i] == nxt else 0.0
                 else:
                     p = _exit_probability(
-                        n_arms, entry[i], nxt, passed[i], merge[i], near, signal[i]
+                        n_arms, entry[i], nxt, passed[i], merge[i], near, signal[i], clip
                     )
                 if p > 0:
                     code[r], arm[r], col[r], prob[r] = nxt, nxt, nxt + 1, p
@@ -1302,7 +1343,7 @@ def _forecast_policy(
     sig = _sigma_points(states, covs, 4)
     offsets, code_raw, arm_raw, col_raw, prob_raw = _hypotheses(
         lanes, along, entry, passed, merge, signal, known, kind, lane_arm, next_exit, lane_len,
-        chain_off, chain_len, chain_found, dests, has_exit, reach,
+        chain_off, chain_len, chain_found, dests, has_exit, reach, sim[15],
     )  # fmt: skip
     order, prob = _rank(offsets, prob_raw)
     n_hyp = order.shape[0]

@@ -79,7 +79,8 @@ def test_exit_probability_uses_geometry_and_champ() -> None:
     xy1 = road.centre + r * np.array([math.cos(a1), math.sin(a1)])
     st1 = _state(xy1, a1 + math.pi / 2, 7.0, 7.0 / r)
     sure = fc.forecast(st1, COV, [CarContext(entry_arm=3, merge_probability=0.99)])[0]
-    assert sure[0].exit_arm == 2 and sure[0].probability > 0.9  # arms sorted by angle
+    # arms sorted by angle; the posterior clipped to 0.9: odds (1/3)/(2/3) * 0.9/0.1 = 4.5
+    assert sure[0].exit_arm == 2 and sure[0].probability == pytest.approx(4.5 / 5.5)
 
 
 def test_batched_forecast_equals_one_at_a_time() -> None:
@@ -138,7 +139,8 @@ def test_same_answers_as_the_per_car_forecaster(scenario: str) -> None:
         return ref[f"{scenario}/{key}"]
 
     road = load_sumo_net(get_scenario(scenario).net_file)
-    fc = Forecaster(road, ForecastParams(interaction=False))  # the per-car code's model
+    # the per-car code's model: cars alone, CHAMP's posterior at full strength
+    fc = Forecaster(road, ForecastParams(interaction=False, merge_evidence_clip=1e-9))
     lane_index = {lid: i for i, lid in enumerate(road.lanes)}
     frame, ids, fc_frame, fc_id = col("frame"), col("id"), col("fc_frame"), col("fc_id")
     frames = np.unique(fc_frame)

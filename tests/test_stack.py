@@ -114,8 +114,10 @@ def test_forecast_command_gives_the_old_answers(reference: dict, name: str) -> N
     """
     ref = reference
     tracks = _measurements(ref, name, ref[f"{name}/cli_rows"])
-    rows = forecast_table(tracks, _road(name), every=1.0, filter_params=REFERENCE_AID,
-                          params=ForecastParams(interaction=False))  # fmt: skip
+    old_model = ForecastParams(interaction=False, merge_evidence_clip=1e-9)
+    rows = forecast_table(
+        tracks, _road(name), every=1.0, filter_params=REFERENCE_AID, params=old_model
+    )
 
     def table(track, t0, hyp, prob, xy):  # (track, t0) -> {hypothesis: (p, rows (30, 6))}
         out: dict = {}
