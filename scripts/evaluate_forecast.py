@@ -27,15 +27,17 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from dataclasses import replace
 
 import numpy as np
 
 from predictor.forecast import Forecaster, ForecastParams, Hypothesis
+from predictor.indicators import IndicatorModel
 from predictor.roadmap import load_sumo_net
 from predictor.stack import PredictionStack
-from predictor.tracks import noisify
+from predictor.tracks import Tracks, noisify
 from roundabout_env.recorder import complete_passages, record
 from roundabout_env.scenarios import get_scenario
 
@@ -70,6 +72,12 @@ def main() -> None:
         default="cv,ctrv,policy,interaction",
         help="comma-separated models to score (default: all four)",
     )
+    ap.add_argument(
+        "--compliance",
+        default="none,0.5,1",
+        help="sensing conditions, comma-separated: none (no indicators) or a "
+        "driver compliance with the default detection model (default: none,0.5,1)",
+    )
     args = ap.parse_args()
     overrides: dict[str, float] = {}
     for item in args.set:
@@ -82,10 +90,9 @@ def main() -> None:
             ap.error(f"--set {item!r}: {value!r} is not a number")
     sc = get_scenario(args.scenario)
     road = load_sumo_net(sc.net_file)
-    truth = record(sc, args.seconds, seed=args.seed, road=road)
+    truth = record(sc, args.seconds, seed=args.seed, road=road, indicator=True)
     ids = complete_passages(truth, road, args.seconds)
     truth = truth.select(np.isin(truth.track_id, ids))
-    noisy = noisify(truth, 0.5, 0.5, rng=np.random.default_rng(args.seed))
     dt = truth.time_step()
     groups = dict(truth.groups())
     params = ForecastParams(horizon=args.horizon)
@@ -94,11 +101,6 @@ def main() -> None:
     marks = [round(s / dt) - 1 for s in (1.0, 2.0, 3.0) if s <= args.horizon + 1e-9]
     # the stack, causally over the noisy table: map-aided tracker, online CHAMP and the
     # route context (entry arm, exits passed from the lanes matched so far)
-    pos = np.empty(len(noisy), dtype=np.intp)
-    size = np.empty(len(noisy), dtype=np.intp)
-    for _, idx in noisy.groups():
-        pos[idx], size[idx] = np.arange(len(idx)), len(idx)
-    stack = PredictionStack(road, dt, forecast_params=params)
     every_model = {
         "cv": lambda: Forecaster(road, params, "cv"),
         "ctrv": lambda: Forecaster(road, params, "ctrv"),
@@ -109,90 +111,124 @@ def main() -> None:
     if "cv" not in names or any(m not in every_model for m in names):
         ap.error(f"--models: a comma-separated subset of {', '.join(every_model)} with cv")
     models = {m: every_model[m]() for m in names}
-    cases: list[tuple[str, int]] = []  # (track, k) forecast origins
-    hyps: dict[str, list[list[Hypothesis]]] = {m: [] for m in models}
-    elapsed = dict.fromkeys(models, 0.0)
-    for step in stack.frames(noisy):
-        f, rows = step.frame, step.car_rows
-        k = np.where(rows >= 0, pos[rows], -1)
-        sel = np.flatnonzero((k >= 8) & (k < size[rows] - h) & ((k - 8) % every == 0))
-        if sel.size == 0:
-            continue
-        cases += [(f.ids[i], int(k[i])) for i in sel]
-        ctx = f.contexts()
-        for name, fc in models.items():
-            t0 = time.perf_counter()
-            # every car of the frame is traffic to the others; forecasts of ``sel``
-            hyps[name] += fc.forecast(f.x, f.P, ctx, match=(f.lane, f.along), targets=sel)
-            elapsed[name] += time.perf_counter() - t0
-    print(f"{args.scenario}, {args.seconds:g} s: {len(ids)} passages, {len(cases)} forecasts of "
-          f"{args.horizon:g} s from the causal map-aided UKF (paper noise)")  # fmt: skip
-    fde: dict[str, float] = {}
-    for model in models:
-        stats: dict[str, dict[str, list[float]]] = {}
-        choice, inside = [], []
-        for (t, k), hy in zip(cases, hyps[model], strict=True):
-            idx = groups[t]
-            fut = np.column_stack(
-                [truth.x[idx[k + 1 : k + 1 + h]], truth.y[idx[k + 1 : k + 1 + h]]]
-            )
-            zone = ZONES.get(road.lane(str(truth.lane_id[idx[k]])).kind, "other")
-            best = hy[0]
-            err = np.hypot(*(best.mean - fut).T)
-            errs = [np.hypot(*(x.mean - fut).T) for x in hy]
-            last = idx[k + h]
-            head = truth.heading[idx[k + 1 : k + 1 + h]]
-            d = best.mean - fut
-            along = d[:, 0] * np.cos(head) + d[:, 1] * np.sin(head)  # + ahead of the truth
-            across = -d[:, 0] * np.sin(head) + d[:, 1] * np.cos(head)
-            rec = {f"ADE{(m + 1) * dt:g}s": float(err[: m + 1].mean()) for m in marks}
-            rec |= {f"FDE{(m + 1) * dt:g}s": float(err[m]) for m in marks}
-            rec["along"] = float(abs(along[-1]))
-            rec["bias"] = float(along[-1])
-            rec["across"] = float(abs(across[-1]))
-            rec["minADE"] = float(min(e.mean() for e in errs))
-            rec["minFDE"] = float(min(e[-1] for e in errs))
-            rec["miss"] = float(
-                miss(best.mean[-1], fut[-1], truth.heading[last], truth.speed[last])
-            )
-            for z in ("all", zone):
-                for key, val in rec.items():
-                    stats.setdefault(z, {}).setdefault(key, []).append(val)
+    pos = np.empty(len(truth), dtype=np.intp)
+    size = np.empty(len(truth), dtype=np.intp)
+    for _, idx in truth.groups():
+        pos[idx], size[idx] = np.arange(len(idx)), len(idx)
+
+    def noisy_of(model: IndicatorModel | None) -> Tracks:
+        """The paper's noise on the recording, and the indicators as ``model`` senses them."""
+        rng = np.random.default_rng(args.seed)
+        if model is None:
+            return dataclasses.replace(noisify(truth, 0.5, 0.5, rng=rng), indicator=None)
+        return noisify(truth, 0.5, 0.5, rng=rng, indicator_model=model)
+
+    def score(noisy: Tracks, models: dict[str, Forecaster], sensing: IndicatorModel | None,
+              label: str) -> None:  # fmt: skip
+        stack = PredictionStack(road, dt, forecast_params=params, indicator_model=sensing)
+        cases: list[tuple[str, int]] = []  # (track, k) forecast origins
+        hyps: dict[str, list[list[Hypothesis]]] = {m: [] for m in models}
+        elapsed = dict.fromkeys(models, 0.0)
+        for step in stack.frames(noisy):
+            f, rows = step.frame, step.car_rows
+            k = np.where(rows >= 0, pos[rows], -1)
+            sel = np.flatnonzero((k >= 8) & (k < size[rows] - h) & ((k - 8) % every == 0))
+            if sel.size == 0:
+                continue
+            cases += [(f.ids[i], int(k[i])) for i in sel]
+            ctx = f.contexts()
+            for name, fc in models.items():
+                t0 = time.perf_counter()
+                # every car of the frame is traffic to the others; forecasts of ``sel``
+                hyps[name] += fc.forecast(f.x, f.P, ctx, match=(f.lane, f.along), targets=sel)
+                elapsed[name] += time.perf_counter() - t0
+        print(f"\n#### {args.scenario}, {args.seconds:g} s: {len(ids)} passages, {len(cases)} "
+              f"forecasts of {args.horizon:g} s from the causal map-aided UKF (paper noise), "
+              f"{label}")  # fmt: skip
+        fde: dict[str, float] = {}
+        for model in models:
+            stats: dict[str, dict[str, list[float]]] = {}
+            choice, inside = [], []
+            for (t, k), hy in zip(cases, hyps[model], strict=True):
+                idx = groups[t]
+                fut = np.column_stack(
+                    [truth.x[idx[k + 1 : k + 1 + h]], truth.y[idx[k + 1 : k + 1 + h]]]
+                )
+                zone = ZONES.get(road.lane(str(truth.lane_id[idx[k]])).kind, "other")
+                best = hy[0]
+                err = np.hypot(*(best.mean - fut).T)
+                errs = [np.hypot(*(x.mean - fut).T) for x in hy]
+                last = idx[k + h]
+                head = truth.heading[idx[k + 1 : k + 1 + h]]
+                d = best.mean - fut
+                along = d[:, 0] * np.cos(head) + d[:, 1] * np.sin(head)  # + ahead of the truth
+                across = -d[:, 0] * np.sin(head) + d[:, 1] * np.cos(head)
+                rec = {f"ADE{(m + 1) * dt:g}s": float(err[: m + 1].mean()) for m in marks}
+                rec |= {f"FDE{(m + 1) * dt:g}s": float(err[m]) for m in marks}
+                rec["along"] = float(abs(along[-1]))
+                rec["bias"] = float(along[-1])
+                rec["across"] = float(abs(across[-1]))
+                rec["minADE"] = float(min(e.mean() for e in errs))
+                rec["minFDE"] = float(min(e[-1] for e in errs))
+                rec["miss"] = float(
+                    miss(best.mean[-1], fut[-1], truth.heading[last], truth.speed[last])
+                )
+                for z in ("all", zone):
+                    for key, val in rec.items():
+                        stats.setdefault(z, {}).setdefault(key, []).append(val)
+                if model in ("policy", "interaction"):
+                    closest = min(hy, key=lambda x: float(np.hypot(*(x.mean[-1] - fut[-1]))))
+                    dd = fut - closest.mean
+                    md = np.einsum(
+                        "hi,hi->h", dd, np.linalg.solve(closest.cov, dd[..., None])[..., 0]
+                    )
+                    inside.append(float(np.mean(md < 5.991)))
+                    lane = road.lane(str(truth.lane_id[idx[k]]))
+                    if lane.kind == "ring" and len(hy) > 1:
+                        # the car reaches the next junction (its next exit) within 2 s
+                        soon = [
+                            road.lane(str(truth.lane_id[j])) for j in idx[k : k + round(2.0 / dt)]
+                        ]
+                        near_exit = any(
+                            x.kind in ("exit_connection", "ring_connection") for x in soon
+                        )
+                        rest = [road.lane(str(truth.lane_id[j])) for j in idx[k:]]
+                        taken = next(x.arm for x in rest if x.kind == "exit_connection")
+                        leave = next(x for x in hy if x.exit_arm is not None)
+                        if near_exit:
+                            said_leave = best is leave
+                            choice.append(float(said_leave == (leave.exit_arm == taken)))
+            print(f"\n== {model}  ({elapsed[model] / len(cases) * 1e3:.3f} ms per car forecast, "
+                  "the whole frame as the scene)")  # fmt: skip
+            keys = [f"ADE{(m + 1) * dt:g}s" for m in marks] + [
+                f"FDE{(m + 1) * dt:g}s" for m in marks
+            ]
+            keys += ["along", "bias", "across", "minADE", "minFDE", "miss"]
+            print(f"{'zone':10s} {'n':>6s} " + " ".join(f"{k:>7s}" for k in keys))
+            for zone in ("all", "approach", "junction", "ring", "exit"):
+                if zone in stats:
+                    s = stats[zone]
+                    n = len(s["miss"])
+                    print(f"{zone:10s} {n:6d} " + " ".join(f"{np.mean(s[k]):7.2f}" for k in keys))
+            fde[model] = float(np.mean(stats["all"][keys[len(marks) * 2 - 1]]))
             if model in ("policy", "interaction"):
-                closest = min(hy, key=lambda x: float(np.hypot(*(x.mean[-1] - fut[-1]))))
-                dd = fut - closest.mean
-                md = np.einsum("hi,hi->h", dd, np.linalg.solve(closest.cov, dd[..., None])[..., 0])
-                inside.append(float(np.mean(md < 5.991)))
-                lane = road.lane(str(truth.lane_id[idx[k]]))
-                if lane.kind == "ring" and len(hy) > 1:
-                    # the car reaches the next junction (its next exit) within 2 s
-                    soon = [road.lane(str(truth.lane_id[j])) for j in idx[k : k + round(2.0 / dt)]]
-                    near_exit = any(x.kind in ("exit_connection", "ring_connection") for x in soon)
-                    rest = [road.lane(str(truth.lane_id[j])) for j in idx[k:]]
-                    taken = next(x.arm for x in rest if x.kind == "exit_connection")
-                    leave = next(x for x in hy if x.exit_arm is not None)
-                    if near_exit:
-                        said_leave = best is leave
-                        choice.append(float(said_leave == (leave.exit_arm == taken)))
-        print(f"\n== {model}  ({elapsed[model] / len(cases) * 1e3:.3f} ms per car forecast, "
-              "the whole frame as the scene)")  # fmt: skip
-        keys = [f"ADE{(m + 1) * dt:g}s" for m in marks] + [f"FDE{(m + 1) * dt:g}s" for m in marks]
-        keys += ["along", "bias", "across", "minADE", "minFDE", "miss"]
-        print(f"{'zone':10s} {'n':>6s} " + " ".join(f"{k:>7s}" for k in keys))
-        for zone in ("all", "approach", "junction", "ring", "exit"):
-            if zone in stats:
-                s = stats[zone]
-                n = len(s["miss"])
-                print(f"{zone:10s} {n:6d} " + " ".join(f"{np.mean(s[k]):7.2f}" for k in keys))
-        fde[model] = float(np.mean(stats["all"][keys[len(marks) * 2 - 1]]))
-        if model in ("policy", "interaction"):
-            print(f"exit choice on the ring within 2 s of an exit: {np.mean(choice):.3f} "
-                  f"({len(choice)} forecasts)")  # fmt: skip
-            print(f"calibration: {np.mean(inside):.3f} of true positions inside the 95% region")
-    print(
-        f"\nFDE at {args.horizon:g} s over constant velocity: "
-        + ", ".join(f"{m} {fde[m] / fde['cv']:.2f}x" for m in models if m != "cv")
-    )
+                print(f"exit choice on the ring within 2 s of an exit: {np.mean(choice):.3f} "
+                      f"({len(choice)} forecasts)")  # fmt: skip
+                print(f"calibration: {np.mean(inside):.3f} of true positions inside the 95% region")
+        print(
+            f"\nFDE at {args.horizon:g} s over constant velocity: "
+            + ", ".join(f"{m} {fde[m] / fde['cv']:.2f}x" for m in models if m != "cv")
+        )
+
+    for comp in args.compliance.split(","):
+        if comp == "none":
+            score(noisy_of(None), models, None, "no indicators")
+        else:
+            model = IndicatorModel(compliance=float(comp))
+            chosen = {m: fc for m, fc in models.items() if m in ("cv", "interaction")}
+            score(noisy_of(model), chosen, model,
+                  f"indicators sensed: compliance {model.compliance:g}, miss "
+                  f"{model.miss_rate:g}, false {model.false_rate:g} per frame")  # fmt: skip
 
 
 if __name__ == "__main__":
