@@ -656,7 +656,7 @@ _NONE = -1  # "no arm" in the integer tables
 # lane kinds of the interaction tables (road.lanes' kinds; anything else is "other")
 _RAW_KINDS = ("approach", "entry_connection", "ring", "ring_connection", "exit_connection",
               "exit")  # fmt: skip
-_K_ENTRY, _K_RING, _K_RING_CONNECTION = 1, 2, 3
+_K_APPROACH, _K_ENTRY, _K_RING, _K_RING_CONNECTION = 0, 1, 2, 3
 _STAY = -1  # hypothesis codes: an exit arm's index, or one of these
 _LANE_KEEP = -2
 _APPROACH, _RING, _OTHER = 0, 1, 2  # lane kinds of the hypothesis kernel
@@ -1123,24 +1123,26 @@ def _interaction_tables(
     merge_lane = np.full(n, -1, dtype=np.intp)
     for i in range(n):
         q = rq[offsets[i]]
-        seen_entry = False
-        for e in range(rl_off[q], rl_off[q + 1]):
+        # the merge: the first ring lane after an approach or entry lane; the yield line:
+        # the start of the entry connection before it (the merge itself without one)
+        lo = rl_off[q]
+        start = math.nan  # where the run of entry connection lanes before the merge began
+        for e in range(lo, rl_off[q + 1]):
             k = raw_kind[rl_lane[e]] if rl_lane[e] >= 0 else -1
-            if k == _K_ENTRY and not seen_entry:
-                seen_entry = True
-                if e > rl_off[q]:  # not on it yet: the yield line is ahead
-                    yield_u[i] = rl_u[e]
-            elif seen_entry and (k == _K_RING or k == _K_RING_CONNECTION):
-                if yield_u[i] == yield_u[i]:
-                    merge_u[i], merge_lane[i] = rl_u[e], rl_lane[e]
-                else:
-                    yield_u[i] = np.nan
+            if k == _K_ENTRY:
+                if start != start:
+                    start = rl_u[e] if e > lo else -math.inf  # on it: past the line
+            elif k == _K_RING or k == _K_RING_CONNECTION:
+                if e > lo:
+                    before = raw_kind[rl_lane[e - 1]]
+                    if before == _K_APPROACH or before == _K_ENTRY:
+                        merge_u[i], merge_lane[i] = rl_u[e], rl_lane[e]
+                        yield_u[i] = rl_u[e] if start != start else start
                 break
-            elif seen_entry and k != _K_ENTRY:
-                yield_u[i] = np.nan
+            elif k != _K_APPROACH:
                 break
-        if merge_lane[i] < 0:
-            yield_u[i] = np.nan
+        if yield_u[i] == -math.inf:  # already past its yield line: it goes on
+            yield_u[i] = math.nan
     # leader candidates per row
     cand_off = np.empty(n_rows + 1, dtype=np.intp)
     cap = 16 * n_rows + 16

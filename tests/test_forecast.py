@@ -349,3 +349,118 @@ def test_constant_velocity_spread_by_hand() -> None:
     assert var_y[-1] == pytest.approx(0.2340926, abs=1e-6)
     np.testing.assert_allclose(hyp.cov[:, 1, 1], var_y, atol=1e-9)
     np.testing.assert_allclose(hyp.cov[:, 0, 1], 0.0, atol=1e-9)
+
+
+# ---------------------------------------------------------------------- interaction
+def _point_on(road, lane_id: str, back: float) -> tuple[np.ndarray, float]:  # type: ignore[no-untyped-def]
+    """The point ``back`` m before the end of a lane's centreline, and the heading there."""
+    shape = road.lane(lane_id).shape
+    seg = np.hypot(*np.diff(shape, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = cum[-1] - back
+    x, y = np.interp(s, cum, shape[:, 0]), np.interp(s, cum, shape[:, 1])
+    k = min(int(np.searchsorted(cum, s)), len(shape) - 1)
+    d = shape[k] - shape[k - 1]
+    return np.array([x, y]), math.atan2(d[1], d[0])
+
+
+def _along_lane(road, lane_id: str, xy: np.ndarray) -> float:  # type: ignore[no-untyped-def]
+    """Arc position of the point of a lane's centreline nearest to ``xy``, m."""
+    shape = road.lane(lane_id).shape
+    d = np.diff(shape, axis=0)
+    seg = np.hypot(*d.T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.clip(np.einsum("ij,ij->i", xy - shape[:-1], d) / seg**2, 0.0, 1.0)
+    near = shape[:-1] + t[:, None] * d
+    k = int(np.argmin(np.hypot(*(near - xy).T)))
+    return float(cum[k] + t[k] * seg[k])
+
+
+def test_a_car_stops_behind_a_stopped_leader_and_alone_drives_through() -> None:
+    road = _map()
+    lane = "a0_in_0"
+    lead_xy, h = _point_on(road, lane, 5.0)
+    foll_xy, _ = _point_on(road, lane, 25.0)
+    states = np.vstack([_state(lead_xy, h, 0.0), _state(foll_xy, h, 8.0)])
+    covs = np.repeat(COV, 2, axis=0)
+    prm = ForecastParams()
+    (with_leader,) = Forecaster(road, prm).forecast(states, covs, targets=np.array([1]))
+    (alone,) = Forecaster(road, prm).forecast(states[1:], covs[1:])
+    end = _along_lane(road, lane, with_leader[0].mean[-1])
+    # 20 m apart: IDM stops the follower about min_gap behind the leader's rear bumper
+    lead_at = _along_lane(road, lane, lead_xy)
+    assert end < lead_at - prm.vehicle_length - 0.5 * prm.min_gap
+    assert end > lead_at - prm.vehicle_length - 2.0 * prm.min_gap  # it did close up
+    # alone it would have driven 8 m/s x 3 s past the leader's place
+    assert np.hypot(*(alone[0].mean[-1] - foll_xy)) > 20.0
+
+
+def test_an_entering_car_yields_to_a_ring_car_that_passes_its_merge() -> None:
+    road = _map()
+    entry = next(c for c in road.connections if c.from_lane == "a1_in_0")
+    merge = entry.to_lane  # the ring lane the entry joins
+    upstream = next(
+        c.from_lane for c in road.connections if c.kind == "ring_connection" and c.to_lane == merge
+    )
+    car_xy, car_h = _point_on(road, "a1_in_0", 6.0)  # 6 m before the yield line
+    ring_xy, ring_h = _point_on(road, upstream, 8.0)
+    car = _state(car_xy, car_h, 5.0)
+    # the ring car entered at arm 1, so it cannot leave there: it passes the merge
+    ring = _state(ring_xy, ring_h, 7.0, 7.0 / road.ring_lane_radii[0])
+    fc = Forecaster(road)
+    ctx = [CarContext(entry_arm=1), CarContext(entry_arm=1)]
+    (yielding,) = fc.forecast(np.vstack([car, ring]), np.repeat(COV, 2, axis=0), ctx,
+                              targets=np.array([0]))  # fmt: skip
+    (free,) = fc.forecast(car, COV, ctx[:1])
+    line = road.lane("a1_in_0").length
+    half = 0.5 * fc.params.vehicle_length
+    for h in yielding:  # every route stops with its front bumper at the line
+        assert _along_lane(road, "a1_in_0", h.mean[-1]) + half < line + 0.5
+    assert _along_lane(road, "a1_in_0", free[0].mean[-1]) >= line - 1e-6  # alone: it enters
+    # the ring car leaving at arm 1 for sure (its entry unknown, the ego-style known exit)
+    # is no conflict
+    gone = [CarContext(entry_arm=1), CarContext(exit_arm=1)]
+    (entering,) = fc.forecast(np.vstack([car, ring]), np.repeat(COV, 2, axis=0), gone,
+                              targets=np.array([0]))  # fmt: skip
+    np.testing.assert_allclose(entering[0].mean, free[0].mean, atol=1e-9)
+
+
+def test_a_known_exit_is_the_only_route() -> None:
+    road = _map()
+    xy, heading, _ = drive(road, 0, 2)
+    (hyps,) = Forecaster(road).forecast(
+        _state(xy[40], float(heading[40]), 7.0), COV, [CarContext(entry_arm=0, exit_arm=2)]
+    )
+    assert [(h.exit_arm, h.probability) for h in hyps] == [(2, 1.0)]
+
+
+def test_an_indicator_multiplies_the_exit_odds() -> None:
+    road = _map()
+    r = road.ring_lane_radii[0]
+    a0 = 0.8
+    xy = road.centre + r * np.array([math.cos(a0), math.sin(a0)])
+    st = _state(xy, a0 + math.pi / 2, 7.0, 7.0 / r)
+    fc = Forecaster(road)
+    prior = fc.forecast(st, COV, [CarContext(entry_arm=3)])[0]
+    lit = fc.forecast(st, COV, [CarContext(entry_arm=3, exit_signal=4.0)])[0]
+    p0 = next(h for h in prior if h.exit_arm is not None).probability
+    p1 = next(h for h in lit if h.exit_arm is not None).probability
+    assert p0 == pytest.approx(1 / 3)
+    assert p1 == pytest.approx(2 / 3)  # odds (1/3)/(2/3) x 4 = 2
+
+
+def test_targets_are_the_same_forecasts_as_the_whole_scene() -> None:
+    road = _map()
+    xy, heading, _ = drive(road, 0, 2)
+    rows = [20, 40, 80, 140]
+    states = np.vstack([_state(xy[i], float(heading[i]), 7.0) for i in rows])
+    covs = np.repeat(COV, len(rows), axis=0)
+    fc = Forecaster(road)
+    every = fc.forecast(states, covs)
+    some = fc.forecast(states, covs, targets=np.array([2, 0]))
+    for got, want in zip(some, [every[2], every[0]], strict=True):
+        assert [h.name for h in got] == [h.name for h in want]
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_allclose(a.mean, b.mean, atol=1e-12)
+    with pytest.raises(ValueError, match="target"):
+        fc.forecast(states, covs, targets=np.array([4]))
