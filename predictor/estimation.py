@@ -188,5 +188,6 @@ def estimate_tracks(
         yaw_rate=est.x[:, 4],
         lane_id=tracks.lane_id,
         policy=tracks.policy,
+        indicator=tracks.indicator,
         extra=extra,
     )

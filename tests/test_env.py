@@ -402,14 +402,14 @@ def test_predicted_mode_measures_with_the_configured_noise_and_forecasts_with_co
 
         inner._perception.feed = feed_spy
 
-        def spy(time, ids, z):  # type: ignore[no-untyped-def]
+        def spy(time, ids, z, indicators=None):  # type: ignore[no-untyped-def]
             truth = fed_states[-1]
             assert truth.time == pytest.approx(time)
             for car, zi in zip(ids, z, strict=True):
                 j = truth.index(car)
                 residuals.append([*(zi[:2] - truth.xy[j]), wrap_angle(zi[2] - truth.heading[j])])
             fed.extend(ids)
-            return original(time, ids, z)
+            return original(time, ids, z, indicators=indicators)
 
         stack.step = spy
         for _ in range(40):

@@ -205,6 +205,10 @@ def test_estimate_tracks_writes_estimates_and_stds() -> None:
     assert np.all(est.extra["std_x"] > 0) and np.all(est.extra["std_x"] < 0.5)
     assert np.all(np.abs(est.heading) <= math.pi)
     assert dataclasses.replace(FilterParams(), xy_std=1.0).xy_std == 1.0
+    # a sensed indicator column goes through the estimates as it was
+    codes = np.arange(len(tracks), dtype=np.int8) % 3
+    with_ind = estimate_tracks(dataclasses.replace(tracks, indicator=codes))
+    np.testing.assert_array_equal(with_ind.indicator, codes)
 
 
 REFERENCE = Path(__file__).parent / "data" / "stack_reference.npz"
