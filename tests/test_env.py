@@ -418,8 +418,10 @@ def test_predicted_mode_measures_with_the_configured_noise_and_forecasts_with_co
             scene = info["predictions"]
             assert "ego" not in scene.ids and "ego" not in stack.track_ids
             if frame.ids:
-                ctx = frame.contexts()
-                want = stack.forecaster.forecast(frame.x, frame.P, ctx)
+                # every car of the frame and the ego on its route are the scene
+                ego = inner._perception.ego_traffic(fed_states[-1])
+                assert ego is not None and ego[1][0].exit_arm == info["route"][1]
+                want = stack.forecast(frame, traffic=ego)
                 got = [[(n, p) for n, p, _ in h] for h in scene.hypotheses]
                 assert got == [[(h.name, h.probability) for h in car] for car in want]
             if term or trunc:

@@ -639,3 +639,24 @@ def test_segment_tracks_passes_map_aid_to_the_tracker() -> None:
             want[rows[rows >= 0]] = b.posterior[rows >= 0]
     np.testing.assert_array_equal(off.extra["online_probability"], want)
     assert not np.array_equal(on.extra["online_probability"], want)
+
+
+def test_forecasts_react_to_traffic_that_is_not_forecast() -> None:
+    """The ego passed as ``traffic`` (stopped ahead) stops the car behind it."""
+    from predictor.forecast import CarContext
+
+    from .test_champ import _map
+    from .test_forecast import _point_on
+
+    road = _map()
+    stack = PredictionStack(road, 0.1, filtered=False, segment=False)
+    car_xy, h = _point_on(road, "a0_in_0", 25.0)
+    ego_xy, _ = _point_on(road, "a0_in_0", 5.0)
+    frame = stack.observe(0.0, ["car"], np.array([[car_xy[0], car_xy[1], h, 8.0, 0.0]]))
+    ego = (np.array([[ego_xy[0], ego_xy[1], h, 0.0, 0.0]]), [CarContext(exit_arm=2)])
+    (alone,) = stack.forecast(frame)
+    (behind,) = stack.forecast(frame, traffic=ego)
+    assert np.hypot(*(alone[0].mean[-1] - car_xy)) > 20.0  # 8 m/s for 3 s, through
+    assert np.hypot(*(behind[0].mean[-1] - car_xy)) < 20.0 - 5.0  # behind the ego's rear
+    with pytest.raises(StackError, match="traffic"):
+        stack.forecast(frame, traffic=(ego[0], []))

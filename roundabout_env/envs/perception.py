@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from predictor.forecast import ForecastParams
+from predictor.forecast import CarContext, ForecastParams
 from predictor.indicators import sense
 from predictor.roadmap import RoadMap
 from predictor.stack import PredictionStack
@@ -51,6 +51,9 @@ class Perception:
     def __init__(self, cfg: RoundaboutConfig, road: RoadMap) -> None:
         self.cfg = cfg
         self.road = road
+        #: The ego's (entry arm, exit arm), set by the environment at each reset: in
+        #: ``predicted`` mode the forecasts treat the ego, on that route, as traffic.
+        self.ego_route: tuple[int, ...] | None = None
         self.indicator_model = cfg.indicator_model
         self.reset_noise(np.random.default_rng(0))
 
@@ -201,7 +204,7 @@ class PredictedPerception(Perception):
         stack = self.stack
         est = stack.frame
         assert est is not None and stack.forecaster is not None
-        hyps = stack.forecast(est)
+        hyps = stack.forecast(est, traffic=self.ego_traffic(states))
         fp = stack.forecaster.params
         hypotheses = tuple(
             tuple((hy.name, float(hy.probability), hy.mean) for hy in car) for car in hyps
@@ -211,6 +214,20 @@ class PredictedPerception(Perception):
                        np.sqrt(est.P[:, 0, 0]), np.sqrt(est.P[:, 1, 1]), est.merge_probability,
                        fp.dt * np.arange(1, fp.steps + 1), hypotheses, seen)  # fmt: skip
         return Percept(scene, est.P[:, :2, :2].copy())
+
+    def ego_traffic(self, states: VehicleStates) -> tuple[FloatArray, list[CarContext]] | None:
+        """The ego as traffic for the forecasts: its own state (it knows it) and route.
+
+        The cars ahead of the ego on its route are not slowed by it, but a car behind it
+        follows it and a car at its yield line waits for it on the ring, as they do in
+        SUMO. None before the environment has set :attr:`ego_route`.
+        """
+        if self.ego_route is None or EGO not in states.ids:
+            return None
+        e = states.index(EGO)
+        x = np.array([[states.xy[e, 0], states.xy[e, 1], states.heading[e], states.speed[e], 0.0]])
+        entry, exit_arm = self.ego_route[0], self.ego_route[-1]
+        return x, [CarContext(entry_arm=entry, exit_arm=exit_arm)]
 
 
 PERCEPTIONS: dict[str, type[Perception]] = {

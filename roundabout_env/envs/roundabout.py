@@ -85,8 +85,10 @@ class RoundaboutEnv(gym.Env[Any, Any]):
       measurements; std ``xy_std``; merge probability 0.5 (unknown); constant-velocity future.
     - ``predicted``: the :class:`~predictor.stack.PredictionStack` run on the noisy
       measurements every SUMO step: the tracker's map-aided UKF estimates and std, CHAMP's
-      merge posterior and the forecaster's most likely hypothesis, given each car's entry arm
-      and the exits it has passed.
+      merge posterior and the forecaster's most likely hypothesis, given each car's entry arm,
+      the exits it has passed and its sensed turn indicator. The forecasts are of the whole
+      scene: each car follows the cars ahead of it and yields at its entry to the ring
+      traffic, the ego on its own route included (:class:`~predictor.forecast.ForecastParams`).
 
     ## Rewards
     Named terms times weights (``info["rewards"]``): ``progress`` (m driven), ``success``
@@ -317,6 +319,7 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._accel = 0.0
         self._t0 = float(states.time)
         rng = np.random.default_rng(int(self.np_random.integers(0, 2**31 - 1)))
+        self._perception.ego_route = tuple(int(a) for a in pair)  # the others react to it
         self._perception.reset(rng, states)
         if cfg.is_random and (seed is None or self._resets == 0):
             # a training loop resets without a seed after its first reset: build ahead;
