@@ -420,6 +420,86 @@ class Forecaster:
             )
         return result
 
+    def _route_table(
+        self,
+        states: FloatArray,
+        contexts: Sequence[CarContext] | None,
+        match: tuple[IntArray, FloatArray] | None,
+    ) -> tuple[IntArray, FloatArray, IntArray, IntArray, FloatArray]:
+        """Lanes and arc positions of the cars, and their hypotheses' routes.
+
+        Returns lanes (N,), along (N,), offsets (N + 1,), per hypothesis (most likely
+        first per car) its route index and probability.
+        """
+        states = np.ascontiguousarray(states, dtype=np.float64).reshape(-1, 5)
+        n = len(states)
+        if contexts is None:
+            contexts = [CarContext()] * n
+        if len(contexts) != n:
+            raise ValueError(f"{n} states but {len(contexts)} contexts")
+        lanes, along = self._lane_match(states, match)
+        self._prepare(lanes)
+        entry, passed, merge, signal, known = _context_arrays(contexts)
+        offsets, _, _, col, prob = _hypotheses(
+            lanes, along, entry, passed, merge, signal, known, self._kind, self._lane_arm,
+            self._next_exit, self._lane_len, self._chain_off, self._chain_len,
+            self._chain_found, self._dests, self._has_exit, self.params.merge_evidence_reach,
+            self.params.merge_evidence_clip,
+        )  # fmt: skip
+        order, norm = _rank(offsets, prob)
+        car = np.repeat(np.arange(n), np.diff(offsets))
+        routes = self._route_of[lanes[car], col[order]]
+        return lanes, along, offsets, routes, norm
+
+    def merge_lane(self, state: FloatArray, context: CarContext | None = None) -> str | None:
+        """The ring lane where a car's entry joins the ring, on its most likely route.
+
+        None once the car is past its entry (on an entry connection, the ring or an exit)
+        or on a route that does not enter the ring.
+        """
+        _, _, offsets, routes, _ = self._route_table(
+            np.asarray(state).reshape(1, 5), None if context is None else [context], None
+        )
+        q = int(routes[offsets[0]])
+        lo, hi = int(self._rl_off[q]), int(self._rl_off[q + 1])
+        kinds = [int(self._raw_kind[ln]) if ln >= 0 else -1 for ln in self._rl_lane[lo:hi]]
+        if kinds[0] != _K_APPROACH:
+            return None
+        for e in range(1, len(kinds)):
+            if kinds[e] in (_K_RING, _K_RING_CONNECTION):
+                return self._lane_ids[int(self._rl_lane[lo + e])]
+            if kinds[e] not in (_K_APPROACH, _K_ENTRY):
+                return None
+        return None
+
+    def reach_probability(
+        self,
+        states: FloatArray,
+        lane_id: str,
+        contexts: Sequence[CarContext] | None = None,
+        within: float = 60.0,
+        match: tuple[IntArray, FloatArray] | None = None,
+    ) -> FloatArray:
+        """P(each car's route reaches the start of ``lane_id`` within ``within`` m ahead).
+
+        The sum of the probabilities of the car's hypotheses whose route enters the lane
+        less than ``within`` m (of route) from the car; a car already on it has passed its
+        start. With ``lane_id`` the ring lane of the ego's merge (:meth:`merge_lane`),
+        ``1 -`` this is the probability that the car leaves (or is past, or far) before
+        the ego's entry: the neighbour intent of the environment's observation.
+        """
+        if lane_id not in self._lane_index:
+            raise ValueError(f"reach_probability: no lane {lane_id!r} in the map")
+        target = self._lane_index[lane_id]
+        lanes, along, offsets, routes, prob = self._route_table(states, contexts, match)
+        out = np.zeros(len(lanes))
+        for i in range(len(lanes)):
+            for r in range(int(offsets[i]), int(offsets[i + 1])):
+                e = int(self._route_pos[routes[r], target])
+                if e > int(self._rl_off[routes[r]]) and self._rl_u[e] - along[i] <= within:
+                    out[i] += prob[r]
+        return out
+
     def _cached_route(self, lane_id: str, exit_arm: int | None) -> FloatArray:
         """The route from the start of ``lane_id`` leaving by ``exit_arm``, every ``ds`` m.
 

@@ -101,6 +101,9 @@ class RoundaboutConfig:
             left), per frame. Default 0.02: a brake light or a reflection is rarely taken
             for a blinker.
         neighbours: Number K of nearest cars in the observation.
+        neighbour_intent: Add to each neighbour's row the probability that it leaves (or
+            is past, or more than 60 m of route away) before the ego's entry; off by default
+            so that the observation of models trained before it keeps its size.
         obs_mode: ``truth``, ``measured`` or ``predicted``.
         obs_format: ``box`` (one flat vector) or ``dict``.
         action_type: ``discrete`` (brake hard, brake, keep, accelerate) or ``continuous``.
@@ -132,6 +135,7 @@ class RoundaboutConfig:
     indicator_miss: float = _INDICATOR_DEFAULTS.miss_rate
     indicator_false: float = _INDICATOR_DEFAULTS.false_rate
     neighbours: int = 6
+    neighbour_intent: bool = False
     obs_mode: ObsMode = "truth"
     obs_format: Literal["box", "dict"] = "box"
     action_type: ActionType = "discrete"
@@ -186,6 +190,10 @@ class RoundaboutConfig:
             or self.neighbours < 1
         ):
             raise ConfigError(f"option 'neighbours' must be an int >= 1, got {self.neighbours!r}")
+        if not isinstance(self.neighbour_intent, bool):
+            raise ConfigError(
+                f"option 'neighbour_intent' must be true or false, got {self.neighbour_intent!r}"
+            )
         choices = {
             "obs_mode": ("truth", "measured", "predicted"),
             "obs_format": ("box", "dict"),

@@ -57,6 +57,11 @@ class Scene(_ArrayEq):
             2 left (:mod:`predictor.indicators`): SUMO's in ``truth`` mode, as sensed
             (driver compliance, missed and false detections) in ``measured`` and
             ``predicted``. Left out, all none.
+        leave_probability: (N,) probability that each car leaves the ring (or is past the
+            ego's entry, or more than 60 m of route from it) before the ego's entry, from
+            its route hypotheses (:meth:`predictor.forecast.Forecaster.reach_probability`);
+            1 once the ego is past its entry; 0.5 (unknown) where not computed (the
+            environment computes it with ``neighbour_intent``).
     """
 
     ids: tuple[str, ...]
@@ -68,9 +73,16 @@ class Scene(_ArrayEq):
     times: FloatArray
     hypotheses: tuple[tuple[Hypothesis, ...], ...]
     indicator: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, dtype=np.int8))
+    leave_probability: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
         n = len(self.ids)
+        leave = np.asarray(self.leave_probability, dtype=np.float64)
+        if leave.shape == (0,) and n:
+            leave = np.full(n, 0.5)
+        if leave.shape != (n,):
+            raise ValueError(f"leave_probability has shape {leave.shape}, expected ({n},)")
+        object.__setattr__(self, "leave_probability", leave)
         ind = np.asarray(self.indicator, dtype=np.int8)
         if ind.shape == (0,) and n:
             ind = np.zeros(n, dtype=np.int8)

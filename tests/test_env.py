@@ -133,6 +133,7 @@ def test_bad_actions_and_call_order_are_clear_errors() -> None:
         ({"obs_mod": "truth"}, "unknown option"),
         ({"obs_mode": "magic"}, "obs_mode"),
         ({"neighbours": 0}, "neighbours"),
+        ({"neighbour_intent": "yes"}, "option 'neighbour_intent' must be true or false"),
         ({"decision_period": 0.25}, "multiple of 'step_length'"),
         ({"scenario": "nowhere"}, "scenario"),
         ({"reward": {"speed": 1.0}}, "unknown reward weight"),
@@ -457,3 +458,45 @@ def test_ego_exits_to_pass_counts_down_over_a_whole_episode() -> None:
     assert seen[0] == 2.0 and seen[-1] == 0.0
     assert set(seen) == {0.0, 1.0, 2.0}
     assert all(b <= a for a, b in itertools.pairwise(seen))
+
+
+@pytest.mark.parametrize("obs_mode", ["truth", "predicted"])
+def test_neighbour_intent_is_one_more_column_from_the_route_hypotheses(obs_mode: str) -> None:
+    """With ``neighbour_intent`` each row gains 1 - reach_probability of the ego's merge."""
+    from predictor.forecast import Forecaster
+
+    env = gym.make("Roundabout-v0", obs_mode=obs_mode, neighbour_intent=True, warmup=30.0,
+                   ego_route=(2, 0))  # fmt: skip
+    plain = gym.make("Roundabout-v0", obs_mode=obs_mode, warmup=30.0, ego_route=(2, 0))
+    try:
+        assert env.observation_space.shape == (5 + 6 * 16,)
+        assert plain.observation_space.shape == (5 + 6 * 15,)
+        obs, info = env.reset(seed=3)
+        inner = env.unwrapped
+        fc = Forecaster(inner.road)
+        between = 0
+        for _ in range(30):
+            scene = info["predictions"]
+            leave = scene.leave_probability
+            assert leave.shape == (len(scene.ids),) and np.all((leave >= 0) & (leave <= 1))
+            ego = info["ego"]
+            state = np.array([*ego.xy, ego.heading, ego.speed, 0.0])
+            from predictor.forecast import CarContext
+
+            lane = fc.merge_lane(state, CarContext(entry_arm=2, exit_arm=0))
+            if lane is not None and obs_mode == "truth" and len(scene.ids):
+                x = np.column_stack([scene.xy, scene.heading, scene.speed, np.zeros(len(leave))])
+                np.testing.assert_allclose(leave, 1 - fc.reach_probability(x, lane), atol=1e-12)
+            if lane is None:
+                np.testing.assert_array_equal(leave, 1.0)
+            between += int(np.any((leave > 0.01) & (leave < 0.99)))
+            rows = obs[5:].reshape(6, 16)
+            present = rows[:, 0] == 1
+            assert np.all((rows[present, 15] >= 0) & (rows[present, 15] <= 1))
+            obs, _, term, trunc, info = env.step(2)
+            if term or trunc:
+                break
+        assert between > 0  # some car was neither surely leaving nor surely coming
+    finally:
+        env.close()
+        plain.close()

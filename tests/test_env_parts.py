@@ -496,7 +496,7 @@ class _FakeStack:
                                      merge_probability=np.zeros(m))  # fmt: skip
         return self.frame
 
-    def forecast(self, est: object) -> list[list[object]]:
+    def forecast(self, est: object, traffic: object = None) -> list[list[object]]:
         return [[] for _ in est.ids]  # type: ignore[attr-defined]
 
 

@@ -464,3 +464,28 @@ def test_targets_are_the_same_forecasts_as_the_whole_scene() -> None:
             np.testing.assert_allclose(a.mean, b.mean, atol=1e-12)
     with pytest.raises(ValueError, match="target"):
         fc.forecast(states, covs, targets=np.array([4]))
+
+
+def test_reach_probability_sums_the_routes_that_pass_a_lane() -> None:
+    road = _map()
+    fc = Forecaster(road)
+    xy, h = _point_on(road, "a1_in_0", 10.0)
+    lane = fc.merge_lane(_state(xy, h, 5.0)[0], CarContext(entry_arm=1, exit_arm=3))
+    entry = next(c for c in road.connections if c.from_lane == "a1_in_0")
+    assert lane == entry.to_lane  # the ring lane its entry joins
+    up = next(
+        c.from_lane for c in road.connections if c.kind == "ring_connection" and c.to_lane == lane
+    )
+    rxy, rh = _point_on(road, up, 8.0)  # a ring car just before arm 1's junction
+    ring = _state(rxy, rh, 7.0)
+    # entered at 1: cannot leave at 1, passes; entered at 0, nothing passed: leaves at 1
+    # with 1 / (4 - 1 - 0); entered at 2, two exits passed: it must leave at 1
+    got = [
+        float(fc.reach_probability(ring, lane, [CarContext(entry_arm=e, exits_passed=k)])[0])
+        for e, k in ((1, 0), (0, 0), (2, 2))
+    ]
+    assert got == pytest.approx([1.0, 2 / 3, 0.0])
+    assert fc.reach_probability(ring, lane, within=5.0)[0] == 0.0  # 8 m away
+    assert fc.merge_lane(ring[0]) is None  # on the ring: no entry ahead
+    with pytest.raises(ValueError, match="no lane"):
+        fc.reach_probability(ring, "nowhere")

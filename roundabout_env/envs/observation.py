@@ -29,19 +29,28 @@ class ObservationEncoder:
         obs_format: ``box`` (one flat float32 vector) or ``dict`` (``ego``, ``neighbours``).
     """
 
-    def __init__(self, neighbours: int, horizon: float, obs_format: Literal["box", "dict"]) -> None:
+    def __init__(
+        self,
+        neighbours: int,
+        horizon: float,
+        obs_format: Literal["box", "dict"],
+        intent: bool = False,
+    ) -> None:
         self.k = neighbours
         self.horizon = horizon
         self.obs_format = obs_format
+        self.intent = intent
+        #: features per neighbour row: 15, or 16 with the neighbour intent
+        self.row = NEIGHBOUR_FEATURES + int(intent)
         self.space: spaces.Space[Any]
         if obs_format == "box":
-            n = EGO_FEATURES + NEIGHBOUR_FEATURES * neighbours
+            n = EGO_FEATURES + self.row * neighbours
             self.space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
         else:
             self.space = spaces.Dict({
                 "ego": spaces.Box(-OBS_BOUND, OBS_BOUND, (EGO_FEATURES,), np.float32),
                 "neighbours": spaces.Box(
-                    -OBS_BOUND, OBS_BOUND, (neighbours, NEIGHBOUR_FEATURES), np.float32
+                    -OBS_BOUND, OBS_BOUND, (neighbours, self.row), np.float32
                 ),
             })  # fmt: skip
 
@@ -53,7 +62,7 @@ class ObservationEncoder:
         The rows are in the frame of an ego at ``ego_xy`` (m) heading ``ego_heading`` (rad).
         """
         feats = self.neighbour_rows(scene, float(ego_xy[0]), float(ego_xy[1]), ego_heading)
-        table = np.zeros((self.k, NEIGHBOUR_FEATURES))
+        table = np.zeros((self.k, self.row))
         if len(feats):
             order = np.argsort(np.hypot(feats[:, 1], feats[:, 2]))[: self.k]
             table[: len(order)] = feats[order]
@@ -64,10 +73,10 @@ class ObservationEncoder:
         return {"ego": ego.astype(np.float32), "neighbours": table.astype(np.float32)}
 
     def neighbour_rows(self, scene: Scene, ex: float, ey: float, eh: float) -> FloatArray:
-        """(N, 15) rows of every car of ``scene``, in scene order, ego frame."""
+        """(N, 15) rows (16 with ``intent``) of the cars of ``scene``, scene order, ego frame."""
         n = len(scene.ids)
         if not n:
-            return np.zeros((0, NEIGHBOUR_FEATURES))
+            return np.zeros((0, self.row))
         c, sn = math.cos(eh), math.sin(eh)
 
         def frame(px: FloatArray, py: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -84,4 +93,6 @@ class ObservationEncoder:
         cols = [np.ones(n), rx, ry, np.cos(rel), np.sin(rel), scene.speed, sx, sy]
         cols += [scene.merge_probability]
         cols += [fx[:, 0], fy[:, 0], fx[:, 1], fy[:, 1], fx[:, 2], fy[:, 2]]
+        if self.intent:
+            cols.append(scene.leave_probability)
         return np.column_stack(cols)

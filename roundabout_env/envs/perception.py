@@ -17,6 +17,7 @@ episode's ``rng``, so the position noise is the same stream as without indicator
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from predictor.forecast import CarContext, ForecastParams
+from predictor.forecast import CarContext, Forecaster, ForecastParams
 from predictor.indicators import sense
 from predictor.roadmap import RoadMap
 from predictor.stack import PredictionStack
@@ -54,6 +55,7 @@ class Perception:
         #: The ego's (entry arm, exit arm), set by the environment at each reset: in
         #: ``predicted`` mode the forecasts treat the ego, on that route, as traffic.
         self.ego_route: tuple[int, ...] | None = None
+        self._intent: Forecaster | None = None  # for the neighbour intent without a stack
         self.indicator_model = cfg.indicator_model
         self.reset_noise(np.random.default_rng(0))
 
@@ -96,8 +98,57 @@ class Perception:
             else 0.0
             for i in idx
         ])  # fmt: skip
-        return self._constant_velocity(ids, x, y, h, v, np.zeros(len(idx)), merge,
-                                       s.indicator[idx])  # fmt: skip
+        percept = self._constant_velocity(ids, x, y, h, v, np.zeros(len(idx)), merge,
+                                          s.indicator[idx])  # fmt: skip
+        return self.with_intent(percept, states)
+
+    def ego_traffic(self, states: VehicleStates) -> tuple[FloatArray, list[CarContext]] | None:
+        """The ego as traffic for the forecasts: its own state (it knows it) and route.
+
+        The cars ahead of the ego on its route are not slowed by it, but a car behind it
+        follows it and a car at its yield line waits for it on the ring, as they do in
+        SUMO. None before the environment has set :attr:`ego_route`.
+        """
+        if self.ego_route is None or EGO not in states.ids:
+            return None
+        e = states.index(EGO)
+        x = np.array([[states.xy[e, 0], states.xy[e, 1], states.heading[e], states.speed[e], 0.0]])
+        entry, exit_arm = self.ego_route[0], self.ego_route[-1]
+        return x, [CarContext(entry_arm=entry, exit_arm=exit_arm)]
+
+    def with_intent(
+        self,
+        percept: Percept,
+        states: VehicleStates,
+        contexts: list[CarContext] | None = None,
+        match: tuple[NDArray[np.intp], FloatArray] | None = None,
+        forecaster: Forecaster | None = None,
+    ) -> Percept:
+        """``percept`` with each car's ``leave_probability`` (with ``neighbour_intent``).
+
+        From the cars' route hypotheses (:meth:`Forecaster.reach_probability`) and the
+        ring lane of the ego's merge: in ``predicted`` mode the stack's (entry arm, exits
+        passed, indicator), in ``truth`` and ``measured`` each car's lane and the
+        geometric prior only. 1 for every car once the ego is past its entry.
+        """
+        if not self.cfg.neighbour_intent:
+            return percept
+        scene = percept.scene
+        n = len(scene.ids)
+        ego = self.ego_traffic(states)
+        if ego is None or n == 0:
+            return percept
+        if forecaster is None:
+            if self._intent is None:
+                self._intent = Forecaster(self.road, ForecastParams(horizon=self.cfg.horizon))
+            forecaster = self._intent
+        lane = forecaster.merge_lane(ego[0][0], ego[1][0])
+        if lane is None:
+            leave = np.ones(n)
+        else:
+            x = np.column_stack([scene.xy, scene.heading, scene.speed, np.zeros(n)])
+            leave = 1.0 - forecaster.reach_probability(x, lane, contexts, match=match)
+        return Percept(dataclasses.replace(scene, leave_probability=leave), percept.xy_cov)
 
     def _in_range(self, s: VehicleStates) -> list[int]:
         e = s.index(EGO)
@@ -159,7 +210,8 @@ class MeasuredPerception(Perception):
         self._last = {car: (x[j], y[j]) for j, car in enumerate(ids)}
         std = np.full(len(idx), cfg.xy_std)
         seen = self.sense_indicators(ids, s.indicator[idx])
-        return self._constant_velocity(ids, x, y, h, v, std, np.full(len(idx), 0.5), seen)
+        percept = self._constant_velocity(ids, x, y, h, v, std, np.full(len(idx), 0.5), seen)
+        return self.with_intent(percept, s)
 
 
 class PredictedPerception(Perception):
@@ -213,21 +265,11 @@ class PredictedPerception(Perception):
         scene = _scene(est.ids, est.x[:, 0], est.x[:, 1], est.x[:, 2], est.x[:, 3],
                        np.sqrt(est.P[:, 0, 0]), np.sqrt(est.P[:, 1, 1]), est.merge_probability,
                        fp.dt * np.arange(1, fp.steps + 1), hypotheses, seen)  # fmt: skip
-        return Percept(scene, est.P[:, :2, :2].copy())
-
-    def ego_traffic(self, states: VehicleStates) -> tuple[FloatArray, list[CarContext]] | None:
-        """The ego as traffic for the forecasts: its own state (it knows it) and route.
-
-        The cars ahead of the ego on its route are not slowed by it, but a car behind it
-        follows it and a car at its yield line waits for it on the ring, as they do in
-        SUMO. None before the environment has set :attr:`ego_route`.
-        """
-        if self.ego_route is None or EGO not in states.ids:
-            return None
-        e = states.index(EGO)
-        x = np.array([[states.xy[e, 0], states.xy[e, 1], states.heading[e], states.speed[e], 0.0]])
-        entry, exit_arm = self.ego_route[0], self.ego_route[-1]
-        return x, [CarContext(entry_arm=entry, exit_arm=exit_arm)]
+        percept = Percept(scene, est.P[:, :2, :2].copy())
+        if not self.cfg.neighbour_intent:
+            return percept
+        return self.with_intent(percept, states, est.contexts(), (est.lane, est.along),
+                                stack.forecaster)  # fmt: skip
 
 
 PERCEPTIONS: dict[str, type[Perception]] = {

@@ -78,6 +78,13 @@ class RoundaboutEnv(gym.Env[Any, Any]):
     | 6, 7 | standard deviation of its x and y | m |
     | 8 | probability that it is merging now | - |
     | 9-14 | its most likely positions at horizon/3, 2 horizon/3 and horizon, ego frame | m |
+    | 15 | with ``neighbour_intent``: P(it leaves before the ego's entry), see below | - |
+
+    With ``neighbour_intent`` a row has a 16th feature: the probability that the car
+    leaves the ring before the ego's entry (or is past it, or more than 60 m of route from
+    it), summed over its route hypotheses (``Scene.leave_probability``); 1 once the ego is
+    past its entry. ``predicted``: the stack's hypotheses (entry arm, exits passed,
+    indicator); ``truth`` and ``measured``: the geometric prior of the car's lane.
 
     - ``truth``: SUMO's states, std 0, merge probability from the ground-truth lane (1 or 0),
       future positions at constant velocity.
@@ -150,7 +157,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
                 f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self._encoder = ObservationEncoder(cfg.neighbours, cfg.horizon, cfg.obs_format)
+        self._encoder = ObservationEncoder(
+            cfg.neighbours, cfg.horizon, cfg.obs_format, cfg.neighbour_intent
+        )
         self._actions = ActionDecoder(cfg.action_type, cfg.max_accel, cfg.max_decel)
         self.observation_space = self._encoder.space
         self.action_space = self._actions.space
