@@ -122,7 +122,12 @@ class ForecastParams:
     scenario (200 s, paper noise, ``scripts/evaluate_forecast.py --set ...``): FDE at
     3 s 4.36 m alone -> 3.25 m; critical gap 0.5 / 1 / 1.5 / 2.5 s: 3.25 / 3.25 / 3.27 /
     3.31 m (approach zone 2.93 / 2.93 / 2.98 / 3.08 m); the driver's factor from its own
-    speed instead of 1: 4.04 m, 1.05: 3.46 m.
+    speed instead of 1: 4.04 m, 1.05: 3.46 m. ``speed_tau`` and ``max_accel`` (1.5 s and
+    2 m/s^2 before) were chosen on all three shipped scenarios (300 s each, FDE at 3 s,
+    paper / three-arm / two-lane): 1.5 s, 2.0: 3.28 / 2.99 / 3.46 m; 1.0 s, 2.0: 3.20 /
+    2.89 / 3.38 m; 1.0 s, 2.5: 3.18 / 2.86 / 3.35 m; 0.7 s, 2.5: 3.16 / 2.82 / 3.32 m
+    (SUMO's cars accelerate at up to 2.6 m/s^2 less their dawdling); a headway of 0.8 s
+    instead of 1 s: worse on all three. :data:`PREVIOUS_MODEL` is the model before.
     """
 
     horizon: float = 3.0
@@ -135,8 +140,8 @@ class ForecastParams:
     max_angle: float = 1.0
     merge_evidence_reach: float = 3.0
     comfort_decel: float = 2.0
-    speed_tau: float = 1.5
-    max_accel: float = 2.0
+    speed_tau: float = 0.7
+    max_accel: float = 2.5
     max_decel: float = 3.5
     interaction: bool = True
     vehicle_length: float = 5.0
@@ -170,6 +175,14 @@ class ForecastParams:
     def steps(self) -> int:
         """Number of forecast steps."""
         return round(self.horizon / self.dt)
+
+
+#: The forecaster before the interaction-aware model (each car alone, its own speed
+#: factor, the old speed law and CHAMP's posterior at full strength): for comparisons,
+#: ``scripts/evaluate_forecast.py``'s ``policy`` model, and the reference tests.
+PREVIOUS_MODEL = ForecastParams(
+    interaction=False, speed_tau=1.5, max_accel=2.0, merge_evidence_clip=1e-9
+)
 
 
 @dataclass(frozen=True)

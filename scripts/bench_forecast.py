@@ -48,7 +48,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from predictor.forecast import Forecaster, ForecastParams
+from predictor.forecast import PREVIOUS_MODEL, Forecaster, ForecastParams
 from predictor.lanematch import LaneMatcher
 from predictor.roadmap import load_sumo_net
 from roundabout_env.recorder import record
@@ -132,8 +132,8 @@ def main() -> None:
     head = "batched (ms)   per car (us)   match passed (ms)   one call per car (ms)"
     models = {
         "policy, interaction-aware (default)": Forecaster(road, params),
-        "policy, each car alone (interaction=False)": Forecaster(
-            road, replace(params, interaction=False)
+        "policy, each car alone (PREVIOUS_MODEL)": Forecaster(
+            road, replace(PREVIOUS_MODEL, horizon=args.horizon)
         ),
         "cv": Forecaster(road, params, "cv"),
         "ctrv": Forecaster(road, params, "ctrv"),

@@ -33,7 +33,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from predictor.forecast import Forecaster, ForecastParams, Hypothesis
+from predictor.forecast import PREVIOUS_MODEL, Forecaster, ForecastParams, Hypothesis
 from predictor.indicators import IndicatorModel
 from predictor.roadmap import load_sumo_net
 from predictor.stack import PredictionStack
@@ -104,7 +104,7 @@ def main() -> None:
     every_model = {
         "cv": lambda: Forecaster(road, params, "cv"),
         "ctrv": lambda: Forecaster(road, params, "ctrv"),
-        "policy": lambda: Forecaster(road, replace(params, interaction=False)),
+        "policy": lambda: Forecaster(road, replace(PREVIOUS_MODEL, horizon=args.horizon)),
         "interaction": lambda: Forecaster(road, replace(params, **overrides)),
     }
     names = args.models.split(",")

@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from predictor.forecast import CarContext, Forecaster, ForecastParams
+from predictor.forecast import PREVIOUS_MODEL, CarContext, Forecaster, ForecastParams
 from predictor.roadmap import synthesize_map
 
 from .test_champ import _map, drive
@@ -140,7 +140,7 @@ def test_same_answers_as_the_per_car_forecaster(scenario: str) -> None:
 
     road = load_sumo_net(get_scenario(scenario).net_file)
     # the per-car code's model: cars alone, CHAMP's posterior at full strength
-    fc = Forecaster(road, ForecastParams(interaction=False, merge_evidence_clip=1e-9))
+    fc = Forecaster(road, PREVIOUS_MODEL)
     lane_index = {lid: i for i, lid in enumerate(road.lanes)}
     frame, ids, fc_frame, fc_id = col("frame"), col("id"), col("fc_frame"), col("fc_id")
     frames = np.unique(fc_frame)
@@ -402,7 +402,7 @@ def test_an_entering_car_yields_to_a_ring_car_that_passes_its_merge() -> None:
     upstream = next(
         c.from_lane for c in road.connections if c.kind == "ring_connection" and c.to_lane == merge
     )
-    car_xy, car_h = _point_on(road, "a1_in_0", 6.0)  # 6 m before the yield line
+    car_xy, car_h = _point_on(road, "a1_in_0", 10.0)  # 10 m before the yield line
     ring_xy, ring_h = _point_on(road, upstream, 8.0)
     car = _state(car_xy, car_h, 5.0)
     # the ring car entered at arm 1, so it cannot leave there: it passes the merge

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from predictor.champ import ChampParams
-from predictor.forecast import ForecastParams, forecast_table
+from predictor.forecast import PREVIOUS_MODEL, forecast_table
 from predictor.policies import ESTIMATE_RESIDUALS, POLICY_NAMES
 from predictor.roadmap import RoadMap, load_sumo_net
 from predictor.segmentation import segment_tracks
@@ -114,7 +114,7 @@ def test_forecast_command_gives_the_old_answers(reference: dict, name: str) -> N
     """
     ref = reference
     tracks = _measurements(ref, name, ref[f"{name}/cli_rows"])
-    old_model = ForecastParams(interaction=False, merge_evidence_clip=1e-9)
+    old_model = PREVIOUS_MODEL
     rows = forecast_table(
         tracks, _road(name), every=1.0, filter_params=REFERENCE_AID, params=old_model
     )
