@@ -1,35 +1,47 @@
 """Evaluate trajectory forecasts against SUMO ground truth (issue: forecasting).
 
-Records a scenario, adds the paper's measurement noise, runs the prediction stack
-(``PredictionStack.frames``: the causal map-aided tracker, online CHAMP and each car's
-route context, entry arm and exits passed, from the lanes its estimates matched so far)
-over the complete passages, and every ``--every`` seconds forecasts each car
-``--horizon`` seconds ahead with three models: constant velocity (``cv``), the UKF state
-rolled forward without the map (``ctrv``) and the policy-aware forecaster (``policy``).
+Records a scenario (with SUMO's turn indicators), adds the paper's measurement noise,
+runs the prediction stack (``PredictionStack.frames``: the causal map-aided tracker,
+online CHAMP and each car's route context, entry arm and exits passed, from the lanes its
+estimates matched so far) over the complete passages, and every ``--every`` seconds
+forecasts each car ``--horizon`` seconds ahead, with every car of the frame as the scene,
+with four models: constant velocity (``cv``), the UKF state rolled forward without the
+map (``ctrv``), the forecaster before the interaction-aware model
+(``policy``: :data:`~predictor.forecast.PREVIOUS_MODEL`, each car alone) and the
+interaction-aware forecaster (``interaction``, the default ``ForecastParams``; ``--set``
+changes its parameters). This runs under each ``--compliance`` condition: ``none`` (no
+indicators: all four models), and each driver compliance given (the indicators sensed
+with :class:`~predictor.indicators.IndicatorModel`'s detection defaults: ``cv`` and
+``interaction``).
 Prints, overall and by where the car is at t0 (approach, ring, exit, or on a junction
 connection):
 
-- ADE and FDE at 1, 2 and 3 s of the most likely hypothesis, and minADE/minFDE over the
-  hypotheses;
+- ADE and FDE at 1, 2 and 3 s of the most likely hypothesis, its final error along the
+  true heading (mean absolute, and the mean signed ``bias``: + ahead) and across it, and
+  minADE/minFDE over the hypotheses;
 - the miss rate (INTERACTION's definition: at the final time, lateral error above 1 m or
   longitudinal error above 1 m at low speed, rising linearly to 2 m at 11 m/s, in the
   true car's frame);
 - on a ring lane within 2 s of the next exit's junction, how often the most likely
   hypothesis names the way the car actually went (leaves at that exit, or stays on);
 - calibration: the share of true future positions inside the 95% ellipse of the
-  hypothesis that followed the true route (the closest at the final time).
+  hypothesis that followed the true route (the closest at the final time);
+- each model's forecast cost per car, and FDE at the horizon over constant velocity's.
 
 Usage::
 
-    python scripts/evaluate_forecast.py [--scenario paper] [--seconds 600] [--every 1]
+    python scripts/evaluate_forecast.py [--scenario paper|three-arm|two-lane|big-five-arm|mini]
+        [--seconds 600] [--every 1] [--compliance none,0.5,1] [--set NAME=VALUE ...]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import tempfile
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -39,7 +51,10 @@ from predictor.roadmap import load_sumo_net
 from predictor.stack import PredictionStack
 from predictor.tracks import Tracks, noisify
 from roundabout_env.recorder import complete_passages, record
-from roundabout_env.scenarios import get_scenario
+from roundabout_env.scenarios import Scenario, get_scenario
+from roundabout_env.scenarios.build import build_scenario
+
+UNSEEN_NAMES = ("big-five-arm", "mini")
 
 ZONES = {"approach": "approach", "ring": "ring", "ring_connection": "ring", "exit": "exit",
          "entry_connection": "junction", "exit_connection": "junction"}  # fmt: skip
@@ -55,7 +70,12 @@ def miss(pred: np.ndarray, true: np.ndarray, heading: float, speed: float) -> bo
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="paper")
+    ap.add_argument(
+        "--scenario",
+        default="paper",
+        help="a shipped scenario, or big-five-arm / mini: the roundabouts of "
+        "scripts/evaluate_generalisation.py, built here (never tuned on)",
+    )
     ap.add_argument("--seconds", type=float, default=600.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--horizon", type=float, default=3.0)
@@ -88,7 +108,17 @@ def main() -> None:
             overrides[name] = float(value)
         except ValueError:
             ap.error(f"--set {item!r}: {value!r} is not a number")
-    sc = get_scenario(args.scenario)
+    if args.scenario in UNSEEN_NAMES:  # built here, as evaluate_generalisation builds it
+        from evaluate_generalisation import UNSEEN  # this folder is on sys.path
+
+        spec = next(u for u in UNSEEN if u.name == args.scenario)
+        folder = Path(tempfile.mkdtemp(prefix=f"roundabout-{spec.name}-"))
+        build_scenario(spec, folder)
+        sc = Scenario.from_net(
+            folder / f"{spec.name}.net.xml", folder / f"{spec.name}.medium.rou.xml"
+        )
+    else:
+        sc = get_scenario(args.scenario)
     road = load_sumo_net(sc.net_file)
     truth = record(sc, args.seconds, seed=args.seed, road=road, indicator=True)
     ids = complete_passages(truth, road, args.seconds)
