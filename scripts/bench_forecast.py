@@ -1,19 +1,31 @@
 """Benchmark: :meth:`Forecaster.forecast` per call at 1, 10, 50 and 200 cars.
 
-Takes the cars of a paper-scenario recording at one moment (repeated to N, so every zone
-of the roundabout is represented), and times, side by side in one run, per model
-(``policy``, ``cv``, ``ctrv``): one call for all N cars (the forecaster matches the lanes),
-the same with the lane match passed in (as ``PredictionStack`` does: it matches every
-frame anyway), and N calls of one car each (a Python loop over cars). Each time is the
-median of 5 runs of at least 0.2 s. Also the numba kernels' compile time: the first call
-in a fresh process with an empty cache (``NUMBA_CACHE_DIR`` in a temporary folder), and
-this process's first call, which loads them from the on-disk cache.
+Takes the cars of a paper-scenario recording at five moments (repeated to N, so every
+zone of the roundabout is represented), and times, side by side in one run, per model
+(the interaction-aware policy forecaster, each car alone, ``cv``, ``ctrv``): one call
+for all N cars (the forecaster matches the lanes), the same with the lane match passed
+in (as ``PredictionStack`` does: it matches every frame anyway), and N calls of one car
+each (a Python loop over cars). Each time is the median of 5 runs of at least 0.2 s.
+Also the numba kernels' compile time: the first call in a fresh process with an empty
+cache (``NUMBA_CACHE_DIR`` in a temporary folder), and this process's first call, which
+loads them from the on-disk cache.
 
-Targets (policy model, lanes matched by the forecaster): at most 0.3 ms per call for 10
-cars and 1.5 ms for 50, per-car cost not rising with N.
+Targets: the interaction-aware model (the default) at most 5 ms per call for 50 cars with
+all their hypotheses; each car alone (:data:`~predictor.forecast.PREVIOUS_MODEL`) at most
+0.3 ms for 10 cars and 1.5 ms for 50, per-car cost not rising with N. The scene is the
+cars of several moments of the recording together (64 cars, repeated beyond), so cars
+follow and yield to each other as in dense traffic.
+
+Interaction-aware, measured on the 2-core VM while other jobs ran (medians; the
+each-alone model in the same run for scale): 10 cars 0.44 ms (alone 0.41), 50 cars 3.3 ms
+(1.1), 200 cars 21 ms (5.6). Its extra cost is the scene pass (every car's most likely
+route, all cars together) and, per sigma point and step, the leaders that can matter; it
+grows faster than linearly with the cars that share lanes.
+
+The table below is of the each-alone model, from when it was the default:
 
 Measured on the 2-core development VM (shared with other work, so +-30%; medians), 3 s
-horizon at 0.1 s, 9 sigma points per policy hypothesis (1.8-2 hypotheses per car here),
+horizon at 0.1 s, 9 sigma points per policy hypothesis (1.8-2 hypotheses per car),
 before (per-car Python around one numpy program: ``routes()`` per car, numpy over all
 sigma points; its numbers measured back to back with these) and after (numba kernels):
 
