@@ -19,6 +19,14 @@ def _state(xy: np.ndarray, heading: float, v: float, omega: float = 0.0) -> np.n
 COV = np.diag([0.04, 0.04, 0.003, 0.1, 0.003])[None]
 
 
+def _ring_car(road) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """A car on the ring between two arms, at 7 m/s with the circle's yaw rate."""
+    r = road.ring_lane_radii[0]
+    a0 = 0.8
+    xy = road.centre + r * np.array([math.cos(a0), math.sin(a0)])
+    return _state(xy, a0 + math.pi / 2, 7.0, 7.0 / r)
+
+
 def test_a_car_on_the_ring_is_forecast_along_the_circle() -> None:
     road = _map()
     r = road.ring_lane_radii[0]
@@ -63,10 +71,7 @@ def test_forecast_follows_a_driven_passage_better_than_the_baselines() -> None:
 
 def test_exit_probability_uses_geometry_and_champ() -> None:
     road = _map()
-    r = road.ring_lane_radii[0]
-    a0 = 0.8
-    xy = road.centre + r * np.array([math.cos(a0), math.sin(a0)])
-    st = _state(xy, a0 + math.pi / 2, 7.0, 7.0 / r)
+    st = _ring_car(road)
     fc = Forecaster(road)
     prior = fc.forecast(st, COV, [CarContext(entry_arm=3, exits_passed=0)])[0]
     leave = next(h for h in prior if h.exit_arm is not None)
@@ -75,6 +80,7 @@ def test_exit_probability_uses_geometry_and_champ() -> None:
     far = fc.forecast(st, COV, [CarContext(entry_arm=3, merge_probability=0.01)])[0]
     assert next(h for h in far if h.exit_arm is not None).probability == pytest.approx(1 / 3)
     # 1.25 m before the exit connection of the arm at 1.6 rad (it starts 0.38 rad earlier)
+    r = road.ring_lane_radii[0]
     a1 = 1.6 - (3.5 + 6.0) / 25.0 - 0.05
     xy1 = road.centre + r * np.array([math.cos(a1), math.sin(a1)])
     st1 = _state(xy1, a1 + math.pi / 2, 7.0, 7.0 / r)
@@ -436,10 +442,7 @@ def test_a_known_exit_is_the_only_route() -> None:
 
 def test_an_indicator_multiplies_the_exit_odds() -> None:
     road = _map()
-    r = road.ring_lane_radii[0]
-    a0 = 0.8
-    xy = road.centre + r * np.array([math.cos(a0), math.sin(a0)])
-    st = _state(xy, a0 + math.pi / 2, 7.0, 7.0 / r)
+    st = _ring_car(road)
     fc = Forecaster(road)
     prior = fc.forecast(st, COV, [CarContext(entry_arm=3)])[0]
     lit = fc.forecast(st, COV, [CarContext(entry_arm=3, exit_signal=4.0)])[0]
