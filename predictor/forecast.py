@@ -1581,7 +1581,7 @@ def _forecast_policy(
                 # the driver's own speed relative to what the road allows (SUMO's
                 # speedFactor); a car slower than 2 m/s (queued, yielding) keeps its speed
                 # (with ``interact``: the drivers' mean factor, and every car drives on)
-                known_limit[j] = limited and (v[j] > 2.0 or interacting)
+                known_limit[j] = limited and (v[j] > 2.0 or interact)
                 if interact:
                     factor[j] = sim[14]
                 else:
