@@ -492,3 +492,20 @@ def test_reach_probability_sums_the_routes_that_pass_a_lane() -> None:
     assert fc.merge_lane(ring[0]) is None  # on the ring: no entry ahead
     with pytest.raises(ValueError, match="no lane"):
         fc.reach_probability(ring, "nowhere")
+
+
+@pytest.mark.parametrize("interaction", [True, False])
+def test_a_lower_limit_binds_half_a_car_early(interaction: bool) -> None:
+    from .test_stack import _road
+
+    road = _road("paper")
+    fc = Forecaster(road, ForecastParams(interaction=interaction))
+    v_in, v_conn = road.lane("a0_in_0").speed, road.lane(":r0_0_0").speed
+    route = fc._cached_route("a0_in_0", 2)
+    ds, b = 0.5, 2.0
+    drop = 144.5 if not interaction else 142.0  # first sample at/after 144.49 (- 2.5 m)
+    i = round(drop / ds)
+    np.testing.assert_allclose(route[i, 2], v_conn, rtol=1e-12)
+    np.testing.assert_allclose(route[i - 1, 2], math.sqrt(v_conn**2 + 2 * b * ds), rtol=1e-12)
+    np.testing.assert_allclose(route[i - 5, 2], math.sqrt(v_conn**2 + 2 * b * ds * 5), rtol=1e-12)
+    assert route[0, 2] == v_in
