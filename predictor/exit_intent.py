@@ -12,7 +12,9 @@ will leave before reaching it. :class:`ExitIntentModel` gives the probability fr
   tighter exit curve), its speed relative to the ring's typical speed, and its lateral
   offset from the ring lane (m, outward positive; cars drift out to exit);
 - policy evidence: once the car is within reach of the exit connection, CHAMP's merge
-  probability (:meth:`ExitIntentModel.combine`).
+  probability (:meth:`ExitIntentModel.combine`);
+- the turn indicator, when the table has one (``exit_samples(indicator_model=...)``):
+  its likelihood ratio (:mod:`predictor.indicators`) multiplies the odds.
 
 The likelihoods are fitted (:meth:`ExitIntentModel.fit`, scikit-learn style) on tracks
 with ground-truth lanes, e.g. recordings of other scenarios; ``scripts/evaluate_exit_intent.py``
@@ -33,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from predictor.indicators import RIGHT, IndicatorModel, exit_likelihood_ratio
 from predictor.roadmap import RoadMap
 from predictor.tracks import Tracks
 
@@ -51,6 +54,10 @@ class ExitSample:
         prior: Geometric probability of leaving there.
         features: (3,) acceleration m/s^2, speed ratio, lateral offset m.
         left: Whether the car left there (ground truth, when known).
+        indicator_ratio: The turn indicator's likelihood ratio of leaving over staying
+            (:func:`~predictor.indicators.exit_likelihood_ratio` of the right-indicator
+            readings in the window before the decision time, on the ring); 1 without
+            indicators.
     """
 
     track_id: str
@@ -59,6 +66,7 @@ class ExitSample:
     prior: float
     features: FloatArray
     left: bool | None
+    indicator_ratio: float = 1.0
 
 
 def geometric_prior(n_arms: int, entry_arm: int | None, exit_arm: int, passed: int) -> float:
@@ -115,6 +123,7 @@ def exit_samples(
     state: FloatArray,
     horizon: float = 1.0,
     lanes: NDArray[np.str_] | None = None,
+    indicator_model: IndicatorModel | None = None,
 ) -> list[ExitSample]:
     """Every approach of every car to an exit junction, with features at the decision time.
 
@@ -125,6 +134,9 @@ def exit_samples(
         state: (N, 5) estimated (or clean) states of the rows ``[x, y, theta, v, omega]``.
         horizon: Seconds before the junction at which to predict.
         lanes: Lane ids per row, if not ``tracks.lane_id``.
+        indicator_model: How the table's ``indicator`` column was sensed: with it (and
+            the column), each sample's ``indicator_ratio`` counts the right indicators
+            of the car's rows on the ring in the model's window before the decision.
     """
     lane_ids = lanes if lanes is not None else tracks.lane_id
     if lane_ids is None:
@@ -169,9 +181,22 @@ def exit_samples(
                 # every arm has an exit
                 n_arms = sum(has_exit) + (entry_arm is not None and not has_exit[entry_arm])
                 prior = geometric_prior(n_arms, entry_arm, arm, passed)
+                ratio = 1.0
+                if indicator_model is not None and tracks.indicator is not None:
+                    window = max(1, round(indicator_model.window / dt))
+                    rows = idx[max(0, pos - back - window + 1) : pos - back + 1]
+                    ring = [road.lane(str(lane_ids[r])).kind in ("ring", "ring_connection")
+                            for r in rows]  # fmt: skip
+                    on_ring = rows[np.array(ring, dtype=bool)]
+                    on = int(np.sum(tracks.indicator[on_ring] == RIGHT))
+                    ratio = float(
+                        exit_likelihood_ratio(np.array([on]), np.array([len(on_ring)]),
+                                              indicator_model)[0]
+                    )  # fmt: skip
                 out.append(
-                    ExitSample(tid, int(d_row), arm, prior, feats, kind == "exit_connection")
-                )
+                    ExitSample(tid, int(d_row), arm, prior, feats, kind == "exit_connection",
+                               ratio)
+                )  # fmt: skip
             if kind == "ring_connection":
                 passed += 1
             else:
@@ -210,7 +235,7 @@ class ExitIntentModel:
         return self
 
     def predict_proba(self, samples: list[ExitSample], use_prior: bool = True) -> FloatArray:
-        """P(leave) per sample (N,)."""
+        """P(leave) per sample (N,): prior, motion likelihoods and the indicator's ratio."""
         if not self.fitted_:
             raise ValueError("ExitIntentModel is not fitted: call fit() first")
         x = np.array([s.features for s in samples]).reshape(-1, 3)
@@ -221,6 +246,7 @@ class ExitIntentModel:
         prior = np.array([s.prior for s in samples]) if use_prior else np.full(len(samples), 0.5)
         prior = np.clip(prior, 1e-6, 1 - 1e-6)
         logit = np.log(prior) - np.log1p(-prior) + log_lik[:, 1] - log_lik[:, 0]
+        logit += np.log([s.indicator_ratio for s in samples])  # 0 without indicators
         out: FloatArray = 1.0 / (1.0 + np.exp(-logit))
         # a certain prior stays certain (the last exit before the car's own arm, or its own arm)
         out = np.where(np.array([s.prior for s in samples]) >= 1.0, 1.0, out) if use_prior else out

@@ -227,3 +227,39 @@ def test_exit_sample_acceleration_is_over_the_whole_gap() -> None:
     samples = exit_samples(tracks, _map(), state)
     assert len(samples) == 1
     assert samples[0].features[0] == pytest.approx(1.0)
+
+
+def test_exit_samples_weigh_the_indicator_of_the_window_before_the_decision() -> None:
+    """The leaver shows right from row 41 on (ring2_0, before its exit at row 60).
+
+    Its decision rows are 20 and 50; the 1 s window ends at each: rows 11..20 (all dark,
+    on ring1_0) and 41..50 (all right, on ring2_0). With compliance 0.5, miss 0.2 and
+    false 0.02: 10 dark frames give 0.5 + 0.5 (0.2 / 0.98)^10, 10 lit ones
+    0.5 (0.8 / 0.02)^10 + 0.5, capped at 100.
+    """
+    import dataclasses
+
+    from predictor.indicators import IndicatorModel
+
+    road = _map()
+    leaver = _ring_track("leaver", LEAVER_LANES, _leaver_speed(), np.full(75, 25.0))
+    tracks, state = _table(leaver)
+    codes = np.zeros(len(tracks), dtype=np.int8)
+    codes[41:60] = 1
+    tracks = dataclasses.replace(tracks, indicator=codes)
+    model = IndicatorModel()
+    samples = exit_samples(tracks, road, state, indicator_model=model)
+    assert [s.row for s in samples] == [20, 50]
+    ratios = [s.indicator_ratio for s in samples]
+    assert ratios == pytest.approx([0.5 + 0.5 * (0.2 / 0.98) ** 10, 100.0])
+    # the ratio multiplies the odds of the model's answer (a model whose motion evidence is
+    # even, so its answer without indicators is the prior: 1/3 and 1/2)
+    fitted = ExitIntentModel().fit([_sample(True, 0.0), _sample(False, 0.0)])
+    plain = exit_samples(tracks, road, state)
+    assert [s.indicator_ratio for s in plain] == [1.0, 1.0]
+    odds = lambda p: p / (1 - p)  # noqa: E731
+    for with_ind, without, ratio in zip(
+        fitted.predict_proba(samples), fitted.predict_proba(plain), ratios, strict=True
+    ):
+        assert odds(with_ind) == pytest.approx(odds(without) * ratio, rel=1e-9)
+    assert fitted.predict_proba(plain) == pytest.approx([1 / 3, 1 / 2])
