@@ -217,6 +217,8 @@ class CarContext:
             if indicators are sensed; used on the ring.
         exit_arm: The arm the car will leave by, when it is known (the ego's own route):
             its hypotheses are that route only.
+        length: The car's length, m, if known (default ``ForecastParams.vehicle_length``):
+            the gaps to the cars ahead and behind are between bumpers.
     """
 
     entry_arm: int | None = None
@@ -224,6 +226,7 @@ class CarContext:
     merge_probability: float | None = None
     exit_signal: float | None = None
     exit_arm: int | None = None
+    length: float | None = None
 
 
 class Forecaster:
@@ -719,12 +722,19 @@ class Forecaster:
             known = np.full(n, _NONE, dtype=np.intp)
         else:
             entry, passed, merge, signal, known = _context_arrays(contexts)
+        lengths = np.full(n, prm.vehicle_length)
+        if contexts is not None:
+            given = [(i, c.length) for i, c in enumerate(contexts) if c.length is not None]
+            for i, length in given:
+                if not (math.isfinite(length) and length > 0):
+                    raise ValueError(f"forecast: car {i}'s length must be > 0 m, got {length!r}")
+                lengths[i] = length
         lanes, along = self._lane_match(states, match)
         self._prepare(lanes)
         target = np.zeros(n, dtype=np.bool_)
         target[wanted] = True
         offsets, code, arm, prob, mean, cov = _forecast_policy(
-            states, covs, lanes, along, entry, passed, merge, signal, known, target,
+            states, covs, lanes, along, entry, passed, merge, signal, known, lengths, target,
             self._kind, self._lane_arm, self._next_exit, self._lane_len, self._chain_off,
             self._chain_len, self._chain_found, self._dests, self._has_exit,
             prm.merge_evidence_reach, self._route_of, self._rstart, self._rlen, self._flat,
@@ -1312,32 +1322,35 @@ def _limit_accel(
     i: int,
     lead_pos: FloatArray,
     lead_v: FloatArray,
+    lead_len: FloatArray,
     c_lo: int,
     c_hi: int,
     foe_t: FloatArray,
     yield_u: float,
     merge_u: float,
+    length: float,
     sim: FloatArray,
 ) -> float:
     """The interaction's limit on a car's acceleration at arc length ``u`` m, speed ``v`` m/s.
 
     IDM's interaction term behind the nearest leader ahead (candidates ``c_lo:c_hi``,
-    their arc length on this route at step ``k``, NaN off it, and speed), and, before the
-    yield line, stopping at it unless the gap is accepted: the first foe reaches the merge
+    their arc length on this route at step ``k``, NaN off it, speed and length), the gap
+    between bumpers (the car's own ``length`` and the leader's), and, before the yield
+    line, stopping at it unless the gap is accepted: the first foe reaches the merge
     (``foe_t[i, k]`` s from step k) at least ``critical_gap`` after the car, accelerating
     at ``max_accel``, has cleared it by its length. A car that could not stop there with
     ``max_decel`` goes on. ``inf`` when nothing limits it.
     """
     max_acc, max_dec = sim[6], sim[7]
-    length, s0, headway, crit, b = sim[8], sim[9], sim[10], sim[11], sim[12]
+    s0, headway, crit, b = sim[9], sim[10], sim[11], sim[12]
     acc = math.inf
-    best, vl = math.inf, 0.0
+    best, vl, half = math.inf, 0.0, 0.0
     for c in range(c_lo, c_hi):
         g = lead_pos[c, k] - u
         if g > 0.0 and g < best:
-            best, vl = g, lead_v[c, k]
+            best, vl, half = g, lead_v[c, k], 0.5 * (length + lead_len[c])
     if best < math.inf:
-        acc = _idm(v, vl, best - length, max_acc, b, headway, s0)
+        acc = _idm(v, vl, best - half, max_acc, b, headway, s0)
     if yield_u == yield_u and u < yield_u:
         d = merge_u - u + length
         t_i = (math.sqrt(v * v + 2.0 * max_acc * d) - v) / max_acc
@@ -1379,6 +1392,7 @@ def _forecast_policy(
     merge: FloatArray,
     signal: FloatArray,
     known: IntArray,
+    lengths: FloatArray,
     target: BoolArray,
     kind: IntArray,
     lane_arm: IntArray,
@@ -1468,12 +1482,16 @@ def _forecast_policy(
     foe_t = np.full((n, steps + 1), math.inf)
     lead_pos = np.zeros((0, steps + 1))
     lead_v = np.zeros((0, steps + 1))
+    cand_len = np.zeros(0)
     if interact and n > 1:
         yield_u, merge_u, cand_off, cand_car, foe_off, foe_car, foe_u = _interaction_tables(
             n, offsets, rq, prob, along, states[:, 3], rl_off, rl_lane, rl_u, route_pos,
             raw_kind, steps * dt, sim[13],
         )  # fmt: skip
         n_cand = cand_car.shape[0]
+        cand_len = np.empty(n_cand)
+        for cc in range(n_cand):
+            cand_len[cc] = lengths[cand_car[cc]]
         sc_u = np.empty((n, steps + 1))
         sc_v = np.empty((n, steps + 1))
         sc_lane = np.empty((n, steps + 1), dtype=np.intp)
@@ -1515,9 +1533,9 @@ def _forecast_policy(
                     p = min(int((u - along[i]) * inv_ds), lasts[r])
                     here = flat[bases[r] + 1, 2] if p == 0 else flat[bases[r] + p, 2]
                     acc = (fac[i] * here - v) * inv_tau
-                lim = _limit_accel(u, v, 0, i, pos_k, vel_k, cand_off[r],
+                lim = _limit_accel(u, v, 0, i, pos_k, vel_k, cand_len, cand_off[r],
                                    cand_off[r + 1], foe_t[:, k:], yield_u[i], merge_u[i],
-                                   sim)  # fmt: skip
+                                   lengths[i], sim)  # fmt: skip
                 acc = min(acc, lim)
                 if acc == math.inf:
                     acc = 0.0
@@ -1599,8 +1617,9 @@ def _forecast_policy(
                             acc = (factor[j] * here - vj) * inv_tau
                         if interacting:
                             lim = _limit_accel(along[i] + pj, vj, k, i, lead_pos,
-                                               lead_v, c_lo, c_hi, foe_t, yield_u[i],
-                                               merge_u[i], sim)  # fmt: skip
+                                               lead_v, cand_len, c_lo, c_hi, foe_t,
+                                               yield_u[i], merge_u[i], lengths[i],
+                                               sim)  # fmt: skip
                             acc = min(acc, lim)
                         if acc != math.inf:
                             acc = _clip(acc, -max_dec, max_acc)

@@ -130,6 +130,8 @@ class Frame:
             right-indicator detections in the car's last ``IndicatorModel.window`` s of
             measured frames on the ring); NaN off the ring or before its first
             indicator reading; None when no indicators are given at all.
+        length: (N,) each car's length as last given to :meth:`PredictionStack.step`, m
+            (NaN unknown); None when no lengths are given at all.
     """
 
     time: float
@@ -148,6 +150,7 @@ class Frame:
     births: Mapping[str, Birth] = field(default_factory=dict)
     ended: Mapping[str, list[Segment]] = field(default_factory=dict)
     exit_signal: FloatArray | None = None
+    length: FloatArray | None = None
 
     @property
     def policies(self) -> list[str]:
@@ -163,10 +166,14 @@ class Frame:
         idx = slice(None) if cars is None else cars
         n = len(self.entry_arm[idx])
         signal = [math.nan] * n if self.exit_signal is None else self.exit_signal[idx].tolist()
+        length = [math.nan] * n if self.length is None else self.length[idx].tolist()
         return [
-            CarContext(None if e < 0 else e, p, None if m != m else m, None if q != q else q)
-            for e, p, m, q in zip(self.entry_arm[idx].tolist(), self.exits_passed[idx].tolist(),
-                                  self.merge_probability[idx].tolist(), signal, strict=True)
+            CarContext(None if e < 0 else e, p, None if m != m else m, None if q != q else q,
+                       length=None if g != g else g)
+            for e, p, m, q, g in zip(self.entry_arm[idx].tolist(),
+                                     self.exits_passed[idx].tolist(),
+                                     self.merge_probability[idx].tolist(), signal, length,
+                                     strict=True)
         ]  # fmt: skip
 
 
@@ -189,6 +196,7 @@ class _Context:
         self.signal = np.zeros((capacity, window), dtype=np.bool_)
         self.signal_count = np.zeros(capacity, dtype=np.intp)
         self.signal_next = np.zeros(capacity, dtype=np.intp)
+        self.length = np.full(capacity, np.nan)  # each car's last given length, m
         self.entry = np.full(capacity, -1, dtype=np.intp)
         self.junction = np.full(capacity, -1, dtype=np.intp)
         self.at_entry = np.zeros(capacity, dtype=bool)
@@ -210,12 +218,14 @@ class _Context:
                     self.signal = np.concatenate([self.signal, np.zeros_like(self.signal)])
                     self.signal_count = np.concatenate([self.signal_count, np.zeros(cap, np.intp)])
                     self.signal_next = np.concatenate([self.signal_next, np.zeros(cap, np.intp)])
+                    self.length = np.concatenate([self.length, np.full(cap, np.nan)])
                     self.free = list(range(2 * cap - 1, cap - 1, -1))
                 s = self.slot[car] = self.free.pop()
                 for name, fill in self._FIELDS:
                     getattr(self, name)[s] = fill
                 self.signal[s] = False
                 self.signal_count[s] = self.signal_next[s] = 0
+                self.length[s] = np.nan
             out[i] = s
         return out
 
@@ -292,6 +302,7 @@ class PredictionStack:
         self.indicator_model = indicator_model or IndicatorModel()
         self._window = max(1, round(self.indicator_model.window / self.dt))
         self._indicators = False  # whether any frame brought indicators
+        self._lengths = False  # whether any frame brought lengths
         self._aid = road if map_aid else None
         self.tracker = Tracker(dt, filter_params, self._aid) if filtered else None
         self.champ: BatchChamp | None = None
@@ -327,6 +338,7 @@ class PredictionStack:
             self.champ = BatchChamp(self.champ.library, self.dt, self.champ.params)
         self._ctx = _Context(window=self._window)
         self._indicators = False
+        self._lengths = False
         self._ids = ()
         self._frame = None
         self._ended = {}
@@ -348,6 +360,7 @@ class PredictionStack:
         ids: Sequence[str],
         z: FloatArray,
         indicators: NDArray[np.integer] | None = None,
+        lengths: FloatArray | None = None,
     ) -> Frame:
         """Take one sensor frame: measurements ``z: (M, 3)`` ``[x m, y m, theta rad]`` of ``ids``.
 
@@ -355,7 +368,8 @@ class PredictionStack:
         start tracks and stale tracks end (see :class:`~predictor.tracker.Tracker`); then
         CHAMP and the context take every car's new estimate. ``indicators`` (M,) are the
         sensed turn indicators of ``ids`` (codes of :mod:`predictor.indicators`), if any:
-        they give the frame's ``exit_signal``.
+        they give the frame's ``exit_signal``. ``lengths`` (M,) are the cars' lengths, m,
+        if known (NaN: unknown): the forecasts' gaps are between bumpers.
 
         Raises:
             StackError: the stack has no tracker (``filtered=False``).
@@ -371,21 +385,27 @@ class PredictionStack:
                 raise StackError(f"{len(ids)} ids but {len(codes)} indicator readings")
             if codes.size and (int(codes.min()) < 0 or int(codes.max()) > 2):
                 raise StackError("indicator codes must be 0 (none), 1 (right) or 2 (left)")
+        sizes = _length_map(ids, lengths)
         est = self.tracker.step(time, ids, z)
         births: dict[str, Birth] = {}
         if self.tracker.backfill:
             births = self._replay_births(self.tracker.backfill)
             self.tracker.backfill = {}
-        return self._advance(
-            est, births, None if codes is None else dict(zip(ids, codes.tolist(), strict=True))
-        )
+        signals = None if codes is None else dict(zip(ids, codes.tolist(), strict=True))
+        return self._advance(est, births, signals, sizes)
 
     def observe(
-        self, time: float, ids: Sequence[str], x: FloatArray, P: FloatArray | None = None
+        self,
+        time: float,
+        ids: Sequence[str],
+        x: FloatArray,
+        P: FloatArray | None = None,
+        lengths: FloatArray | None = None,
     ) -> Frame:
         """Take one frame of states ``x: (M, 5)`` directly (a stack with ``filtered=False``).
 
         Cars not listed are ended. ``P`` (M, 5, 5) defaults to a small diagonal (clean data).
+        ``lengths`` as in :meth:`step`.
         """
         if self.tracker is not None:
             raise StackError("this stack filters measurements: use step()")
@@ -396,7 +416,7 @@ class PredictionStack:
             P = np.repeat(_CLEAN_COV[None], len(x), axis=0)
         est = Estimates(float(time), tuple(ids), x, np.asarray(P, dtype=np.float64),
                         np.ones(len(x), dtype=bool), np.ones((len(x), 1)))  # fmt: skip
-        return self._advance(est, {})
+        return self._advance(est, {}, None, _length_map(ids, lengths))
 
     def _replay_births(
         self, backfill: dict[str, tuple[FloatArray, FloatArray, FloatArray]]
@@ -419,7 +439,11 @@ class PredictionStack:
         }
 
     def _advance(
-        self, est: Estimates, births: dict[str, Birth], indicators: dict[str, int] | None = None
+        self,
+        est: Estimates,
+        births: dict[str, Birth],
+        indicators: dict[str, int] | None = None,
+        lengths: dict[str, float] | None = None,
     ) -> Frame:
         ids = est.ids
         now = set(ids)
@@ -453,9 +477,19 @@ class PredictionStack:
                 exit_likelihood_ratio(on, frames, self.indicator_model),
                 np.nan,
             )
+        length = None
+        if lengths is not None:
+            self._lengths = True
+        if self._lengths and self.road is not None:
+            slots = self._ctx.slots(list(ids))
+            for slot, car in zip(slots.tolist(), ids, strict=True):
+                size = lengths.get(car, math.nan) if lengths else math.nan
+                if size == size:
+                    self._ctx.length[slot] = size
+            length = self._ctx.length[slots]
         self._frame = Frame(
             est.time, ids, est.x, est.P, est.measured, est.mode_probabilities, policy, post,
-            merge, lane, along, entry, passed, births, ended, signal,
+            merge, lane, along, entry, passed, births, ended, signal, length,
         )  # fmt: skip
         return self._frame
 
@@ -619,6 +653,12 @@ class PredictionStack:
                     )
         states = _table_states(tracks) if self.tracker is None else None
         codes = _indicator_codes(tracks)
+        lengths = None
+        if tracks.extra and "length" in tracks.extra:
+            try:
+                lengths = np.asarray(tracks.extra["length"], dtype=np.float64)
+            except ValueError as err:
+                raise StackError(f"the table's length column is not numeric: {err}") from None
         sample_rows: dict[str, list[int]] = {}  # per car: the table row of each CHAMP sample
         for k in range(total):
             rows = order[starts[k] : starts[k + 1]]
@@ -626,9 +666,12 @@ class PredictionStack:
             time = t0 + k * dt
             if states is None:
                 z = np.column_stack([tracks.x[rows], tracks.y[rows], tracks.heading[rows]])
-                frame = self.step(time, ids, z, None if codes is None else codes[rows])
+                frame = self.step(time, ids, z, None if codes is None else codes[rows],
+                                  None if lengths is None else lengths[rows])  # fmt: skip
             else:
-                frame = self.observe(time, ids, states[rows])
+                frame = self.observe(
+                    time, ids, states[rows], lengths=None if lengths is None else lengths[rows]
+                )
             row_of = dict(zip(ids, rows.tolist(), strict=True))
             car_rows = np.array([row_of.get(car, -1) for car in frame.ids], dtype=np.intp)
             birth_rows = {}
@@ -674,6 +717,18 @@ class TableStep:
     birth_rows: Mapping[str, IntArray]
     ended: Mapping[str, list[Segment]]
     ended_rows: Mapping[str, IntArray]
+
+
+def _length_map(ids: Sequence[str], lengths: FloatArray | None) -> dict[str, float] | None:
+    """``lengths`` (M,) of ``ids`` by id, checked (StackError if they do not fit)."""
+    if lengths is None:
+        return None
+    out = np.asarray(lengths, dtype=np.float64).reshape(-1)
+    if len(out) != len(ids):
+        raise StackError(f"{len(ids)} ids but {len(out)} lengths")
+    if np.any(out <= 0) or np.any(np.isinf(out)):
+        raise StackError("a car's length must be a number > 0 m (NaN: unknown)")
+    return dict(zip(ids, out.tolist(), strict=True))
 
 
 def _indicator_codes(tracks: Tracks) -> NDArray[np.int8] | None:

@@ -93,6 +93,11 @@ def main() -> None:
         help="comma-separated models to score (default: all four)",
     )
     ap.add_argument(
+        "--no-lengths",
+        action="store_true",
+        help="do not tell the stack the cars' lengths (SUMO's; default: told)",
+    )
+    ap.add_argument(
         "--compliance",
         default="none,0.5,1",
         help="sensing conditions, comma-separated: none (no indicators) or a "
@@ -120,7 +125,9 @@ def main() -> None:
     else:
         sc = get_scenario(args.scenario)
     road = load_sumo_net(sc.net_file)
-    truth = record(sc, args.seconds, seed=args.seed, road=road, indicator=True)
+    truth = record(sc, args.seconds, seed=args.seed, road=road, indicator=True, front=True)
+    if args.no_lengths:  # the forecaster assumes ForecastParams.vehicle_length for every car
+        truth = dataclasses.replace(truth, extra={})
     ids = complete_passages(truth, road, args.seconds)
     truth = truth.select(np.isin(truth.track_id, ids))
     dt = truth.time_step()

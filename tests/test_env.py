@@ -403,14 +403,17 @@ def test_predicted_mode_measures_with_the_configured_noise_and_forecasts_with_co
 
         inner._perception.feed = feed_spy
 
-        def spy(time, ids, z, indicators=None):  # type: ignore[no-untyped-def]
+        def spy(time, ids, z, indicators=None, lengths=None):  # type: ignore[no-untyped-def]
             truth = fed_states[-1]
             assert truth.time == pytest.approx(time)
             for car, zi in zip(ids, z, strict=True):
                 j = truth.index(car)
                 residuals.append([*(zi[:2] - truth.xy[j]), wrap_angle(zi[2] - truth.heading[j])])
             fed.extend(ids)
-            return original(time, ids, z, indicators=indicators)
+            assert lengths is not None and len(lengths) == len(ids)  # SUMO's, as seen
+            for car, length in zip(ids, lengths, strict=True):
+                assert length == truth.length[truth.index(car)]
+            return original(time, ids, z, indicators=indicators, lengths=lengths)
 
         stack.step = spy
         for _ in range(40):

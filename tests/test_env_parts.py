@@ -485,7 +485,12 @@ class _FakeStack:
         self.frames.clear()
 
     def step(
-        self, time: float, ids: list[str], z: np.ndarray, indicators: np.ndarray | None = None
+        self,
+        time: float,
+        ids: list[str],
+        z: np.ndarray,
+        indicators: np.ndarray | None = None,
+        lengths: np.ndarray | None = None,
     ):  # type: ignore[no-untyped-def]
         from types import SimpleNamespace
 

@@ -509,3 +509,28 @@ def test_a_lower_limit_binds_half_a_car_early(interaction: bool) -> None:
     np.testing.assert_allclose(route[i - 1, 2], math.sqrt(v_conn**2 + 2 * b * ds), rtol=1e-12)
     np.testing.assert_allclose(route[i - 5, 2], math.sqrt(v_conn**2 + 2 * b * ds * 5), rtol=1e-12)
     assert route[0, 2] == v_in
+
+
+def test_gaps_are_between_bumpers_of_the_cars_own_lengths() -> None:
+    """A car comes to rest min_gap (2.5 m) behind the rear bumper of a stopped leader.
+
+    The leader's centre is 5 m before the lane's end (75 m along its 80 m); the follower
+    (5 m long, the default) starts 15 m behind it at 2 m/s. Behind a 5 m car its centre
+    stops at 75 - (5 + 5) / 2 - 2.5 = 67.5 m, behind a 12 m bus at 75 - (12 + 5) / 2 - 2.5
+    = 64.0 m.
+    """
+    road = _map()
+    lane = "a0_in_0"
+    lead_xy, h = _point_on(road, lane, 5.0)
+    foll_xy, _ = _point_on(road, lane, 20.0)
+    states = np.vstack([_state(lead_xy, h, 0.0), _state(foll_xy, h, 2.0)])
+    covs = np.repeat(COV, 2, axis=0)
+    fc = Forecaster(road, ForecastParams(horizon=5.0))  # long enough to come to rest
+    ends = []
+    for bus in (None, 12.0):
+        ctx = [CarContext(length=bus), CarContext()]
+        (hyps,) = fc.forecast(states, covs, ctx, targets=np.array([1]))
+        ends.append(_along_lane(road, lane, hyps[0].mean[-1]))
+    assert ends == pytest.approx([67.5, 64.0], abs=0.1)
+    with pytest.raises(ValueError, match="length"):
+        fc.forecast(states, covs, [CarContext(length=0.0), CarContext()])

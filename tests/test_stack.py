@@ -660,3 +660,25 @@ def test_forecasts_react_to_traffic_that_is_not_forecast() -> None:
     assert np.hypot(*(behind[0].mean[-1] - car_xy)) < 20.0 - 5.0  # behind the ego's rear
     with pytest.raises(StackError, match="traffic"):
         stack.forecast(frame, traffic=(ego[0], []))
+
+
+def test_lengths_given_to_the_stack_reach_the_forecasts() -> None:
+    from .test_champ import _map
+    from .test_forecast import _point_on
+
+    road = _map()
+    stack = PredictionStack(road, 0.1, filtered=False, segment=False)
+    a, h = _point_on(road, "a0_in_0", 5.0)
+    b, _ = _point_on(road, "a0_in_0", 30.0)
+    x = np.array([[a[0], a[1], h, 0.0, 0.0], [b[0], b[1], h, 6.0, 0.0]])
+    frame = stack.observe(0.0, ["bus", "car"], x, lengths=np.array([12.0, np.nan]))
+    assert frame.length is not None and frame.length[0] == 12.0 and np.isnan(frame.length[1])
+    assert [c.length for c in frame.contexts()] == [12.0, None]
+    # kept while later frames do not say
+    assert stack.observe(0.1, ["bus", "car"], x).length[0] == 12.0  # type: ignore[index]
+    with pytest.raises(StackError, match="lengths"):
+        stack.observe(0.2, ["bus", "car"], x, lengths=np.array([12.0]))
+    with pytest.raises(StackError, match="> 0 m"):
+        stack.observe(0.2, ["bus", "car"], x, lengths=np.array([12.0, -1.0]))
+    plain = PredictionStack(road, 0.1, filtered=False, segment=False)
+    assert plain.observe(0.0, ["bus", "car"], x).length is None

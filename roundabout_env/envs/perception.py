@@ -114,7 +114,7 @@ class Perception:
         e = states.index(EGO)
         x = np.array([[states.xy[e, 0], states.xy[e, 1], states.heading[e], states.speed[e], 0.0]])
         entry, exit_arm = self.ego_route[0], self.ego_route[-1]
-        return x, [CarContext(entry_arm=entry, exit_arm=exit_arm)]
+        return x, [CarContext(entry_arm=entry, exit_arm=exit_arm, length=float(states.length[e]))]
 
     def with_intent(
         self,
@@ -249,7 +249,8 @@ class PredictedPerception(Perception):
         ids = [states.ids[i] for i in near]
         seen = self.sense_indicators(ids, states.indicator[near])
         self._seen = dict(zip(ids, seen.tolist(), strict=True))
-        self.stack.step(states.time, ids, z, indicators=seen)
+        # a camera sees each car's size as well as its position: its length, for the gaps
+        self.stack.step(states.time, ids, z, indicators=seen, lengths=states.length[near])
 
     def sense(self, states: VehicleStates) -> Percept:
         """The stack's estimates, std, merge posterior and forecast hypotheses."""
