@@ -94,8 +94,10 @@ class ForecastParams:
         max_decel: Largest deceleration in the forecast, m/s^2.
         interaction: Forecast the cars as one scene (below); False: each car alone, at
             its own speed profile (the model before, kept for comparison).
-        vehicle_length: Length of every car (centre-to-centre gaps minus this are the
-            bumper gaps), m; SUMO's default passenger car is 5 m.
+        vehicle_length: Length of a car whose ``CarContext.length`` is not given, m
+            (gaps are between bumpers: centre to centre less half of each car's length);
+            SUMO's default passenger car is 5 m. The speed limits' front-bumper shift
+            uses it for every car (the routes are shared).
         min_gap: IDM's standstill gap, m (SUMO's ``minGap`` default 2.5 m).
         time_headway: IDM's time headway, s (SUMO's ``tau`` default 1 s).
         critical_gap: A car at its yield line enters when the first ring car that will
