@@ -96,6 +96,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
       the exits it has passed and its sensed turn indicator. The forecasts are of the whole
       scene: each car follows the cars ahead of it and yields at its entry to the ring
       traffic, the ego on its own route included (:class:`~predictor.forecast.ForecastParams`).
+      A car appears once the tracker has 8 measurements of it (0.8 s): right after
+      ``reset()`` the scene is empty, and a car entering the sensor range shows 0.8 s
+      later.
 
     ## Rewards
     Named terms times weights (``info["rewards"]``): ``progress`` (m driven), ``success``
