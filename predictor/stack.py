@@ -461,32 +461,29 @@ class PredictionStack:
         merge = np.where(policy == _MERGE, post, 1.0 - post)
         if self.champ is None:
             merge = np.full(n, np.nan)
-        signal = None
-        if indicators is not None:
-            self._indicators = True
-        if self._indicators and self.road is not None:
-            slots = self._ctx.slots(list(ids))
-            codes = np.array([indicators.get(car, -1) if indicators else -1 for car in ids],
-                             dtype=np.int8)  # fmt: skip
-            kind = self._lane_kind[lane]
-            on_ring = (kind == _RING) | (kind == _RING_CONNECTION)
-            self._ctx.indicators(slots, codes, on_ring)
-            on, frames = self._ctx.detections(slots)
-            signal = np.where(
-                on_ring & (frames > 0),
-                exit_likelihood_ratio(on, frames, self.indicator_model),
-                np.nan,
-            )
-        length = None
-        if lengths is not None:
-            self._lengths = True
-        if self._lengths and self.road is not None:
-            slots = self._ctx.slots(list(ids))
-            for slot, car in zip(slots.tolist(), ids, strict=True):
-                size = lengths.get(car, math.nan) if lengths else math.nan
-                if size == size:
-                    self._ctx.length[slot] = size
-            length = self._ctx.length[slots]
+        self._indicators = self._indicators or indicators is not None
+        self._lengths = self._lengths or lengths is not None
+        signal = length = None
+        if (self._indicators or self._lengths) and self.road is not None:
+            slots = self._ctx.slots(list(ids))  # allocated by the context above: a lookup
+            if self._indicators:
+                codes = np.array([indicators.get(car, -1) if indicators else -1 for car in ids],
+                                 dtype=np.int8)  # fmt: skip
+                kind = self._lane_kind[lane]
+                on_ring = (kind == _RING) | (kind == _RING_CONNECTION)
+                self._ctx.indicators(slots, codes, on_ring)
+                on, frames = self._ctx.detections(slots)
+                signal = np.where(
+                    on_ring & (frames > 0),
+                    exit_likelihood_ratio(on, frames, self.indicator_model),
+                    np.nan,
+                )
+            if self._lengths:
+                sizes = np.array([lengths.get(car, math.nan) if lengths else math.nan
+                                  for car in ids])  # fmt: skip
+                known = np.isfinite(sizes)
+                self._ctx.length[slots[known]] = sizes[known]
+                length = self._ctx.length[slots]
         self._frame = Frame(
             est.time, ids, est.x, est.P, est.measured, est.mode_probabilities, policy, post,
             merge, lane, along, entry, passed, births, ended, signal, length,

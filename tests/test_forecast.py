@@ -382,13 +382,19 @@ def _along_lane(road, lane_id: str, xy: np.ndarray) -> float:  # type: ignore[no
     return float(cum[k] + t[k] * seg[k])
 
 
+def _behind_a_stopped_car(road, back: float, speed: float):  # type: ignore[no-untyped-def]
+    """States and covariances of a car stopped 5 m before the end of ``a0_in_0`` and a car
+    ``back`` m before that end at ``speed`` m/s; and the follower's start."""
+    lead_xy, h = _point_on(road, "a0_in_0", 5.0)
+    foll_xy, _ = _point_on(road, "a0_in_0", back)
+    states = np.vstack([_state(lead_xy, h, 0.0), _state(foll_xy, h, speed)])
+    return states, np.repeat(COV, 2, axis=0), lead_xy, foll_xy
+
+
 def test_a_car_stops_behind_a_stopped_leader_and_alone_drives_through() -> None:
     road = _map()
     lane = "a0_in_0"
-    lead_xy, h = _point_on(road, lane, 5.0)
-    foll_xy, _ = _point_on(road, lane, 25.0)
-    states = np.vstack([_state(lead_xy, h, 0.0), _state(foll_xy, h, 8.0)])
-    covs = np.repeat(COV, 2, axis=0)
+    states, covs, lead_xy, foll_xy = _behind_a_stopped_car(road, 25.0, 8.0)
     prm = ForecastParams()
     (with_leader,) = Forecaster(road, prm).forecast(states, covs, targets=np.array([1]))
     (alone,) = Forecaster(road, prm).forecast(states[1:], covs[1:])
@@ -521,10 +527,7 @@ def test_gaps_are_between_bumpers_of_the_cars_own_lengths() -> None:
     """
     road = _map()
     lane = "a0_in_0"
-    lead_xy, h = _point_on(road, lane, 5.0)
-    foll_xy, _ = _point_on(road, lane, 20.0)
-    states = np.vstack([_state(lead_xy, h, 0.0), _state(foll_xy, h, 2.0)])
-    covs = np.repeat(COV, 2, axis=0)
+    states, covs, _, _ = _behind_a_stopped_car(road, 20.0, 2.0)
     fc = Forecaster(road, ForecastParams(horizon=5.0))  # long enough to come to rest
     ends = []
     for bus in (None, 12.0):
