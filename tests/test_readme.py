@@ -90,12 +90,15 @@ def _demo_steps(root: Path) -> str:
     return "set -euo pipefail\n" + steps
 
 
-# about 110 s on this 2-core machine (the demo and a cold numba cache included)
 def test_readme_command_lines_run_as_written_in_a_fresh_clone(tmp_path: Path) -> None:
     """Each README command, from a copy of the tracked files, after the demo, venv active.
 
     The copy is of the working tree's tracked files (what a clone of it would hold once
-    committed): its numba cache is cold, so the demo compiles the kernels (about 40 s).
+    committed), plus the tree's numba cache (``__pycache__/*.nbi, *.nbc``, with their
+    sources' times, so numba takes them as fresh). A cold cache would make every command
+    compile the kernels again: with it this test took 334 s of CI's suite, without it
+    about 150 s. The kernels' cold compile is what the suite's first test in the tree does
+    anyway, and the benchmark scripts report it.
     """
     import os
     import shutil
@@ -110,6 +113,11 @@ def test_readme_command_lines_run_as_written_in_a_fresh_clone(tmp_path: Path) ->
         if src.is_file():  # a tracked file deleted in the working tree is left out
             (clone / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, clone / name)
+    for cached in ROOT.glob("*/__pycache__/*.nb[ic]"):  # numba's cache, index and data
+        rel = cached.relative_to(ROOT)
+        if (clone / rel.parent.parent).is_dir():
+            (clone / rel.parent).mkdir(exist_ok=True)
+            shutil.copy2(cached, clone / rel)
     venv = ROOT / ".venv"
     (clone / ".venv").symlink_to(venv)  # the set-up's venv, not a new one
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONHOME", "VIRTUAL_ENV")}
