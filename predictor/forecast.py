@@ -104,9 +104,15 @@ class ForecastParams:
             pass its merge arrives there at least this long after it has cleared it, s.
         conflict_probability: A ring car counts as a conflict at a merge when its
             hypotheses through the merge add up to at least this.
-        speed_factor: With ``interaction``, every driver's speed over the allowed speed
-            (SUMO's ``speedFactor``, mean 1): the car's own speed at t0 is often a queue's
-            or a curve's, and estimating the factor from it left accelerating cars behind.
+        speed_factor: With ``interaction``, the speed over the allowed speed of a driver
+            whose ``CarContext.speed_factor`` is not given (SUMO's ``speedFactor`` mean
+            1). The car's own speed at t0 is often a queue's or a curve's: taking the
+            factor from it left accelerating cars behind; :class:`~predictor.stack.PredictionStack`
+            estimates each driver's from its history (:mod:`predictor.speed_factor`).
+        diverge_gap: Where a ring lane splits (into its exit and the ring on, or several
+            lanes), a car matched to one branch while that branch is within this many
+            metres of another is forecast from the lane before the split, with the
+            hypotheses of every branch (see below), m; 0: never (the model before).
         merge_evidence_clip: CHAMP's merge posterior counts as evidence clipped to
             ``[clip, 1 - clip]`` (a likelihood ratio of at most 9 at 0.1): near an exit it
             is often near 0 or 1 and wrong, which overruled a lit indicator (paper
@@ -130,6 +136,18 @@ class ForecastParams:
     2.89 / 3.38 m; 1.0 s, 2.5: 3.18 / 2.86 / 3.35 m; 0.7 s, 2.5: 3.16 / 2.82 / 3.32 m
     (SUMO's cars accelerate at up to 2.6 m/s^2 less their dawdling); a headway of 0.8 s
     instead of 1 s: worse on all three. :data:`PREVIOUS_MODEL` is the model before.
+
+    Three more pieces (300 s, paper noise, no indicators, FDE at 3 s and the 95%
+    calibration). Each driver's own speed factor (``CarContext.speed_factor``, estimated
+    by the stack): paper 3.04 -> 2.43 m, three-arm 2.71 -> 2.10 m, mini 3.41 -> 3.17 m
+    (:mod:`predictor.speed_factor`). The centre of a car of length L on the chord between
+    its bumpers (SUMO keeps both on the lane; so do real long vehicles' wheels, off
+    -tracking inside a curve): calibration on the mini roundabout 0.881 -> 0.950 (its
+    12 m buses 0.760 -> 0.955), at 0.01-0.03 m more FDE on the others (paper 2.43 ->
+    2.46 m). And ``diverge_gap``: a car just past the split of an exit from the ring was
+    matched to the wrong branch often (cars matched to the ring branch in its first 2 m
+    left there half the time), and forecast 30 m off; on paper, cars on an exit
+    connection 7.4 -> 5.8 m, all 3.11 -> 3.04 m; 0.5 m: 3.06 m, 1.5 m: as 1 m.
     """
 
     horizon: float = 3.0
@@ -153,6 +171,7 @@ class ForecastParams:
     conflict_probability: float = 0.5
     speed_factor: float = 1.0
     merge_evidence_clip: float = 0.1
+    diverge_gap: float = 1.0
 
     def __post_init__(self) -> None:
         require_positive(self, "horizon", "dt", "accel_std", "lateral_std", "lookahead_time",
@@ -160,6 +179,9 @@ class ForecastParams:
                          "merge_evidence_reach", "speed_tau", "max_accel", "max_decel",
                          "vehicle_length", "min_gap", "time_headway", "critical_gap",
                          "conflict_probability", "speed_factor", "merge_evidence_clip")  # fmt: skip
+        gap = self.diverge_gap
+        if isinstance(gap, bool) or not isinstance(gap, (int, float)) or not gap >= 0:
+            raise ValueError(f"ForecastParams.diverge_gap must be a number >= 0, got {gap!r}")
         if not isinstance(self.interaction, bool):
             raise ValueError(
                 f"ForecastParams.interaction must be True or False, got {self.interaction!r}"
@@ -183,7 +205,7 @@ class ForecastParams:
 #: factor, the old speed law and CHAMP's posterior at full strength): for comparisons,
 #: ``scripts/evaluate_forecast.py``'s ``policy`` model, and the reference tests.
 PREVIOUS_MODEL = ForecastParams(
-    interaction=False, speed_tau=1.5, max_accel=2.0, merge_evidence_clip=1e-9
+    interaction=False, speed_tau=1.5, max_accel=2.0, merge_evidence_clip=1e-9, diverge_gap=0.0
 )
 
 
@@ -220,7 +242,11 @@ class CarContext:
         exit_arm: The arm the car will leave by, when it is known (the ego's own route):
             its hypotheses are that route only.
         length: The car's length, m, if known (default ``ForecastParams.vehicle_length``):
-            the gaps to the cars ahead and behind are between bumpers.
+            the gaps to the cars ahead and behind are between bumpers, and (with
+            ``interaction``) its centre keeps to the chord between its bumpers, inside a
+            curve.
+        speed_factor: The driver's speed over the allowed speed, if known (default
+            ``ForecastParams.speed_factor``; with ``interaction``).
     """
 
     entry_arm: int | None = None
@@ -229,6 +255,7 @@ class CarContext:
     exit_signal: float | None = None
     exit_arm: int | None = None
     length: float | None = None
+    speed_factor: float | None = None
 
 
 class Forecaster:
@@ -312,6 +339,9 @@ class Forecaster:
             lengths += chain
             offsets.append(len(lengths))
             self._chain_found[i] = found
+        self._anchor_pred, self._anchor_reach = self._diverges()
+        self._leaves = np.isin(self._raw_kind, [_RAW_KINDS.index("exit_connection"),
+                                                _RAW_KINDS.index("exit")])  # fmt: skip
         self._chain_off = np.array(offsets, dtype=np.intp)
         self._chain_len = np.array(lengths, dtype=np.float64)
         self._dests = np.array([a.index for a in road.arms if a.exit_edges], dtype=np.intp)
@@ -336,6 +366,73 @@ class Forecaster:
         self._rlen = np.zeros(0, dtype=np.intp)
         self._names = {_STAY: "stay", _LANE_KEEP: "lane_keep"}
         self._names |= {a.index: f"exit {a.index}" for a in road.arms}
+
+    def _diverges(self) -> tuple[IntArray, FloatArray]:
+        """Per lane: the ring lane it branches off (-1 none) and how far it stays close, m.
+
+        A lane is a branch when it is the first lane after a ring lane (a junction lane,
+        or the next lane on maps without them) and that ring lane has other first lanes
+        too. Its reach is the arc position where its centreline gets more than
+        ``diverge_gap`` from every other branch's (its length if it never does).
+        """
+        n = len(self._lane_ids)
+        pred = np.full(n, _NONE, dtype=np.intp)
+        reach = np.zeros(n)
+        firsts: dict[str, set[str]] = {}
+        preds: dict[str, set[str]] = {}
+        for c in self.road.connections:
+            first = c.via[0] if c.via else c.to_lane
+            firsts.setdefault(c.from_lane, set()).add(first)
+            preds.setdefault(first, set()).add(c.from_lane)
+        gap = self.params.diverge_gap
+        for p, branches in firsts.items():
+            ip = self._lane_index.get(p)
+            if ip is None or self._kind[ip] != _RING or len(branches) < 2:
+                continue
+            for b in branches:
+                ib = self._lane_index.get(b)
+                if ib is None or len(preds[b]) != 1:
+                    continue
+                shape = self.road.lane(b).shape
+                u = np.r_[0.0, np.cumsum(np.hypot(*np.diff(shape, axis=0).T))]
+                s = np.arange(0.0, u[-1], 0.25)
+                pts = np.column_stack([np.interp(s, u, shape[:, 0]), np.interp(s, u, shape[:, 1])])
+                dist = np.min([_polyline_distance(pts, self.road.lane(o).shape)
+                               for o in branches if o != b], axis=0)  # fmt: skip
+                far = np.flatnonzero(dist > gap)
+                pred[ib] = ip
+                reach[ib] = s[far[0]] if far.size else u[-1]
+        return pred, reach
+
+    def _anchor(
+        self, lanes: IntArray, along: FloatArray, passed: IntArray
+    ) -> tuple[IntArray, FloatArray, IntArray]:
+        """Lanes, arc positions and exits passed, cars at the start of a ring branch moved back.
+
+        A car matched to a branch that stays on the ring, within that branch's reach
+        (:meth:`_diverges`), is forecast from the ring lane before the split (its arc
+        position there: that lane's length plus the one on the branch), so that its
+        hypotheses are every branch's, with the exit's probability of the ring lane. On
+        the ring connection it had that junction's exit counted as passed (as
+        :class:`~predictor.stack.PredictionStack` counts), which it has not on the lane
+        before. A car matched to a leaving branch keeps it: the map-aided tracker moves
+        a car's match off the ring only on evidence. Measured (paper scenario, 300 s,
+        paper noise, every frame): of the cars matched to the ring branch in its first
+        2 m, 50-55% left there, 28% at 2-3 m, 13% at 3-4 m, none beyond; of those matched
+        to the exit branch 69-79% left in its first 2 m, 96-100% beyond.
+        """
+        if lanes.size and int(lanes.min()) < 0:
+            raise ValueError("forecast: a lane index is negative")
+        if self.params.diverge_gap == 0.0:
+            return lanes, along, passed
+        pred = self._anchor_pred[lanes]
+        back = (pred >= 0) & (along < self._anchor_reach[lanes]) & ~self._leaves[lanes]
+        if not back.any():
+            return lanes, along, passed
+        on_ring = back & (self._raw_kind[lanes] == _K_RING_CONNECTION)
+        passed = np.where(on_ring, np.maximum(passed - 1, 0), passed)
+        along = np.where(back, along + self._lane_len[np.maximum(pred, 0)], along)
+        return np.where(back, pred, lanes), along, passed
 
     def _prepare(self, lanes: IntArray) -> None:
         """Build the routes of every lane in ``lanes`` (lane indices) not built yet."""
@@ -413,14 +510,15 @@ class Forecaster:
             lanes, _, along = self._matcher.match(
                 xy[None], np.array([heading]), self.params.max_angle
             )
-            s = float(along[0])
         else:
             lanes = np.array([self._lane_index[match[0]]], dtype=np.intp)
-            s = float(match[1])
-        self._prepare(lanes)
+            along = np.array([float(match[1])])
         entry, passed, merge, signal, known = _context_arrays([context])
+        lanes, along, passed = self._anchor(lanes, along, passed)
+        s = float(along[0])
+        self._prepare(lanes)
         _, code, arm, col, prob = _hypotheses(
-            lanes, np.array([s]), entry, passed, merge, signal, known, self._kind, self._lane_arm,
+            lanes, along, entry, passed, merge, signal, known, self._kind, self._lane_arm,
             self._next_exit, self._lane_len, self._chain_off, self._chain_len,
             self._chain_found, self._dests, self._has_exit, self.params.merge_evidence_reach,
             self.params.merge_evidence_clip,
@@ -456,8 +554,9 @@ class Forecaster:
         if len(contexts) != n:
             raise ValueError(f"{n} states but {len(contexts)} contexts")
         lanes, along = self._lane_match(states, match)
-        self._prepare(lanes)
         entry, passed, merge, signal, known = _context_arrays(contexts)
+        lanes, along, passed = self._anchor(lanes, along, passed)
+        self._prepare(lanes)
         offsets, _, _, col, prob = _hypotheses(
             lanes, along, entry, passed, merge, signal, known, self._kind, self._lane_arm,
             self._next_exit, self._lane_len, self._chain_off, self._chain_len,
@@ -731,12 +830,19 @@ class Forecaster:
                 if not (math.isfinite(length) and length > 0):
                     raise ValueError(f"forecast: car {i}'s length must be > 0 m, got {length!r}")
                 lengths[i] = length
+        factors = np.full(n, np.nan)
+        if contexts is not None:
+            for i, c in enumerate(contexts):
+                if c.speed_factor is not None:
+                    factors[i] = c.speed_factor
         lanes, along = self._lane_match(states, match)
+        lanes, along, passed = self._anchor(lanes, along, passed)
         self._prepare(lanes)
         target = np.zeros(n, dtype=np.bool_)
         target[wanted] = True
         offsets, code, arm, prob, mean, cov = _forecast_policy(
-            states, covs, lanes, along, entry, passed, merge, signal, known, lengths, target,
+            states, covs, lanes, along, entry, passed, merge, signal, known, lengths, factors,
+            target,
             self._kind, self._lane_arm, self._next_exit, self._lane_len, self._chain_off,
             self._chain_len, self._chain_found, self._dests, self._has_exit,
             prm.merge_evidence_reach, self._route_of, self._rstart, self._rlen, self._flat,
@@ -755,6 +861,18 @@ class Forecaster:
                 for r in range(bounds[i], bounds[i + 1])
             ])  # fmt: skip
         return out
+
+
+def _polyline_distance(points: FloatArray, shape: FloatArray) -> FloatArray:
+    """Distance of each of ``points`` (M, 2) to the polyline ``shape`` (K, 2), m."""
+    a, b = shape[:-1], shape[1:]
+    ab = b - a
+    w = points[:, None, :] - a[None, :, :]
+    t = np.clip(np.einsum("mkd,kd->mk", w, ab) / np.maximum(np.einsum("kd,kd->k", ab, ab), 1e-12),
+                0.0, 1.0)  # fmt: skip
+    d = w - t[..., None] * ab[None, :, :]
+    out: FloatArray = np.sqrt(np.min(np.einsum("mkd,mkd->mk", d, d), axis=1))
+    return out
 
 
 _NONE = -1  # "no arm" in the integer tables
@@ -1395,6 +1513,7 @@ def _forecast_policy(
     signal: FloatArray,
     known: IntArray,
     lengths: FloatArray,
+    factors: FloatArray,
     target: BoolArray,
     kind: IntArray,
     lane_arm: IntArray,
@@ -1508,7 +1627,7 @@ def _forecast_policy(
             sc_lane[i, 0], sc_s[i, 0] = rl_lane[ent[i]], along[i] - rl_u[ent[i]]
             allow0 = flat[bases[offsets[i]] + 1, 2]
             free[i] = math.isfinite(allow0)
-            fac[i] = sim[14]
+            fac[i] = factors[i] if factors[i] == factors[i] else sim[14]
         pos_k = np.empty((n_cand, 1))
         vel_k = np.empty((n_cand, 1))
         for k in range(steps):
@@ -1595,6 +1714,9 @@ def _forecast_policy(
             allow0 = flat[base + 1, 2]
             limited = math.isfinite(allow0)
             used = 0  # the farthest path point looked at
+            # with ``interact``: half the car's length in path points (its bumpers keep to
+            # the path, its centre is on the chord between them: inside a curve)
+            half = int(0.5 * lengths[i] * inv_ds + 0.5) if interact else 0
             for j in range(s_count):
                 x[j], y[j], v[j] = sig[i, j, 0], sig[i, j, 1], sig[i, j, 3]
                 c[j], s[j] = math.cos(sig[i, j, 2]), math.sin(sig[i, j, 2])  # of the heading
@@ -1603,7 +1725,7 @@ def _forecast_policy(
                 # (with ``interact``: the drivers' mean factor, and every car drives on)
                 known_limit[j] = limited and (v[j] > 2.0 or interact)
                 if interact:
-                    factor[j] = sim[14]
+                    factor[j] = factors[i] if factors[i] == factors[i] else sim[14]
                 else:
                     factor[j] = _clip(v[j] / (allow0 if limited else 1.0), 0.6, 1.4)
                 prog[j] = 0.0  # arc length travelled along the route, m
@@ -1630,12 +1752,16 @@ def _forecast_policy(
                     p = int((pj + look) * inv_ds)
                     if p < 0:  # NaN: a speed limit missing beyond the first point
                         raise ValueError("forecast: the speed became NaN along a route")
-                    used = max(used, p)
+                    used = max(used, p + half)
                     p = min(p, last)
                     if p == 0:
                         dx, dy = states[i, 0] - x[j], states[i, 1] - y[j]
-                    else:
+                    elif half == 0:
                         dx, dy = flat[base + p, 0] - x[j], flat[base + p, 1] - y[j]
+                    else:  # where the centre is with both bumpers on the path (the chord)
+                        pb, pf = max(p - half, 1), min(p + half, last)
+                        dx = 0.5 * (flat[base + pb, 0] + flat[base + pf, 0]) - x[j]
+                        dy = 0.5 * (flat[base + pb, 1] + flat[base + pf, 1]) - y[j]
                     # pure pursuit: sin of the angle from the heading to the lookahead point
                     # (omega = 2 v sin(alpha) / look, one division)
                     dist = math.sqrt(dx * dx + dy * dy)

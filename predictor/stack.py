@@ -26,6 +26,10 @@ keeps, for every car:
   ground-truth labels) put 2118 of 5202 ring samples one to three exits ahead on the
   paper scenario (600 s, paper noise); ``tests/test_stack.py`` checks this rule on
   noisy tracks of every route of the shipped maps;
+- its driver's speed factor (how fast it drives over the speed limit where free,
+  :mod:`predictor.speed_factor`): a posterior on a grid per car, updated with every
+  measured frame on an approach, ring or exit lane with a known limit, one compiled call
+  for all cars; the forecaster drives each car toward its own factor times the limit;
 
 and, on request (:meth:`PredictionStack.forecast`), the forecast hypotheses of every car
 with that context. :meth:`PredictionStack.frames` runs the stack over a whole trajectory
@@ -60,6 +64,7 @@ from predictor.indicators import RIGHT, IndicatorModel, exit_likelihood_ratio
 from predictor.lanematch import LaneMatcher
 from predictor.policies import ESTIMATE_RESIDUALS, POLICY_NAMES, PolicyLibrary, PolicyParams
 from predictor.roadmap import Lane, RoadMap
+from predictor.speed_factor import SpeedFactorModel, posterior_means, update_factors
 from predictor.tracker import Estimates, FilterParams, Tracker
 from predictor.tracks import Tracks
 
@@ -132,6 +137,9 @@ class Frame:
             indicator reading; None when no indicators are given at all.
         length: (N,) each car's length as last given to :meth:`PredictionStack.step`, m
             (NaN unknown); None when no lengths are given at all.
+        speed_factor: (N,) each driver's speed factor, the posterior mean of
+            :mod:`predictor.speed_factor` (the prior mean before any evidence); None
+            without a map or with ``speed_factor_model=None``.
     """
 
     time: float
@@ -151,6 +159,7 @@ class Frame:
     ended: Mapping[str, list[Segment]] = field(default_factory=dict)
     exit_signal: FloatArray | None = None
     length: FloatArray | None = None
+    speed_factor: FloatArray | None = None
 
     @property
     def policies(self) -> list[str]:
@@ -167,13 +176,14 @@ class Frame:
         n = len(self.entry_arm[idx])
         signal = [math.nan] * n if self.exit_signal is None else self.exit_signal[idx].tolist()
         length = [math.nan] * n if self.length is None else self.length[idx].tolist()
+        factor = [math.nan] * n if self.speed_factor is None else self.speed_factor[idx].tolist()
         return [
             CarContext(None if e < 0 else e, p, None if m != m else m, None if q != q else q,
-                       length=None if g != g else g)
-            for e, p, m, q, g in zip(self.entry_arm[idx].tolist(),
-                                     self.exits_passed[idx].tolist(),
-                                     self.merge_probability[idx].tolist(), signal, length,
-                                     strict=True)
+                       length=None if g != g else g, speed_factor=None if f != f else f)
+            for e, p, m, q, g, f in zip(self.entry_arm[idx].tolist(),
+                                        self.exits_passed[idx].tolist(),
+                                        self.merge_probability[idx].tolist(), signal, length,
+                                        factor, strict=True)
         ]  # fmt: skip
 
 
@@ -188,9 +198,14 @@ class _Context:
 
     _FIELDS = (("entry", -1), ("junction", -1), ("at_entry", 0), ("before", 0), ("stayed", 0))
 
-    def __init__(self, capacity: int = 16, window: int = 10) -> None:
+    def __init__(
+        self, capacity: int = 16, window: int = 10, log_prior: FloatArray | None = None
+    ) -> None:
         self.slot: dict[str, int] = {}
         self.window = window
+        # each driver's log posterior of its speed factor on the model's grid
+        self.log_prior = np.zeros(1) if log_prior is None else log_prior
+        self.factor = np.repeat(self.log_prior[None], capacity, axis=0)
         # the right-indicator detections of each car's last ``window`` measured frames
         # on the ring (a ring buffer per slot), how many it holds and where the next goes
         self.signal = np.zeros((capacity, window), dtype=np.bool_)
@@ -219,6 +234,7 @@ class _Context:
                     self.signal_count = np.concatenate([self.signal_count, np.zeros(cap, np.intp)])
                     self.signal_next = np.concatenate([self.signal_next, np.zeros(cap, np.intp)])
                     self.length = np.concatenate([self.length, np.full(cap, np.nan)])
+                    self.factor = np.concatenate([self.factor, self.factor])
                     self.free = list(range(2 * cap - 1, cap - 1, -1))
                 s = self.slot[car] = self.free.pop()
                 for name, fill in self._FIELDS:
@@ -226,6 +242,7 @@ class _Context:
                 self.signal[s] = False
                 self.signal_count[s] = self.signal_next[s] = 0
                 self.length[s] = np.nan
+                self.factor[s] = self.log_prior
             out[i] = s
         return out
 
@@ -278,6 +295,10 @@ class PredictionStack:
         indicator_model: How the turn indicators given to :meth:`step` were sensed
             (driver compliance, detection errors, the window of frames counted), for
             their likelihood ratio (default :class:`~predictor.indicators.IndicatorModel`).
+        speed_factor_model: Prior and likelihood of each driver's speed factor, estimated
+            from its speeds on lanes with a known limit and given to the forecaster
+            (:mod:`predictor.speed_factor`); None: not estimated (every driver has
+            ``ForecastParams.speed_factor``).
     """
 
     def __init__(
@@ -294,6 +315,7 @@ class PredictionStack:
         segment: bool = True,
         map_aid: bool = True,
         indicator_model: IndicatorModel | None = None,
+        speed_factor_model: SpeedFactorModel | None = SpeedFactorModel(),  # noqa: B008
     ) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise StackError(f"dt must be a positive number of seconds, got {dt!r}")
@@ -321,7 +343,18 @@ class PredictionStack:
             )
             self._lane_junction = np.array([_junction(road, ln) for ln in lanes], dtype=np.intp)
         self._filter_params = filter_params
-        self._ctx = _Context(window=self._window)
+        self.speed_factor_model = speed_factor_model if road is not None else None
+        self._factor_grid = np.zeros(1)
+        self._log_prior: FloatArray | None = None
+        if self.speed_factor_model is not None and road is not None:
+            self._factor_grid = self.speed_factor_model.grid()
+            self._log_prior = self.speed_factor_model.log_prior()
+            # the limit that counts on each lane (NaN: unknown, or a junction lane)
+            self._factor_limit = np.array(
+                [ln.speed if ln.speed and ln.kind in ("approach", "ring", "exit") else np.nan
+                 for ln in lanes], dtype=np.float64,
+            )  # fmt: skip
+        self._ctx = _Context(window=self._window, log_prior=self._log_prior)
         self._ids: tuple[str, ...] = ()
         self._frame: Frame | None = None
         self._ended: dict[str, list[Segment]] = {}
@@ -336,7 +369,7 @@ class PredictionStack:
             self.tracker = Tracker(self.dt, self._filter_params, self._aid)
         if self.champ is not None:
             self.champ = BatchChamp(self.champ.library, self.dt, self.champ.params)
-        self._ctx = _Context(window=self._window)
+        self._ctx = _Context(window=self._window, log_prior=self._log_prior)
         self._indicators = False
         self._lengths = False
         self._ids = ()
@@ -463,9 +496,18 @@ class PredictionStack:
             merge = np.full(n, np.nan)
         self._indicators = self._indicators or indicators is not None
         self._lengths = self._lengths or lengths is not None
-        signal = length = None
-        if (self._indicators or self._lengths) and self.road is not None:
+        signal = length = factor = None
+        model = self.speed_factor_model
+        if (self._indicators or self._lengths or model) and self.road is not None:
             slots = self._ctx.slots(list(ids))  # allocated by the context above: a lookup
+            if model is not None:
+                # measured frames on lanes whose limit counts; the others change nothing
+                limit = np.where(est.measured, self._factor_limit[lane], np.nan)
+                std = np.sqrt(np.maximum(est.P[:, 3, 3], 0.0))
+                update_factors(self._ctx.factor, slots, est.x[:, 3], std, limit,
+                               self._factor_grid, self.dt / model.correlation_time,
+                               model.free_share, model.min_speed_std, model.min_ratio)  # fmt: skip
+                factor = posterior_means(self._ctx.factor, slots, self._factor_grid)
             if self._indicators:
                 codes = np.array([indicators.get(car, -1) if indicators else -1 for car in ids],
                                  dtype=np.int8)  # fmt: skip
@@ -486,7 +528,7 @@ class PredictionStack:
                 length = self._ctx.length[slots]
         self._frame = Frame(
             est.time, ids, est.x, est.P, est.measured, est.mode_probabilities, policy, post,
-            merge, lane, along, entry, passed, births, ended, signal, length,
+            merge, lane, along, entry, passed, births, ended, signal, length, factor,
         )  # fmt: skip
         return self._frame
 

@@ -537,3 +537,100 @@ def test_gaps_are_between_bumpers_of_the_cars_own_lengths() -> None:
     assert ends == pytest.approx([67.5, 64.0], abs=0.1)
     with pytest.raises(ValueError, match="length"):
         fc.forecast(states, covs, [CarContext(length=0.0), CarContext()])
+
+
+def test_a_long_car_keeps_its_bumpers_on_the_path_and_its_centre_inside_the_curve() -> None:
+    """Both bumpers on a circle of radius r, L apart along it: the centre (the chord's
+    middle) is at r cos(L / 2r) from the centre, 24.28 m for a 12 m bus on r = 25 m."""
+    road = _map()
+    r = road.ring_lane_radii[0]
+    st = _ring_state(road, 1.75)  # 3 s round the ring before the next junction
+    radii = {}
+    for prm in (ForecastParams(), PREVIOUS_MODEL):
+        fc = Forecaster(road, prm)
+        for length in (2.0, 12.0):
+            hyps = fc.forecast(st, COV, [CarContext(entry_arm=1, length=length)])[0]
+            stay = next(h for h in hyps if h.name == "stay")
+            radii[prm.interaction, length] = np.hypot(*(stay.mean - road.centre).T)
+    for length in (2.0, 12.0):
+        np.testing.assert_allclose(radii[True, length][19:], r * math.cos(length / (2 * r)),
+                                   atol=0.06)  # fmt: skip
+    # the model before: every car's centre on the path, whatever its length
+    np.testing.assert_array_equal(radii[False, 2.0], radii[False, 12.0])
+
+
+def test_a_drivers_own_speed_factor_sets_its_free_speed() -> None:
+    """A free car 120 m before the paper approach's end, at its limit L = 13.89 m/s: its
+    speed relaxes to f L (time constant speed_tau, at most max_accel), by hand."""
+    from .test_stack import _road
+
+    road = _road("paper")
+    lane = "a0_in_0"
+    limit = road.lane(lane).speed
+    assert limit is not None
+    xy, h = _point_on(road, lane, 120.0)
+    prm = ForecastParams()
+    fc = Forecaster(road, prm)
+    start = _along_lane(road, lane, xy)
+    for factor in (None, 1.2, 0.9):
+        hyps = fc.forecast(_state(xy, h, limit), COV, [CarContext(speed_factor=factor)])[0]
+        v, by_hand = limit, 0.0
+        for _ in range(prm.steps):
+            target = (prm.speed_factor if factor is None else factor) * limit
+            v += min(max((target - v) / prm.speed_tau, -prm.max_decel), prm.max_accel) * prm.dt
+            by_hand += v * prm.dt
+        travelled = _along_lane(road, lane, hyps[0].mean[-1]) - start
+        assert travelled == pytest.approx(by_hand, abs=0.1), factor
+
+
+def _on_lane(road, lane_id: str, s: float) -> tuple[np.ndarray, float]:  # type: ignore[no-untyped-def]
+    """The point ``s`` m along a lane's centreline, and the heading there."""
+    return _point_on(road, lane_id, road.lane(lane_id).length - s)
+
+
+def test_a_car_just_past_a_split_has_both_branches_as_hypotheses() -> None:
+    """Paper: ring lane ring0_0 splits at r1 into the exit to arm 3 (:r1_1_0) and the ring
+    on (:r1_2_0). Matched to the ring branch within its reach (the branches closer than
+    diverge_gap = 1 m), a car is forecast from ring0_0: leave at 3 with the geometric
+    prior 1 / (4 - 1 - 0), its exits passed less this junction's (the stack counted it);
+    beyond the reach, it is on the ring past r1: exit 0 next, 1 / (4 - 1 - 1). Matched to
+    the exit branch it leaves (the tracker moves a match off the ring only on evidence)."""
+    from .test_stack import _road
+
+    road = _road("paper")
+    ring_branch, exit_branch = ":r1_2_0", ":r1_1_0"
+    fc = Forecaster(road)
+    index = {lid: i for i, lid in enumerate(road.lanes)}
+    reach = float(fc._anchor_reach[index[ring_branch]])
+    # the reach by brute force: where the ring branch gets 1 m from the exit branch's line
+    dense = _densify(road.lane(exit_branch).shape)
+    gap = [float(np.min(np.hypot(*(dense - _on_lane(road, ring_branch, s)[0]).T)))
+           for s in (reach - 0.25, reach)]  # fmt: skip
+    assert gap[0] <= 1.0 < gap[1]
+    ctx = CarContext(entry_arm=2, exits_passed=1)  # as the stack counts on :r1_2_0
+
+    def hypotheses(lane: str, s: float, prm: ForecastParams | None = None) -> dict:  # type: ignore[type-arg]
+        xy, h = _on_lane(road, lane, s)
+        f = Forecaster(road, prm) if prm else fc
+        got = f.forecast(_state(xy, h, 7.0), COV, [ctx], match=(np.array([index[lane]]),
+                                                               np.array([s])))[0]  # fmt: skip
+        routes = f.routes(xy, h, ctx, match=(lane, s))
+        probs = {x.name: x.probability for x in got}
+        assert {n: p for n, _, p, _ in routes} == pytest.approx(probs)
+        return probs
+
+    assert hypotheses(ring_branch, 0.5) == pytest.approx({"exit 3": 1 / 3, "stay": 2 / 3})
+    assert hypotheses(ring_branch, reach - 0.3) == pytest.approx({"exit 3": 1 / 3, "stay": 2 / 3})
+    assert hypotheses(ring_branch, reach + 0.3) == pytest.approx({"exit 0": 0.5, "stay": 0.5})
+    assert hypotheses(exit_branch, 0.5) == {"lane_keep": 1.0}
+    off = ForecastParams(diverge_gap=0.0)
+    assert hypotheses(ring_branch, 0.5, off) == pytest.approx({"exit 0": 0.5, "stay": 0.5})
+    with pytest.raises(ValueError, match="diverge_gap"):
+        ForecastParams(diverge_gap=-1.0)
+
+
+def _densify(shape: np.ndarray, step: float = 0.01) -> np.ndarray:
+    seg = np.hypot(*np.diff(shape, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.arange(0.0, cum[-1], step)
+    return np.column_stack([np.interp(s, cum, shape[:, 0]), np.interp(s, cum, shape[:, 1])])
