@@ -24,7 +24,13 @@ frame counts ``dt / correlation_time`` of an independent sample. Measured (FDE a
 of the interaction-aware forecast, 300 s, paper noise, no indicators, the mean factor
 -> the estimated one): paper 3.04 -> 2.44 m, three-arm 2.71 -> 2.10, two-lane 3.21 ->
 2.68, mini 3.41 -> 3.17; ``free_share`` 0.3 / 0.6 and correlation times 0.33-1 s all
-within 0.04 m of each other.
+within 0.04 m of each other. Frames under ``min_ratio`` of the limit are left out: a car
+queued at half the limit for 10 s had its factor pulled to 0.55 without that.
+
+Cost: one compiled call per frame for all cars. Updating every car on every frame on a
+grid of 0.01 cost 6.3 us per car per frame (2-core VM), a third of the stack's budget;
+each car every ``update_period`` = 0.5 s (staggered) on a grid of 0.02 costs 0.58 us, for
+0.01 m more FDE at 3 s (paper 2.46 -> 2.48 m, three-arm 2.14 -> 2.15, mini 3.21 -> 3.21).
 """
 
 from __future__ import annotations
@@ -60,6 +66,9 @@ class SpeedFactorModel:
             carry a tiny covariance).
         min_ratio: Frames slower than this times the limit are no evidence (a queue, a
             car yielding): 3 prior stds under the prior mean.
+        update_period: Each car's evidence is taken every this many seconds (its frames
+            in between are left out, the cars staggered), each update counting
+            ``update_period / correlation_time`` of an independent sample.
     """
 
     prior_mean: float = 1.0
@@ -68,13 +77,15 @@ class SpeedFactorModel:
     correlation_time: float = 1.0
     low: float = 0.5
     high: float = 1.6
-    step: float = 0.01
+    step: float = 0.02
     min_speed_std: float = 0.1
     min_ratio: float = 0.7
+    update_period: float = 0.5
 
     def __post_init__(self) -> None:
         require_positive(self, "prior_mean", "prior_std", "free_share", "correlation_time",
-                         "low", "high", "step", "min_speed_std", "min_ratio")  # fmt: skip
+                         "low", "high", "step", "min_speed_std", "min_ratio",
+                         "update_period")  # fmt: skip
         if self.free_share >= 1.0:
             raise ValueError(
                 f"SpeedFactorModel.free_share must be below 1, got {self.free_share!r}"
@@ -98,6 +109,7 @@ class SpeedFactorModel:
 @njit
 def update_factors(
     loglik: FloatArray,
+    means: FloatArray,
     slots: IntArray,
     speed: FloatArray,
     speed_std: FloatArray,
@@ -107,47 +119,44 @@ def update_factors(
     free_share: float,
     min_std: float,
     min_ratio: float,
+    frame: int,
+    every: int,
 ) -> None:
     """Add one frame's evidence to the log posteriors ``loglik[slots[i]]`` (in place).
 
     Car ``i`` drove at ``speed[i]`` (std ``speed_std[i]``) where the limit is
     ``limit[i]``; a limit that is not a positive number (NaN: unknown, or a lane that
-    does not count) leaves its row as it is. Each row is shifted to a maximum of 0.
+    does not count) or a speed under ``min_ratio`` of it leaves its row as it is, and so
+    does a frame that is not the car's turn (slot ``s`` updates when ``(frame + s) %
+    every == 0``). An updated row is shifted to a maximum of 0 and its posterior mean
+    stored in ``means[slots[i]]``.
     """
     root2 = math.sqrt(2.0)
     norm = 1.0 / math.sqrt(2.0 * math.pi)
     for i in range(slots.shape[0]):
         lim = limit[i]
         v = speed[i]
-        if not (lim > 0.0 and v >= min_ratio * lim):
+        slot = slots[i]
+        if not (lim > 0.0 and v >= min_ratio * lim) or (frame + slot) % every != 0:
             continue
         sv = max(speed_std[i], min_std)
-        row = loglik[slots[i]]
+        row = loglik[slot]
+        # P(v | held back) needs Phi(-v / s) only while it is not negligible
+        low = 0.5 * math.erfc(v / (sv * root2)) if v < 8.0 * sv else 0.0
         top = -math.inf
         for g in range(grid.shape[0]):
             fl = grid[g] * lim
             z = (v - fl) / sv
             free = norm * math.exp(-0.5 * z * z) / sv
             # P(v | held back): speed uniform on [0, f L], plus the estimate's noise
-            held = 0.5 * (math.erfc(-(fl - v) / (sv * root2)) - math.erfc(v / (sv * root2))) / fl
+            held = (0.5 * math.erfc(-(fl - v) / (sv * root2)) - low) / fl
             row[g] += weight * math.log(free_share * free + (1.0 - free_share) * held + 1e-300)
             top = max(top, row[g])
-        for g in range(grid.shape[0]):
-            row[g] -= top
-
-
-@njit
-def posterior_means(loglik: FloatArray, slots: IntArray, grid: FloatArray) -> FloatArray:
-    """The posterior mean factor of each of ``slots``, (N,)."""
-    out = np.empty(slots.shape[0])
-    for i in range(slots.shape[0]):
-        row = loglik[slots[i]]
-        top = row.max()
         num = 0.0
         den = 0.0
         for g in range(grid.shape[0]):
-            w = math.exp(row[g] - top)
+            row[g] -= top
+            w = math.exp(row[g])
             num += w * grid[g]
             den += w
-        out[i] = num / den
-    return out
+        means[slot] = num / den

@@ -64,7 +64,7 @@ from predictor.indicators import RIGHT, IndicatorModel, exit_likelihood_ratio
 from predictor.lanematch import LaneMatcher
 from predictor.policies import ESTIMATE_RESIDUALS, POLICY_NAMES, PolicyLibrary, PolicyParams
 from predictor.roadmap import Lane, RoadMap
-from predictor.speed_factor import SpeedFactorModel, posterior_means, update_factors
+from predictor.speed_factor import SpeedFactorModel, update_factors
 from predictor.tracker import Estimates, FilterParams, Tracker
 from predictor.tracks import Tracks
 
@@ -199,13 +199,19 @@ class _Context:
     _FIELDS = (("entry", -1), ("junction", -1), ("at_entry", 0), ("before", 0), ("stayed", 0))
 
     def __init__(
-        self, capacity: int = 16, window: int = 10, log_prior: FloatArray | None = None
+        self,
+        capacity: int = 16,
+        window: int = 10,
+        log_prior: FloatArray | None = None,
+        prior_mean: float = math.nan,
     ) -> None:
         self.slot: dict[str, int] = {}
         self.window = window
-        # each driver's log posterior of its speed factor on the model's grid
+        # each driver's log posterior of its speed factor on the model's grid, and its mean
         self.log_prior = np.zeros(1) if log_prior is None else log_prior
+        self.prior_mean = prior_mean
         self.factor = np.repeat(self.log_prior[None], capacity, axis=0)
+        self.factor_mean = np.full(capacity, prior_mean)
         # the right-indicator detections of each car's last ``window`` measured frames
         # on the ring (a ring buffer per slot), how many it holds and where the next goes
         self.signal = np.zeros((capacity, window), dtype=np.bool_)
@@ -235,6 +241,7 @@ class _Context:
                     self.signal_next = np.concatenate([self.signal_next, np.zeros(cap, np.intp)])
                     self.length = np.concatenate([self.length, np.full(cap, np.nan)])
                     self.factor = np.concatenate([self.factor, self.factor])
+                    self.factor_mean = np.concatenate([self.factor_mean, self.factor_mean])
                     self.free = list(range(2 * cap - 1, cap - 1, -1))
                 s = self.slot[car] = self.free.pop()
                 for name, fill in self._FIELDS:
@@ -243,6 +250,7 @@ class _Context:
                 self.signal_count[s] = self.signal_next[s] = 0
                 self.length[s] = np.nan
                 self.factor[s] = self.log_prior
+                self.factor_mean[s] = self.prior_mean
             out[i] = s
         return out
 
@@ -346,15 +354,23 @@ class PredictionStack:
         self.speed_factor_model = speed_factor_model if road is not None else None
         self._factor_grid = np.zeros(1)
         self._log_prior: FloatArray | None = None
+        self._prior_mean = math.nan
+        self._frame_count = 0  # frames taken since the last reset (the updates' turns)
+        self._every = 1
         if self.speed_factor_model is not None and road is not None:
-            self._factor_grid = self.speed_factor_model.grid()
-            self._log_prior = self.speed_factor_model.log_prior()
+            model = self.speed_factor_model
+            self._factor_grid = model.grid()
+            self._log_prior = model.log_prior()
+            w = np.exp(self._log_prior - self._log_prior.max())
+            self._prior_mean = float((w * self._factor_grid).sum() / w.sum())
+            self._every = max(1, round(model.update_period / self.dt))
             # the limit that counts on each lane (NaN: unknown, or a junction lane)
             self._factor_limit = np.array(
                 [ln.speed if ln.speed and ln.kind in ("approach", "ring", "exit") else np.nan
                  for ln in lanes], dtype=np.float64,
             )  # fmt: skip
-        self._ctx = _Context(window=self._window, log_prior=self._log_prior)
+        self._ctx = _Context(window=self._window, log_prior=self._log_prior,
+                             prior_mean=self._prior_mean)  # fmt: skip
         self._ids: tuple[str, ...] = ()
         self._frame: Frame | None = None
         self._ended: dict[str, list[Segment]] = {}
@@ -369,7 +385,9 @@ class PredictionStack:
             self.tracker = Tracker(self.dt, self._filter_params, self._aid)
         if self.champ is not None:
             self.champ = BatchChamp(self.champ.library, self.dt, self.champ.params)
-        self._ctx = _Context(window=self._window, log_prior=self._log_prior)
+        self._ctx = _Context(window=self._window, log_prior=self._log_prior,
+                             prior_mean=self._prior_mean)  # fmt: skip
+        self._frame_count = 0
         self._indicators = False
         self._lengths = False
         self._ids = ()
@@ -504,10 +522,13 @@ class PredictionStack:
                 # measured frames on lanes whose limit counts; the others change nothing
                 limit = np.where(est.measured, self._factor_limit[lane], np.nan)
                 std = np.sqrt(np.maximum(est.P[:, 3, 3], 0.0))
-                update_factors(self._ctx.factor, slots, est.x[:, 3], std, limit,
-                               self._factor_grid, self.dt / model.correlation_time,
-                               model.free_share, model.min_speed_std, model.min_ratio)  # fmt: skip
-                factor = posterior_means(self._ctx.factor, slots, self._factor_grid)
+                update_factors(self._ctx.factor, self._ctx.factor_mean, slots, est.x[:, 3], std,
+                               limit, self._factor_grid,
+                               self._every * self.dt / model.correlation_time,
+                               model.free_share, model.min_speed_std, model.min_ratio,
+                               self._frame_count, self._every)  # fmt: skip
+                self._frame_count += 1
+                factor = self._ctx.factor_mean[slots]
             if self._indicators:
                 codes = np.array([indicators.get(car, -1) if indicators else -1 for car in ids],
                                  dtype=np.int8)  # fmt: skip

@@ -6,21 +6,27 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from predictor.speed_factor import SpeedFactorModel, posterior_means, update_factors
+from predictor.speed_factor import SpeedFactorModel, update_factors
 from predictor.stack import PredictionStack
 
 from .test_stack import _road
 
 
-def _run(model: SpeedFactorModel, frames: list[tuple[float, float, float]], weight: float):
-    """The posterior mean after ``frames`` of (speed, std, limit), by the kernels."""
+def _run(  # type: ignore[no-untyped-def]
+    model: SpeedFactorModel, frames: list[tuple[float, float, float]], weight: float, every=1
+):
+    """The log posterior and mean after ``frames`` of (speed, std, limit), by the kernel
+    (slot 0, whose turn is every ``every``-th frame from the first)."""
     grid = model.grid()
     loglik = model.log_prior()[None].copy()
+    w = np.exp(loglik[0] - loglik[0].max())
+    means = np.array([(w * grid).sum() / w.sum()])
     slot = np.zeros(1, dtype=np.intp)
-    for v, s, lim in frames:
-        update_factors(loglik, slot, np.array([v]), np.array([s]), np.array([lim]), grid,
-                       weight, model.free_share, model.min_speed_std, model.min_ratio)  # fmt: skip
-    return loglik[0], float(posterior_means(loglik, slot, grid)[0])
+    for k, (v, s, lim) in enumerate(frames):
+        update_factors(loglik, means, slot, np.array([v]), np.array([s]), np.array([lim]),
+                       grid, weight, model.free_share, model.min_speed_std, model.min_ratio,
+                       k, every)  # fmt: skip
+    return loglik[0], float(means[0])
 
 
 def test_the_posterior_is_the_prior_times_the_mixture_likelihood_by_scipy() -> None:
@@ -42,6 +48,16 @@ def test_the_posterior_is_the_prior_times_the_mixture_likelihood_by_scipy() -> N
     post = np.exp(log_post - log_post.max())
     np.testing.assert_allclose(np.exp(got - got.max()), post, rtol=1e-9, atol=1e-12)
     assert mean == pytest.approx(float((post * f).sum() / post.sum()), rel=1e-12)
+    # every other frame: frames 0 and 2 count (14.5 and 10 m/s), 1 and 3 are not its turn
+    got, _ = _run(model, frames, w, every=2)
+    log_post = stats.norm.logpdf(f, 1.0, 0.1)
+    for v, s, lim in [(14.5, 0.7, 13.89), (10.0, 0.5, 13.89)]:
+        fl = f * lim
+        free = stats.norm.pdf(v, fl, s)
+        held = (stats.norm.cdf((fl - v) / s) - stats.norm.cdf(-v / s)) / fl
+        log_post += w * np.log(0.5 * free + 0.5 * held)
+    post = np.exp(log_post - log_post.max())
+    np.testing.assert_allclose(np.exp(got - got.max()), post, rtol=1e-9, atol=1e-12)
 
 
 def test_a_free_driver_gets_its_factor_and_a_held_back_one_stays_near_the_prior() -> None:
