@@ -33,10 +33,11 @@ one sigma point costs ~30 ns. Headings are carried as (cos, sin) and turned by r
 and pure pursuit's sin(alpha) comes from a cross product instead of an angle difference:
 the same model as the angle form, equal to it to ~1e-12 m over a 3 s forecast
 (``tests/test_forecast.py`` checks the per-car code's stored forecasts to 1e-9).
-Cost per call (``scripts/bench_forecast.py``, policy model, 3 s at 0.1 s, 2-core VM):
-0.16 ms for 10 cars, 0.72 ms for 50, 2.8 ms for 200 (before: 1.8, 4.9 and 21 ms); the
-baselines ~4-5 us per car. The kernels compile once per machine in ~10 s (numba's
-on-disk cache) and load in ~0.4 s.
+Cost per call (``scripts/bench_forecast.py``, policy model each car alone, 3 s at 0.1 s,
+2-core VM): 0.16 ms for 10 cars, 0.72 ms for 50, 2.8 ms for 200 (before: 1.8, 4.9 and
+21 ms); the baselines ~4-5 us per car. The interaction-aware scene of 50 cars of a dense
+recording takes 3.8 ms (each car alone 1.2 ms, on the same day). The kernels compile once
+per machine in ~30 s (numba's on-disk cache) and load in ~0.5 s.
 
 Baselines in the same API (``model=``): ``"cv"`` (constant velocity along the estimated
 heading) and ``"ctrv"`` (the UKF state rolled forward with constant yaw rate, no map),
