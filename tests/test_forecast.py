@@ -623,6 +623,26 @@ def test_a_car_just_past_a_split_has_both_branches_as_hypotheses() -> None:
     assert hypotheses(ring_branch, reach - 0.3) == pytest.approx({"exit 3": 1 / 3, "stay": 2 / 3})
     assert hypotheses(ring_branch, reach + 0.3) == pytest.approx({"exit 0": 0.5, "stay": 0.5})
     assert hypotheses(exit_branch, 0.5) == {"lane_keep": 1.0}
+    # forecast from where it is: its first step 0.7 m on at 7 m/s, "stay" down the ring
+    # branch like a car 1 m further on (past the reach: not moved back), its routes from it
+    xy, h = _on_lane(road, ring_branch, 0.5)
+    st = _state(xy, h, 7.0)
+    match = (np.array([index[ring_branch]]), np.array([0.5]))
+    moved = {x.name: x for x in fc.forecast(st, COV, [ctx], match=match)[0]}
+    assert np.hypot(*(moved["stay"].mean[0] - xy)) == pytest.approx(0.7, abs=0.05)
+    xy2, h2 = _on_lane(road, ring_branch, reach + 1.0)
+    match2 = (np.array([index[ring_branch]]), np.array([reach + 1.0]))
+    far = fc.forecast(_state(xy2, h2, 7.0), COV, [ctx], match=match2)[0]
+    later = next(x for x in far if x.name == "stay")
+    steps = round((reach + 0.5) / 0.7)  # where the first car is when it reaches reach + 1
+    assert np.hypot(*(moved["stay"].mean[steps - 1] - xy2)) < 0.3
+    assert np.hypot(*(moved["stay"].mean[-1] - later.mean[-steps - 1])) < 0.5
+    for _, _, _, route in fc.routes(xy, h, ctx, match=(ring_branch, 0.5)):
+        assert np.allclose(route[0, :2], xy) and np.hypot(*(route[1, :2] - xy)) <= 0.5 + 1e-9
+    # the route table (merge lane, reach probability) moves it back too: it reaches the
+    # exit branch's start (just behind it) with the exit's probability
+    assert fc.reach_probability(st, exit_branch, [ctx], within=10.0, match=match) == \
+        pytest.approx([1 / 3])  # fmt: skip
     off = ForecastParams(diverge_gap=0.0)
     assert hypotheses(ring_branch, 0.5, off) == pytest.approx({"exit 0": 0.5, "stay": 0.5})
     with pytest.raises(ValueError, match="diverge_gap"):
@@ -634,3 +654,26 @@ def _densify(shape: np.ndarray, step: float = 0.01) -> np.ndarray:
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     s = np.arange(0.0, cum[-1], step)
     return np.column_stack([np.interp(s, cum, shape[:, 0]), np.interp(s, cum, shape[:, 1])])
+
+
+def test_a_leader_drives_at_its_own_factor_in_the_scene() -> None:
+    """A fast driver (factor 1.2) 20 m behind a slow one (0.7) on the paper approach, both
+    at the limit: the scene pass drives the leader toward 0.7 L, so the follower closes up
+    and is held back; behind a leader of factor 1 it is held back less."""
+    from .test_stack import _road
+
+    road = _road("paper")
+    lane = "a0_in_0"
+    limit = road.lane(lane).speed
+    assert limit is not None
+    lead_xy, h = _point_on(road, lane, 100.0)
+    foll_xy, _ = _point_on(road, lane, 120.0)
+    states = np.vstack([_state(lead_xy, h, limit), _state(foll_xy, h, limit)])
+    covs = np.repeat(COV, 2, axis=0)
+    fc = Forecaster(road)
+    ends = {}
+    for lead in (0.7, 1.0):
+        ctx = [CarContext(speed_factor=lead), CarContext(speed_factor=1.2)]
+        (hyps,) = fc.forecast(states, covs, ctx, targets=np.array([1]))
+        ends[lead] = _along_lane(road, lane, hyps[0].mean[-1])
+    assert ends[0.7] < ends[1.0] - 1.0
