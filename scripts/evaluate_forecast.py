@@ -113,6 +113,10 @@ def main() -> None:
             overrides[name] = float(value)
         except ValueError:
             ap.error(f"--set {item!r}: {value!r} is not a number")
+    names = args.models.split(",")
+    known = ("cv", "ctrv", "policy", "interaction")
+    if "cv" not in names or any(m not in known for m in names):
+        ap.error(f"--models: a comma-separated subset of {', '.join(known)} with cv")
     if args.scenario in UNSEEN_NAMES:  # built here, as evaluate_generalisation builds it
         from evaluate_generalisation import UNSEEN  # this folder is on sys.path
 
@@ -129,6 +133,9 @@ def main() -> None:
     if args.no_lengths:  # the forecaster assumes ForecastParams.vehicle_length for every car
         truth = dataclasses.replace(truth, extra={})
     ids = complete_passages(truth, road, args.seconds)
+    if len(ids) == 0:
+        ap.error(f"--seconds {args.seconds:g}: no car made a complete passage in that time; "
+                 "record longer (60 s or more)")  # fmt: skip
     truth = truth.select(np.isin(truth.track_id, ids))
     dt = truth.time_step()
     groups = dict(truth.groups())
@@ -144,9 +151,6 @@ def main() -> None:
         "policy": lambda: Forecaster(road, replace(PREVIOUS_MODEL, horizon=args.horizon)),
         "interaction": lambda: Forecaster(road, replace(params, **overrides)),
     }
-    names = args.models.split(",")
-    if "cv" not in names or any(m not in every_model for m in names):
-        ap.error(f"--models: a comma-separated subset of {', '.join(every_model)} with cv")
     models = {m: every_model[m]() for m in names}
     pos = np.empty(len(truth), dtype=np.intp)
     size = np.empty(len(truth), dtype=np.intp)
@@ -252,10 +256,10 @@ def main() -> None:
                 print(f"exit choice on the ring within 2 s of an exit: {np.mean(choice):.3f} "
                       f"({len(choice)} forecasts)")  # fmt: skip
                 print(f"calibration: {np.mean(inside):.3f} of true positions inside the 95% region")
-        print(
-            f"\nFDE at {args.horizon:g} s over constant velocity: "
-            + ", ".join(f"{m} {fde[m] / fde['cv']:.2f}x" for m in models if m != "cv")
-        )
+        others = [m for m in models if m != "cv"]
+        if others:
+            print(f"\nFDE at {args.horizon:g} s over constant velocity: "
+                  + ", ".join(f"{m} {fde[m] / fde['cv']:.2f}x" for m in others))  # fmt: skip
 
     for comp in args.compliance.split(","):
         if comp == "none":
