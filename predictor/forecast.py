@@ -138,6 +138,11 @@ class ForecastParams:
     (SUMO's cars accelerate at up to 2.6 m/s^2 less their dawdling); a headway of 0.8 s
     instead of 1 s: worse on all three. :data:`PREVIOUS_MODEL` is the model before.
 
+    Without speed limits (lanelet2 maps), a car relaxes to its own speed at t0 and the
+    interaction only holds it back: IDM's term alone is up to ``max_accel`` toward a far
+    leader, and it took OF's clean forecasts (``scripts/evaluate_real.py``) from 3.59 to
+    5.72 m at 3 s; now 3.63 m.
+
     Three more pieces (300 s, paper noise, no indicators, FDE at 3 s and the 95%
     calibration). Each driver's own speed factor (``CarContext.speed_factor``, estimated
     by the stack): paper 3.04 -> 2.43 m, three-arm 2.71 -> 2.10 m, mini 3.41 -> 3.17 m
@@ -1650,7 +1655,9 @@ def _forecast_policy(
             for i in range(n):
                 r = offsets[i]
                 u, v = sc_u[i, k], sc_v[i, k]
-                acc = math.inf
+                # without a speed limit the speed a car relaxes to is its own at t0 (IDM's
+                # interaction term alone is up to max_accel where the leader is far)
+                acc = math.inf if free[i] else (sc_v[i, 0] - v) * inv_tau
                 if free[i]:
                     p = min(int((u - along[i]) * inv_ds), lasts[r])
                     here = flat[bases[r] + 1, 2] if p == 0 else flat[bases[r] + p, 2]
@@ -1735,7 +1742,8 @@ def _forecast_policy(
                 for j in range(s_count):
                     vj, pj = v[j], prog[j]
                     if known_limit[j] or interacting:
-                        acc = math.inf
+                        # as in the scene pass: without a limit, toward its speed at t0
+                        acc = math.inf if known_limit[j] else (sig[i, j, 3] - vj) * inv_tau
                         if known_limit[j]:
                             p = min(int(pj * inv_ds), last)
                             here = allow0 if p == 0 else flat[base + p, 2]

@@ -100,11 +100,19 @@ def champ(truth: Tracks, noisy: Tracks, road: RoadMap, label: np.ndarray) -> dic
 
 
 def windows(truth: Tracks, table: Tracks) -> tuple[Tracks, list[tuple[str, float, np.ndarray]]]:
-    """1 s histories of ``table`` ending every 1 s where 3 s of truth follow, and truths."""
+    """1 s histories of ``table`` where 3 s of truth follow, one after the other, and truths.
+
+    The windows of a track do not overlap (each starts the row after the last one ends,
+    every 1 s + one row): every car is in the scene once, at the instant of a forecast
+    too. With windows every 1 s, the next window's first row was the same car at the same
+    place as the last row of the one forecast, and the interaction-aware forecaster took
+    that twin for a leader at a gap of zero and stopped the car (OF, clean: 5.72 m FDE at
+    3 s, against 3.59 m for each car alone).
+    """
     dt = truth.time_step()
     n_hist = round(HISTORY / dt) + 1
     n_fut = round(HORIZONS[-1] / dt)
-    every = round(1.0 / dt)
+    every = n_hist
     rows, names, cases = [], [], []
     for tid, idx in truth.groups():
         for end in range(n_hist - 1, len(idx) - n_fut, every):

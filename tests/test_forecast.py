@@ -521,13 +521,14 @@ def test_gaps_are_between_bumpers_of_the_cars_own_lengths() -> None:
     """A car comes to rest min_gap (2.5 m) behind the rear bumper of a stopped leader.
 
     The leader's centre is 5 m before the lane's end (75 m along its 80 m); the follower
-    (5 m long, the default) starts 15 m behind it at 2 m/s. Behind a 5 m car its centre
-    stops at 75 - (5 + 5) / 2 - 2.5 = 67.5 m, behind a 12 m bus at 75 - (12 + 5) / 2 - 2.5
-    = 64.0 m.
+    (5 m long, the default) starts 13 m behind it at 2 m/s (the map has no speed limits:
+    it drives toward its own speed, and is at rest within the 5 s). Behind a 5 m car its
+    centre stops at 75 - (5 + 5) / 2 - 2.5 = 67.5 m, behind a 12 m bus at
+    75 - (12 + 5) / 2 - 2.5 = 64.0 m.
     """
     road = _map()
     lane = "a0_in_0"
-    states, covs, _, _ = _behind_a_stopped_car(road, 20.0, 2.0)
+    states, covs, _, _ = _behind_a_stopped_car(road, 18.0, 2.0)
     fc = Forecaster(road, ForecastParams(horizon=5.0))  # long enough to come to rest
     ends = []
     for bus in (None, 12.0):
@@ -677,3 +678,27 @@ def test_a_leader_drives_at_its_own_factor_in_the_scene() -> None:
         (hyps,) = fc.forecast(states, covs, ctx, targets=np.array([1]))
         ends[lead] = _along_lane(road, lane, hyps[0].mean[-1])
     assert ends[0.7] < ends[1.0] - 1.0
+
+
+def test_without_speed_limits_a_car_behind_a_far_leader_keeps_its_speed() -> None:
+    """The synthetic map has no limits (as lanelet2 maps often do not): a car 40 m behind
+    a leader at its own speed keeps 7 m/s (21 m in 3 s); IDM's interaction term alone is
+    +max_accel at that gap, and it used to push the car to 2.5 m/s^2 (about 10 m more)."""
+    road = _map()
+    lane = "a0_in_0"
+    assert road.lane(lane).speed is None
+    lead_xy, h = _point_on(road, lane, 30.0)
+    foll_xy, _ = _point_on(road, lane, 70.0)
+    states = np.vstack([_state(lead_xy, h, 7.0), _state(foll_xy, h, 7.0)])
+    (hyps,) = Forecaster(road).forecast(states, np.repeat(COV, 2, axis=0), targets=np.array([1]))
+    travelled = _along_lane(road, lane, hyps[0].mean[-1]) - _along_lane(road, lane, foll_xy)
+    assert travelled == pytest.approx(21.0, abs=0.3)
+    # the scene pass too: a car 8 m behind that one brakes for it; whether the leader has
+    # a far leader of its own changes nothing (it keeps its speed either way)
+    tail_xy, _ = _point_on(road, lane, 78.0)
+    three = np.vstack([states, _state(tail_xy, h, 7.0)])
+    covs = np.repeat(COV, 3, axis=0)
+    fc = Forecaster(road)
+    (with_far,) = fc.forecast(three, covs, targets=np.array([2]))
+    (without,) = fc.forecast(three[1:], covs[1:], targets=np.array([1]))
+    np.testing.assert_allclose(with_far[0].mean, without[0].mean, atol=1e-9)
