@@ -830,17 +830,14 @@ class Forecaster:
         else:
             entry, passed, merge, signal, known = _context_arrays(contexts)
         lengths = np.full(n, prm.vehicle_length)
-        if contexts is not None:
-            given = [(i, c.length) for i, c in enumerate(contexts) if c.length is not None]
-            for i, length in given:
-                if not (math.isfinite(length) and length > 0):
-                    raise ValueError(f"forecast: car {i}'s length must be > 0 m, got {length!r}")
-                lengths[i] = length
         factors = np.full(n, np.nan)
-        if contexts is not None:
-            for i, c in enumerate(contexts):
-                if c.speed_factor is not None:
-                    factors[i] = c.speed_factor
+        for i, c in enumerate(contexts or ()):
+            if c.length is not None:
+                if not (math.isfinite(c.length) and c.length > 0):
+                    raise ValueError(f"forecast: car {i}'s length must be > 0 m, got {c.length!r}")
+                lengths[i] = c.length
+            if c.speed_factor is not None:
+                factors[i] = c.speed_factor
         lanes, along = self._lane_match(states, match)
         lanes, along, passed = self._anchor(lanes, along, passed)
         self._prepare(lanes)

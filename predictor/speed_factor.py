@@ -105,6 +105,11 @@ class SpeedFactorModel:
         out: FloatArray = -0.5 * z * z
         return out
 
+    def grid_prior_mean(self) -> float:
+        """The prior's mean on :meth:`grid`: a car's factor before any evidence."""
+        w = np.exp(self.log_prior())
+        return float((w * self.grid()).sum() / w.sum())
+
 
 @njit
 def update_factors(

@@ -361,8 +361,7 @@ class PredictionStack:
             model = self.speed_factor_model
             self._factor_grid = model.grid()
             self._log_prior = model.log_prior()
-            w = np.exp(self._log_prior - self._log_prior.max())
-            self._prior_mean = float((w * self._factor_grid).sum() / w.sum())
+            self._prior_mean = model.grid_prior_mean()
             self._every = max(1, round(model.update_period / self.dt))
             # the limit that counts on each lane (NaN: unknown, or a junction lane)
             self._factor_limit = np.array(
