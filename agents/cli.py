@@ -475,15 +475,17 @@ def _seed_list(text: str) -> list[int]:
     return seeds
 
 
-def _env_options(pairs: Sequence[str]) -> tuple[tuple[str, object], ...]:
-    """``--env-option key=value`` pairs, values read as JSON where they parse."""
+def _env_options(
+    pairs: Sequence[str], flag: str = "--env-option"
+) -> tuple[tuple[str, object], ...]:
+    """``--env-option key=value`` pairs (or ``flag``'s), values read as JSON where they parse."""
     import json
 
     out = []
     for pair in pairs:
         key, eq, raw = pair.partition("=")
         if not eq or not key:
-            raise CliError(f"--env-option wants key=value, got {pair!r}")
+            raise CliError(f"{flag} wants key=value, got {pair!r}")
         try:
             value: object = json.loads(raw)
         except ValueError:
@@ -494,8 +496,17 @@ def _env_options(pairs: Sequence[str]) -> tuple[tuple[str, object], ...]:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """``roundabout train``: a stable-baselines3 agent on a roundabout env."""
+    from agents.imitation import ImitationConfig
     from agents.train import TrainConfig, train
 
+    imitation = None
+    if args.imitate is not None:
+        given = {"rounds": args.imitation_rounds, "episodes": args.imitation_episodes}
+        imitation = ImitationConfig(
+            teacher=args.imitate, **{k: v for k, v in given.items() if v is not None}
+        )
+    elif args.imitation_rounds is not None or args.imitation_episodes is not None:
+        raise CliError("--imitation-rounds and --imitation-episodes need --imitate TEACHER")
     cfg = TrainConfig(
         algo=args.algo,
         obs_mode=args.obs_mode,
@@ -511,6 +522,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         engine=args.engine,
         ray_address=args.ray_address,
+        imitation=imitation,
+        hyperparameters=_env_options(args.hyperparameter, "--hyperparameter"),
+        init_from=args.init_from,
     )
     doc = train(cfg, resume=args.resume)  # TrainingError, ConfigError: one line
     print(
@@ -899,8 +913,9 @@ def build_parser() -> _Parser:
         help="what the agent observes (default predicted)",
     )  # fmt: skip
     p.add_argument(
-        "--timesteps", type=_int_at_least(1), default=100_000,
-        help="environment steps in all (default 100000)",
+        "--timesteps", type=_int_at_least(0), default=100_000,
+        help="environment steps of reinforcement learning (default 100000; 0 only with "
+        "--imitate)",
     )  # fmt: skip
     p.add_argument("--n-envs", type=_int_at_least(1), default=2, help="one process each")
     p.add_argument("--seed", type=_seed, default=0, help="training seed (default 0)")
@@ -929,6 +944,28 @@ def build_parser() -> _Parser:
     p.add_argument(
         "--ray-address", default=None, metavar="ADDRESS",
         help="--engine rllib: the Ray cluster to join (default: RAY_ADDRESS, else a local Ray)",
+    )  # fmt: skip
+    p.add_argument(
+        "--imitate", default=None, metavar="TEACHER",
+        help="begin with DAgger from a scripted agent (scripted-predictive, scripted-cv, "
+        "cautious), then --timesteps of RL (0: imitation only); ppo and dqn",
+    )  # fmt: skip
+    p.add_argument(
+        "--imitation-rounds", type=_int_at_least(1), default=None,
+        help="DAgger rounds, the first driven by the teacher (default 4)",
+    )  # fmt: skip
+    p.add_argument(
+        "--imitation-episodes", type=_int_at_least(1), default=None,
+        help="episodes per DAgger round (default 60)",
+    )  # fmt: skip
+    p.add_argument(
+        "--hyperparameter", action="append", default=[], metavar="KEY=VALUE",
+        help="an algorithm setting over the defaults, repeatable (e.g. learning_rate=3e-5)",
+    )  # fmt: skip
+    p.add_argument(
+        "--init-from", default=None, metavar="RUN",
+        help="start from this run's weights (same algorithm and observation mode), e.g. a "
+        "pooled DAgger fit of scripts/fit_imitation.py",
     )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)

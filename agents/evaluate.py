@@ -111,6 +111,8 @@ def agent_spec(
             "(its observation space would not match)"
         )
     trained = dict(cfg.get("env_options", {}))
+    # runs from before the decision features were an option (and on by default) had none
+    trained.setdefault("decision_features", False)
     if ROUNDABOUT_OPTIONS & set(given):
         # another roundabout named: the model's own choice of one goes, and so does its
         # id's (RoundaboutRandom-v0 fixes scenario="random")
@@ -271,9 +273,10 @@ def summarise(results: Sequence[EpisodeResult]) -> dict[str, Any]:
 
 
 def paired_difference(a: Sequence[EpisodeResult], b: Sequence[EpisodeResult]) -> dict[str, Any]:
-    """``b`` minus ``a`` on the same seeds: collision rate and time to exit, 95% intervals.
+    """``b`` minus ``a`` on the same seeds, with 95% bootstrap intervals.
 
-    Time to exit is compared on the seeds both agents finished.
+    Success and collision rates, harsh-braking events per episode and time to exit (on
+    the seeds both agents finished).
     """
     if [r.seed for r in a] != [r.seed for r in b]:
         raise ValueError("paired comparison needs the same seeds in the same order")
@@ -287,8 +290,19 @@ def paired_difference(a: Sequence[EpisodeResult], b: Sequence[EpisodeResult]) ->
         (x.time, y.time) for x, y in zip(a, b, strict=True) if x.outcome == y.outcome == "success"
     ]
     dt = np.array([y - x for x, y in both])
+    suc = np.array(
+        [
+            float(y.outcome == "success") - float(x.outcome == "success")
+            for x, y in zip(a, b, strict=True)
+        ]
+    )
+    harsh = np.array([float(y.harsh_events - x.harsh_events) for x, y in zip(a, b, strict=True)])
     return {
         "seeds": len(col),
+        "success_rate_difference": float(suc.mean()) if len(suc) else math.nan,
+        "success_rate_difference_ci95": list(bootstrap(suc, np.mean)),
+        "harsh_braking_difference": float(harsh.mean()) if len(harsh) else math.nan,
+        "harsh_braking_difference_ci95": list(bootstrap(harsh, np.mean)),
         "collision_rate_difference": float(col.mean()) if len(col) else math.nan,
         "collision_rate_difference_ci95": list(bootstrap(col, np.mean)),
         "both_succeeded": len(dt),

@@ -8,6 +8,7 @@ A run directory holds everything a run makes::
     runs/NAME/best/            the best model of the periodic evaluations
     runs/NAME/checkpoints/     a checkpoint every ``checkpoint_every`` steps
     runs/NAME/evaluations.npz  the periodic evaluations (SB3's EvalCallback)
+    runs/NAME/imitation.npz    with imitation: the DAgger labels (agents.imitation)
     runs/NAME/tb/              TensorBoard logs, when tensorboard is installed
 
 With ``engine="rllib"`` the run is RLlib's (:mod:`agents.on_ray` lists its files).
@@ -40,6 +41,7 @@ ALGOS = ("ppo", "sac", "dqn")
 ENGINES = ("sb3", "rllib")
 CONFIG = "config.json"
 MODEL = "model.zip"
+IMITATION_DATA = "imitation.npz"
 
 #: Fixed divisors of the observation components (see RoundaboutEnv's docstring).
 EGO_SCALE = np.array([10.0, 100.0, 100.0, 1.0, 3.0], dtype=np.float32)
@@ -47,6 +49,23 @@ NEIGHBOUR_SCALE = np.array(
     [1.0, 50.0, 50.0, 1.0, 1.0, 10.0, 1.0, 1.0, 1.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0],
     dtype=np.float32,
 )
+#: ... of the neighbour intent (a probability) ...
+INTENT_SCALE = np.array([1.0], dtype=np.float32)
+#: ... and of the decision features: times (s) and the braking margin (m) by 10, the
+#: probability by 1.
+EGO_DECISION_SCALE = np.array([10.0, 10.0, 10.0], dtype=np.float32)
+NEIGHBOUR_DECISION_SCALE = np.array([10.0, 1.0], dtype=np.float32)
+
+
+def observation_scales(config: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(ego, neighbour row) divisors for an env of ``config``'s layout."""
+    ego, row = [EGO_SCALE], [NEIGHBOUR_SCALE]
+    if config.neighbour_intent:
+        row.append(INTENT_SCALE)
+    if config.decision_features:
+        ego.append(EGO_DECISION_SCALE)
+        row.append(NEIGHBOUR_DECISION_SCALE)
+    return np.concatenate(ego), np.concatenate(row)
 
 
 class TrainingError(ValueError):
@@ -59,16 +78,18 @@ class ScaledObservation(gym.ObservationWrapper[Any, Any, Any]):
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         super().__init__(env)
         space = env.observation_space
-        k = env.unwrapped.config.neighbours  # type: ignore[attr-defined]
+        config = env.unwrapped.config  # type: ignore[attr-defined]
+        k = config.neighbours
+        ego, row = observation_scales(config)
         if isinstance(space, spaces.Dict):
-            self._scale: Any = {"ego": EGO_SCALE, "neighbours": NEIGHBOUR_SCALE[None, :]}
+            self._scale: Any = {"ego": ego, "neighbours": row[None, :]}
             self.observation_space = spaces.Dict(
                 {key: self._scaled_box(sub, self._scale[key]) for key, sub in space.spaces.items()}
             )
         else:
             if not isinstance(space, spaces.Box):
                 raise TypeError(f"cannot scale observations of {space}")
-            self._scale = np.concatenate([EGO_SCALE, np.tile(NEIGHBOUR_SCALE, k)])
+            self._scale = np.concatenate([ego, np.tile(row, k)])
             self.observation_space = self._scaled_box(space, self._scale)
 
     @staticmethod
@@ -119,6 +140,13 @@ class TrainConfig:
         engine: ``sb3`` (stable-baselines3) or ``rllib`` (Ray RLlib, PPO only).
         ray_address: The Ray cluster an RLlib run joins (None: ``RAY_ADDRESS``, else
             a local Ray).
+        imitation: DAgger from a scripted teacher before the reinforcement learning
+            (:mod:`agents.imitation`; PPO and DQN), or None.
+        hyperparameters: Settings that replace :func:`hyperparameters`' (constructor
+            keywords of the algorithm, e.g. ``learning_rate``).
+        init_from: A run (or model file) of the same algorithm and observation mode whose
+            weights the run starts from (e.g. a pooled DAgger fit), or None. Its
+            settings are kept but for those in ``hyperparameters``; its network too.
     """
 
     algo: str
@@ -135,6 +163,9 @@ class TrainConfig:
     progress: bool = True
     engine: str = "sb3"
     ray_address: str | None = None
+    imitation: Any = None
+    hyperparameters: tuple[tuple[str, Any], ...] = ()
+    init_from: str | None = None
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -147,8 +178,13 @@ class TrainConfig:
             raise TrainingError(f"unknown algorithm {self.algo!r}; use one of {ALGOS}")
         for name in ("timesteps", "n_envs"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise TrainingError(f"{name} must be a positive integer, got {v!r}")
+            # with imitation, 0 steps of reinforcement learning is a run: the teacher's copy
+            least = 0 if name == "timesteps" and self.imitation is not None else 1
+            if isinstance(v, bool) or not isinstance(v, int) or v < least:
+                raise TrainingError(
+                    f"{name} must be an integer >= {least}, got {v!r}"
+                    + (" (0 only with imitation)" if name == "timesteps" else "")
+                )
         for name in ("eval_every", "eval_episodes", "checkpoint_every"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -163,6 +199,25 @@ class TrainConfig:
         if given.get("obs_mode", self.obs_mode) != self.obs_mode:
             raise TrainingError("give the observation mode with --obs-mode, not as an env option")
         check_env_id(self.env_id, TrainingError)
+        if self.imitation is not None and (self.algo == "sac" or self.engine != "sb3"):
+            raise TrainingError("imitation needs discrete actions: --algo ppo or dqn, engine sb3")
+        if self.hyperparameters:
+            import inspect
+
+            known = set(inspect.signature(_algo_class(self.algo).__init__).parameters)
+            known -= {"self", "policy", "env", "seed", "verbose", "tensorboard_log", "device"}
+            bad = sorted({k for k, _ in self.hyperparameters} - known)
+            if bad:
+                raise TrainingError(
+                    f"unknown {self.algo} hyperparameter(s) {bad}; known: {sorted(known)}"
+                )
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The algorithm's settings: :func:`hyperparameters` with the run's own over them."""
+        out = hyperparameters(self.algo, self.n_envs)
+        out.update(dict(self.hyperparameters))
+        return out
 
     @property
     def options(self) -> dict[str, Any]:
@@ -170,6 +225,8 @@ class TrainConfig:
         opts = dict(self.env_options)
         opts["obs_mode"] = self.obs_mode
         opts["action_type"] = "continuous" if self.algo == "sac" else "discrete"
+        # recorded in config.json, so a model keeps its layout if the default changes
+        opts.setdefault("decision_features", True)
         return opts
 
 
@@ -238,6 +295,12 @@ def _vec_env(cfg: TrainConfig, n: int, seed: int) -> Any:
     return vec
 
 
+#: Training environments are seeded from here on (1000 apart per training seed), so no
+#: training episode starts like an evaluation seed (0-199 in the README's experiments) or
+#: the periodic evaluations' (10000 + seed).
+TRAIN_SEED_BASE = 1_000_000
+
+
 def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     """Train (or resume) a run; returns its saved config document.
 
@@ -286,13 +349,16 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
 
         return train_rllib(cfg, out, doc, resume, cfg.ray_address)
     algo_cls = _algo_class(cfg.algo)
-    envs = _vec_env(cfg, cfg.n_envs, cfg.seed)
+    envs = _vec_env(cfg, cfg.n_envs, TRAIN_SEED_BASE + 1000 * cfg.seed)
     eval_env = _vec_env(cfg, 1, cfg.seed + 10_000) if cfg.eval_every else None
     tb = str(out / "tb") if importlib.util.find_spec("tensorboard") is not None else None
     try:
         if resume:
             model = algo_cls.load(_resume_file(out), env=envs, tensorboard_log=tb)
             done_before = int(model.num_timesteps)
+        elif cfg.init_from is not None:
+            model = _load_start(cfg, envs, tb)
+            done_before = 0
         else:
             model = algo_cls(
                 "MultiInputPolicy"
@@ -302,11 +368,18 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
                 seed=cfg.seed,
                 verbose=0,
                 tensorboard_log=tb,
-                **hyperparameters(cfg.algo, cfg.n_envs),
+                **cfg.settings,
             )
             done_before = 0
         doc = _config_doc(cfg, envs, prior)
+        if cfg.init_from is not None and not resume:
+            start = load_run_config(Path(cfg.init_from)).get("hyperparameters", {})
+            doc["hyperparameters"] = {**start, **dict(cfg.hyperparameters)}
         write_json(doc, cfg_path)
+        if cfg.imitation is not None and not resume:
+            doc["imitation"] = _imitate(cfg, model, envs)
+            doc["wall_seconds"] = float(doc["wall_seconds"]) + doc["imitation"]["wall_seconds"]
+            write_json(doc, cfg_path)
         callbacks: list[Any] = []
         per_env = max(1, cfg.n_envs)
         if cfg.checkpoint_every:
@@ -358,6 +431,63 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             eval_env.close()
 
 
+def _load_start(cfg: TrainConfig, envs: Any, tb: str | None) -> Any:
+    """The model of ``cfg.init_from``, for ``envs``, with the run's own settings over its."""
+    src = Path(str(cfg.init_from))
+    try:
+        doc = load_run_config(src)
+    except Exception as exc:  # EvaluationError: missing or unreadable
+        raise TrainingError(f"--init-from: {exc}") from None
+    for key in ("algo", "obs_mode"):
+        if doc[key] != getattr(cfg, key):
+            raise TrainingError(
+                f"--init-from {src}: trained with {key}={doc[key]!r}, not {getattr(cfg, key)!r}"
+            )
+    file = src / MODEL if src.is_dir() else src
+    over = {k: v for k, v in cfg.hyperparameters if k != "policy_kwargs"}
+    try:
+        model = _algo_class(cfg.algo).load(
+            str(file), env=envs, tensorboard_log=tb, device="cpu", custom_objects=over
+        )
+    except (OSError, ValueError) as exc:  # a missing file, or other spaces
+        raise TrainingError(f"--init-from {src}: cannot start from it ({exc})") from None
+    model.set_random_seed(cfg.seed)
+    return model
+
+
+def _imitate(cfg: TrainConfig, model: Any, envs: Any) -> dict[str, Any]:
+    """DAgger from the run's teacher (:mod:`agents.imitation`); the record for config.json."""
+    from agents.imitation import imitate
+    from roundabout_env.config import RoundaboutConfig
+
+    t0 = time.perf_counter()
+
+    def log(entry: dict[str, Any]) -> None:
+        if cfg.progress:
+            print(
+                f"imitation round {entry['round']}: {entry['labels']} labels, driven "
+                f"{entry['success']} success / {entry['collision']} collision / "
+                f"{entry['timeout']} timeout, fit accuracy {entry['accuracy']:.3f}",
+                flush=True,
+            )
+
+    got = imitate(
+        model,
+        envs,
+        RoundaboutConfig.from_options(cfg.options),
+        cfg.imitation,
+        cfg.seed,
+        log,
+        data_path=Path(cfg.out) / IMITATION_DATA,
+    )
+    return {
+        **dataclasses.asdict(cfg.imitation),
+        "steps": got["steps"],
+        "rounds_record": got["rounds"],
+        "wall_seconds": time.perf_counter() - t0,
+    }
+
+
 def _config_doc(cfg: TrainConfig, envs: Any, prior: dict[str, Any] | None) -> dict[str, Any]:
     doc = dict(prior or {})
     doc.update(
@@ -370,7 +500,8 @@ def _config_doc(cfg: TrainConfig, envs: Any, prior: dict[str, Any] | None) -> di
             "timesteps": cfg.timesteps,
             "n_envs": cfg.n_envs,
             "seed": cfg.seed,
-            "hyperparameters": hyperparameters(cfg.algo, cfg.n_envs),
+            "hyperparameters": cfg.settings,
+            "init_from": cfg.init_from,
             "wrappers": ["ScaledObservation"],
             "observation_space": str(envs.observation_space),
             "action_space": str(envs.action_space),

@@ -104,6 +104,11 @@ class RoundaboutConfig:
         neighbour_intent: Add to each neighbour's row the probability that it leaves (or
             is past, or more than 60 m of route away) before the ego's entry; off by default
             so that the observation of models trained before it keeps its size.
+        decision_features: Add the gap-acceptance features (on by default): the ego's
+            time to its yield line and entry point under a go plan, and each neighbour's
+            time to the ego's entry point and probability of passing it first
+            (:mod:`roundabout_env.envs.decision`). ``False`` gives the layout of before
+            (5 + 15 K), which models trained before it need.
         obs_mode: ``truth``, ``measured`` or ``predicted``.
         obs_format: ``box`` (one flat vector) or ``dict``.
         action_type: ``discrete`` (brake hard, brake, keep, accelerate) or ``continuous``.
@@ -136,6 +141,7 @@ class RoundaboutConfig:
     indicator_false: float = _INDICATOR_DEFAULTS.false_rate
     neighbours: int = 6
     neighbour_intent: bool = False
+    decision_features: bool = True
     obs_mode: ObsMode = "truth"
     obs_format: Literal["box", "dict"] = "box"
     action_type: ActionType = "discrete"
@@ -190,6 +196,10 @@ class RoundaboutConfig:
             or self.neighbours < 1
         ):
             raise ConfigError(f"option 'neighbours' must be an int >= 1, got {self.neighbours!r}")
+        if not isinstance(self.decision_features, bool):
+            raise ConfigError(
+                f"option 'decision_features' must be true or false, got {self.decision_features!r}"
+            )
         if not isinstance(self.neighbour_intent, bool):
             raise ConfigError(
                 f"option 'neighbour_intent' must be true or false, got {self.neighbour_intent!r}"

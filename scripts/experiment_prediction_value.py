@@ -1,15 +1,21 @@
 """Experiment: what is the prediction stack worth to an ego agent?
 
-Trains PPO in each observation mode (``truth``, ``measured``, ``predicted``), several
-training seeds each, then evaluates on the same evaluation seeds: the scripted gap
-acceptance agent on the prediction stack (``scripted-predictive``), the same agent on
-measurements with constant-velocity extrapolation (``scripted-cv``), the cautious
-baseline and every PPO model. Writes the table as Markdown, the full results as JSON and
-a bar chart. Runs that are already trained (a ``config.json`` with its timesteps done)
-are reused, so a second call only evaluates. Usage::
+Trains in each observation mode (``truth``, ``measured``, ``predicted``), several
+training seeds each, with the same budget: DAgger from the scripted gap-acceptance agent
+reading that mode's scene (``--imitation-rounds`` x ``--imitation-episodes`` episodes,
+:mod:`agents.imitation`), then ``--timesteps`` of PPO (``--timesteps 0``: none; with
+``--imitation-rounds 0``, PPO alone as before). Then evaluates on the same evaluation
+seeds: the scripted gap acceptance agent on the prediction stack (``scripted-predictive``),
+the same agent on measurements with constant-velocity extrapolation (``scripted-cv``), the
+cautious baseline and every trained model; on ``Roundabout-v0``, where they were trained,
+and without retraining on each ``--transfer`` env. Writes the table as Markdown, the full
+results as JSON and a bar chart per env. Runs that are already trained (a ``config.json``
+with its timesteps done) are reused, so a second call only evaluates. Usage::
 
-    python scripts/experiment_prediction_value.py [--timesteps 40000] [--train-seeds 0,1]
-        [--episodes 200] [--out runs/experiment]
+    python scripts/experiment_prediction_value.py [--timesteps 0] [--train-seeds 0,1,2]
+        [--imitation-rounds 5] [--imitation-episodes 50] [--episodes 200]
+        [--transfer-episodes 100]
+        [--transfer RoundaboutThreeArm-v0,RoundaboutTwoLane-v0] [--out runs/experiment]
 """
 
 from __future__ import annotations
@@ -20,9 +26,13 @@ import time
 from pathlib import Path
 
 from agents.evaluate import agent_spec, evaluate, plot, report, table, write_json
+from agents.imitation import ImitationConfig
 from agents.train import TrainConfig, train
 
 MODES = ("truth", "measured", "predicted")
+#: The policy network: two layers of 128 (the default 64-64 fitted the teacher's labels
+#: to 91% after six DAgger rounds in a trial).
+NET = (128, 128)
 SCRIPTED = ("scripted-predictive", "scripted-cv", "cautious")
 
 
@@ -34,10 +44,39 @@ def _trained(run: Path, timesteps: int) -> bool:
     return int(doc.get("trained_timesteps", 0)) >= timesteps and (run / "model.zip").exists()
 
 
+def _paired_rows(doc: dict) -> str:
+    pairs = []
+    for pair, d in doc.get("paired", {}).items():
+        lo, hi = d["time_to_exit_difference_ci95"]
+        clo, chi = d["collision_rate_difference_ci95"]
+        slo, shi = d.get("success_rate_difference_ci95", (float("nan"), float("nan")))
+        pairs.append(
+            f"| {pair} | {100 * d.get('success_rate_difference', float('nan')):+.1f} "
+            f"[{100 * slo:+.1f}, {100 * shi:+.1f}] | "
+            f"{100 * d['collision_rate_difference']:+.1f} [{100 * clo:+.1f}, "
+            f"{100 * chi:+.1f}] | {d['time_to_exit_difference']:+.2f} [{lo:+.2f}, {hi:+.2f}] "
+            f"| {d['both_succeeded']} |"
+        )
+    return (
+        "\n\nPaired differences against the first agent (same seeds; 95% bootstrap CI):\n\n"
+        "| pair | success, pp | collision rate, pp | time to exit, s | seeds both finished |\n"
+        "|---|---|---|---|---|\n" + "\n".join(pairs) + "\n"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--timesteps", type=int, default=40_000)
-    ap.add_argument("--train-seeds", default="0,1")
+    ap.add_argument("--timesteps", type=int, default=0, help="PPO steps after the imitation")
+    ap.add_argument("--train-seeds", default="0,1,2")
+    ap.add_argument("--imitation-rounds", type=int, default=5, help="0: no imitation")
+    ap.add_argument("--imitation-episodes", type=int, default=50)
+    ap.add_argument("--transfer", default="RoundaboutThreeArm-v0,RoundaboutTwoLane-v0")
+    ap.add_argument("--transfer-episodes", type=int, default=100)
+    ap.add_argument(
+        "--train-only", default=None, metavar="MODES",
+        help="train the runs of these modes (comma-separated) and stop: to train in "
+        "several processes, then evaluate with a call without it",
+    )  # fmt: skip
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--n-envs", type=int, default=2)
     ap.add_argument("--workers", type=int, default=2)
@@ -46,11 +85,25 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     seeds = [int(s) for s in args.train_seeds.split(",")]
-    runs: list[Path] = []
-    for mode in MODES:
+    imitation = None
+    if args.imitation_rounds > 0:
+        imitation = ImitationConfig(
+            teacher="scripted-predictive",
+            rounds=args.imitation_rounds,
+            episodes=args.imitation_episodes,
+        )
+    method = "dagger" if imitation is not None else "ppo"
+    if imitation is not None and args.timesteps > 0:
+        method = "dagger-ppo"
+    runs = [out / f"{method}-{mode}-s{seed}" for mode in MODES for seed in seeds]
+    # predicted first: the slowest mode, and the one whose models are shipped
+    train_modes = MODES if args.train_only is None else tuple(args.train_only.split(","))
+    unknown = sorted(set(train_modes) - set(MODES))
+    if unknown:
+        raise SystemExit(f"--train-only: unknown mode(s) {unknown}; the modes are {MODES}")
+    for mode in sorted(train_modes, key=lambda m: m != "predicted"):
         for seed in seeds:
-            run = out / f"ppo-{mode}-s{seed}"
-            runs.append(run)
+            run = out / f"{method}-{mode}-s{seed}"
             if _trained(run, args.timesteps):
                 print(f"{run}: trained already")
                 continue
@@ -64,58 +117,66 @@ def main() -> None:
                 eval_every=0,
                 checkpoint_every=10_000,
                 progress=False,
+                imitation=imitation,
+                hyperparameters=(("policy_kwargs", {"net_arch": list(NET)}),),
             )
             t0 = time.perf_counter()
-            doc = train(cfg, resume=(run / "config.json").exists())
+            doc = train(cfg, resume=(run / "config.json").exists() and imitation is None)
             print(
-                f"{run}: {doc['trained_timesteps']} steps in {time.perf_counter() - t0:.0f} s",
+                f"{run}: {doc.get('imitation', {}).get('steps', 0)} imitation steps, "
+                f"{doc['trained_timesteps']} PPO steps in {time.perf_counter() - t0:.0f} s",
                 flush=True,
             )
-    eval_seeds = list(range(args.episodes))
-    names = [*SCRIPTED, *(str(r) for r in runs)]
-    specs = {n: agent_spec(n) for n in names}
-    results = {}
-    for name, spec in specs.items():
-        t0 = time.perf_counter()
-        results[name] = evaluate(spec, eval_seeds, workers=args.workers)
-        print(f"evaluated {name} ({spec.obs_mode}) in {time.perf_counter() - t0:.0f} s", flush=True)
-    doc = report(results, specs)
-    doc["training"] = {
-        str(r): {
-            k: json.loads((r / "config.json").read_text())[k]
-            for k in ("obs_mode", "seed", "trained_timesteps", "wall_seconds")
+    if args.train_only is not None:
+        return
+    training = {}
+    for r in runs:
+        d = json.loads((r / "config.json").read_text())
+        training[str(r)] = {
+            "obs_mode": d["obs_mode"],
+            "seed": d["seed"],
+            "imitation_steps": d.get("imitation", {}).get("steps", 0),
+            "trained_timesteps": d["trained_timesteps"],
+            "wall_seconds": d["wall_seconds"],
         }
-        for r in runs
-    }
-    md = table(doc)
-    pairs = []
-    for pair, d in doc.get("paired", {}).items():
-        lo, hi = d["time_to_exit_difference_ci95"]
-        clo, chi = d["collision_rate_difference_ci95"]
-        pairs.append(
-            f"| {pair} | {100 * d['collision_rate_difference']:+.1f} [{100 * clo:+.1f}, "
-            f"{100 * chi:+.1f}] | {d['time_to_exit_difference']:+.2f} [{lo:+.2f}, {hi:+.2f}] "
-            f"| {d['both_succeeded']} |"
-        )
-    md += (
-        "\n\nPaired differences against the first agent (same seeds; 95% bootstrap CI):\n\n"
-        "| pair | collision rate, pp | time to exit, s | seeds both finished |\n"
-        "|---|---|---|---|\n" + "\n".join(pairs) + "\n"
-    )
+    names = [*SCRIPTED, *(str(r) for r in runs)]
+    envs = ["Roundabout-v0", *[e for e in args.transfer.split(",") if e]]
+    md_all = ""
+    docs = {}
+    for env_id in envs:
+        specs = {n: agent_spec(n, env_id=env_id) for n in names}
+        count = args.episodes if env_id == "Roundabout-v0" else args.transfer_episodes
+        eval_seeds = list(range(count))
+        results = {}
+        for name, spec in specs.items():
+            t0 = time.perf_counter()
+            results[name] = evaluate(spec, eval_seeds, workers=args.workers)
+            print(
+                f"{env_id}: evaluated {name} ({spec.obs_mode}) in {time.perf_counter() - t0:.0f} s",
+                flush=True,
+            )
+        doc = report(results, specs)
+        doc["training"] = training
+        docs[env_id] = doc
+        tag = env_id.removesuffix("-v0")
+        md_all += f"\n### {env_id}\n\n" + table(doc) + _paired_rows(doc)
+        write_json(doc, out / f"results-{tag}.json")
+        plot(doc, out / f"results-{tag}.png")
     train_rows = "\n".join(
-        f"| {r} | {t['obs_mode']} | {t['trained_timesteps']} | {t['wall_seconds'] / 60:.1f} |"
-        for r, t in doc["training"].items()
+        f"| {r} | {t['obs_mode']} | {t['imitation_steps']} | {t['trained_timesteps']} | "
+        f"{t['wall_seconds'] / 60:.1f} |"
+        for r, t in training.items()
     )
-    md += (
-        "\nTraining (PPO, this machine):\n\n| run | obs | steps | minutes |\n|---|---|---|---|\n"
+    md_all += (
+        "\nTraining (this machine): imitation steps are the DAgger episodes' decision steps,"
+        " PPO steps those of reinforcement learning after them.\n\n"
+        "| run | obs | imitation steps | PPO steps | minutes |\n|---|---|---|---|---|\n"
         + train_rows
         + "\n"
     )
-    (out / "results.md").write_text(md)
-    write_json(doc, out / "results.json")
-    plot(doc, out / "results.png")
-    print(md)
-    print(f"-> {out}/results.md, results.json, results.png")
+    (out / "results.md").write_text(md_all)
+    print(md_all)
+    print(f"-> {out}/results.md, results-*.json, results-*.png")
 
 
 if __name__ == "__main__":

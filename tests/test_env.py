@@ -35,7 +35,7 @@ def test_dict_observations_pass_the_checker() -> None:
             warnings.simplefilter("error")
             check_env(env.unwrapped, skip_render_check=True)
         obs, _ = env.reset(seed=3)
-        assert set(obs) == {"ego", "neighbours"} and obs["neighbours"].shape == (6, 15)
+        assert set(obs) == {"ego", "neighbours"} and obs["neighbours"].shape == (6, 17)
     finally:
         env.close()
 
@@ -134,6 +134,7 @@ def test_bad_actions_and_call_order_are_clear_errors() -> None:
         ({"obs_mode": "magic"}, "obs_mode"),
         ({"neighbours": 0}, "neighbours"),
         ({"neighbour_intent": "yes"}, "option 'neighbour_intent' must be true or false"),
+        ({"decision_features": 1}, "option 'decision_features' must be true or false"),
         ({"decision_period": 0.25}, "multiple of 'step_length'"),
         ({"scenario": "nowhere"}, "scenario"),
         ({"reward": {"speed": 1.0}}, "unknown reward weight"),
@@ -192,7 +193,7 @@ def test_vectorised_one_sumo_per_process() -> None:
     envs = gym.make_vec("Roundabout-v0", num_envs=2, vectorization_mode="async", warmup=10.0)
     try:
         obs, _ = envs.reset(seed=[1, 2])
-        assert obs.shape == (2, 95) and not np.array_equal(obs[0], obs[1])
+        assert obs.shape == (2, 8 + 6 * 17) and not np.array_equal(obs[0], obs[1])
         obs, reward, *_ = envs.step(np.array([2, 3]))
         assert reward.shape == (2,)
     finally:
@@ -211,7 +212,7 @@ def test_vectorised_one_sumo_per_process() -> None:
         obs = vec.reset()
         obs, reward, done, _ = vec.step(np.array([2, 2]))
         assert done.shape == (2,)
-        assert obs.shape == (2, 95) and reward.shape == (2,)
+        assert obs.shape == (2, 8 + 6 * 17) and reward.shape == (2,)
     finally:
         vec.close()
 
@@ -363,7 +364,7 @@ def test_predicted_neighbour_rows_follow_the_sumo_truth() -> None:
                 if car in truth.ids:
                     j = truth.index(car)
                     errors.append(float(np.hypot(*(scene.xy[i] - truth.xy[j]))))
-            rows = obs[5:].reshape(-1, 15)
+            rows = obs[8:].reshape(-1, 17)
             rows = rows[rows[:, 0] == 1]
             # each present row is one car of the scene, in the ego frame
             rel = scene.xy - truth.xy[ego]
@@ -472,8 +473,8 @@ def test_neighbour_intent_is_one_more_column_from_the_route_hypotheses(obs_mode:
                    ego_route=(2, 0))  # fmt: skip
     plain = gym.make("Roundabout-v0", obs_mode=obs_mode, warmup=30.0, ego_route=(2, 0))
     try:
-        assert env.observation_space.shape == (5 + 6 * 16,)
-        assert plain.observation_space.shape == (5 + 6 * 15,)
+        assert env.observation_space.shape == (8 + 6 * 18,)
+        assert plain.observation_space.shape == (8 + 6 * 17,)
         obs, info = env.reset(seed=3)
         inner = env.unwrapped
         fc = Forecaster(inner.road)
@@ -493,7 +494,7 @@ def test_neighbour_intent_is_one_more_column_from_the_route_hypotheses(obs_mode:
             if lane is None:
                 np.testing.assert_array_equal(leave, 1.0)
             between += int(np.any((leave > 0.01) & (leave < 0.99)))
-            rows = obs[5:].reshape(6, 16)
+            rows = obs[8:].reshape(6, 18)
             present = rows[:, 0] == 1
             assert np.all((rows[present, 15] >= 0) & (rows[present, 15] <= 1))
             obs, _, term, trunc, info = env.step(2)
@@ -503,3 +504,52 @@ def test_neighbour_intent_is_one_more_column_from_the_route_hypotheses(obs_mode:
     finally:
         env.close()
         plain.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["truth", "predicted"])
+def test_decision_features_follow_the_scene_and_the_route(obs_mode: str) -> None:
+    """The env's gap-acceptance columns are those of its own scene and the ego's route.
+
+    Recomputed here from ``info`` alone: the yield line and the entry point's arc length
+    along ``route_xy`` (the entry point projected by hand), the scene's hypotheses.
+    """
+    from roundabout_env.envs.decision import decision_features, go_time
+
+    env = gym.make("Roundabout-v0", obs_mode=obs_mode, warmup=30.0, ego_route=(2, 0))
+    old = gym.make("Roundabout-v0", obs_mode=obs_mode, warmup=30.0, decision_features=False)
+    try:
+        assert env.observation_space.shape == (8 + 6 * 17,)
+        assert old.observation_space.shape == (5 + 6 * 15,)
+        obs, info = env.reset(seed=5)
+        firsts = 0
+        for _ in range(40):
+            ego, scene = info["ego"], info["predictions"]
+            pts = ego.route_xy
+            arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+            fine = np.linspace(0.0, arc[-1], 20001)
+            line = np.column_stack(
+                [np.interp(fine, arc, pts[:, 0]), np.interp(fine, arc, pts[:, 1])]
+            )
+            s_entry = fine[np.argmin(np.hypot(*(line - ego.entry_point).T))]
+            to_entry = s_entry - ego.route_position
+            to_yield = ego.ring_position - ego.route_position
+            want_ego, want_rows = decision_features(
+                scene, ego.entry_point, to_yield, to_entry, ego.speed
+            )
+            np.testing.assert_allclose(obs[5:8], want_ego, atol=0.02)
+            assert obs[5] == pytest.approx(go_time(float(obs[1]), float(obs[0])), abs=1e-4)
+            rows = obs[8:].reshape(6, 17)
+            c, s = math.cos(ego.heading), math.sin(ego.heading)
+            for row in rows[rows[:, 0] == 1]:
+                # the scene's car at this row's ego-frame position
+                world = ego.xy + row[1] * np.array([c, s]) + row[2] * np.array([-s, c])
+                j = int(np.argmin(np.hypot(*(scene.xy - world).T)))
+                np.testing.assert_allclose(row[15:], want_rows[j], atol=0.02)
+                firsts += int(row[16] > 0.5)
+            obs, _, term, trunc, info = env.step(2 if ego.speed < 6.0 else 1)
+            if term or trunc:
+                break
+        assert firsts > 0  # some car did come first in the episode
+    finally:
+        env.close()
+        old.close()

@@ -9,6 +9,7 @@ import pytest
 
 from roundabout_env.config import RewardWeights, RoundaboutConfig
 from roundabout_env.envs.actions import ActionDecoder
+from roundabout_env.envs.decision import NEVER, decision_features, go_time, reach_time
 from roundabout_env.envs.observation import NEIGHBOUR_FEATURES, ObservationEncoder
 from roundabout_env.envs.perception import MeasuredPerception, Perception
 from roundabout_env.envs.rewards import SUCCESS_DISTANCE, reached_exit, reward_terms, terminated
@@ -86,6 +87,95 @@ def test_encoder_rows_are_the_nearest_cars_in_the_ego_frame() -> None:
     np.testing.assert_allclose(rows[1], a_row, atol=1e-5)
     np.testing.assert_array_equal(rows[2], 0.0)  # padding
     assert enc.space.contains(obs)
+
+
+def test_decision_features_are_appended_to_the_ego_and_each_row() -> None:
+    enc = ObservationEncoder(neighbours=3, horizon=3.0, obs_format="box", decision=True)
+    ego_features = np.array([7.0, 50.0, 90.0, 0.0, 2.0])
+    ego_extra, rows_extra = np.array([4.0, 5.0, -3.0]), np.array([[1.5, 0.7], [NEVER, 0.0]])
+    obs = enc.encode(ego_features, np.array([10.0, 5.0]), math.pi / 2, _scene(),
+                     (ego_extra, rows_extra))  # fmt: skip
+    assert obs.shape == (8 + 3 * 17,) and enc.space.contains(obs)
+    np.testing.assert_array_equal(obs[:8], [7.0, 50.0, 90.0, 0.0, 2.0, 4.0, 5.0, -3.0])
+    rows = obs[8:].reshape(3, 17)
+    # scene order A, B; B is the nearest and comes first, with its own decision columns
+    np.testing.assert_allclose(rows[0, 15:], [NEVER, 0.0])
+    np.testing.assert_allclose(rows[1, 15:], [1.5, 0.7])
+    b_row = [1, 0, 10, 0, 1, 0.0, 0.5, 0.6, 0.9, 0, 10, 0, 10, 0, 10]
+    np.testing.assert_allclose(rows[0, :15], b_row, atol=1e-5)
+    np.testing.assert_array_equal(rows[2], 0.0)
+    with pytest.raises(ValueError, match="decision features"):
+        enc.encode(ego_features, np.array([10.0, 5.0]), math.pi / 2, _scene())
+
+
+def test_go_plan_times_by_hand() -> None:
+    # from rest at 2 m/s^2: 9 m in sqrt(2 * 9 / 2) = 3 s
+    assert go_time(9.0, 0.0) == pytest.approx(3.0)
+    # from rest, 50 m: 4.5 s to reach 9 m/s over 20.25 m, then 29.75 m at 9 m/s
+    assert go_time(50.0, 0.0) == pytest.approx(4.5 + 29.75 / 9.0)
+    # at 9 m/s already: 45 m in 5 s; faster than the plan's speed, it keeps its own
+    assert go_time(45.0, 9.0) == pytest.approx(5.0)
+    assert go_time(60.0, 12.0) == pytest.approx(5.0)
+    # from 5 m/s, 9.75 m: 5 t + t^2 = 9.75 -> t = 1.5 s (before reaching 9 m/s at 2 s)
+    assert go_time(9.75, 5.0) == pytest.approx(1.5)
+    assert go_time(-3.0, 5.0) == 0.0 and go_time(0.0, 0.0) == 0.0
+    assert go_time(500.0, 1.0) == NEVER  # capped
+
+
+def test_reach_time_by_hand() -> None:
+    times = 0.1 * np.arange(1, 31)
+    point = np.array([0.0, 0.0])
+    # 10 m before the point at 4 m/s: within 3.5 m once x > -3.5, after 1.625 s: 1.7 s sampled
+    coming = np.column_stack([-10.0 + 4.0 * times, np.zeros(30)])
+    assert reach_time(coming, times, point) == pytest.approx(1.7)
+    # 20 m before at 5 m/s: still 5 m off at 3 s, closing at 5 m/s: 3 + (5 - 3.5) / 5
+    far = np.column_stack([-20.0 + 5.0 * times, np.zeros(30)])
+    assert reach_time(far, times, point) == pytest.approx(3.3)
+    # going away, or passing by 5 m to the side and already moving off: never
+    away = np.column_stack([5.0 + 4.0 * times, np.zeros(30)])
+    assert reach_time(away, times, point) == NEVER
+    beside = np.column_stack([-2.0 + 4.0 * times, np.full(30, 5.0)])
+    assert reach_time(beside, times, point) == NEVER
+    # in the conflict area already at the first forecast time: now
+    there = np.column_stack([-1.0 + 0.0 * times, np.zeros(30)])
+    assert reach_time(there, times, point) == 0.0
+    # very slow from far: capped
+    slow = np.column_stack([-100.0 + 1.0 * times, np.zeros(30)])
+    assert reach_time(slow, times, point) == NEVER
+
+
+def test_decision_features_sum_the_hypotheses_that_come_first() -> None:
+    times = 0.1 * np.arange(1, 31)
+    coming = np.column_stack([-10.0 + 4.0 * times, np.zeros(30)])  # reaches it at 1.7 s
+    leaving = np.column_stack([-10.0 + 4.0 * times, -4.0 * times])  # turns away
+    late = np.column_stack([-20.0 + 5.0 * times, np.zeros(30)])  # at 3.3 s
+    scene = Scene(
+        ids=("A", "B"),
+        xy=np.array([[-10.0, 0.0], [-20.0, 0.0]]),
+        heading=np.zeros(2),
+        speed=np.array([4.0, 5.0]),
+        std=np.zeros((2, 2)),
+        merge_probability=np.zeros(2),
+        times=times,
+        hypotheses=((("leave", 0.6, leaving), ("stay", 0.4, coming)), (("stay", 1.0, late),)),
+    )
+    # the ego 9 m from its entry point, from rest: there in 3 s; its yield line 4 m nearer
+    ego, rows = decision_features(scene, np.zeros(2), 5.0, 9.0, 0.0)
+    # from rest the braking margin is the whole distance to the yield line
+    np.testing.assert_allclose(ego, [go_time(5.0, 0.0), 3.0, 5.0])
+    # A: its most likely hypothesis leaves (never), but 0.4 of it comes first
+    np.testing.assert_allclose(rows[0], [NEVER, 0.4])
+    # B comes at 3.3 s, after the ego
+    np.testing.assert_allclose(rows[1], [3.3, 0.0])
+    # from 20 m away at 9 m/s the ego is there at 2.2 s: A still first, B not
+    ego, rows = decision_features(scene, np.zeros(2), 16.0, 20.0, 9.0)
+    # 16 m to the yield line at 9 m/s: 81 / 5 = 16.2 m to stop at 2.5 m/s^2
+    assert ego[2] == pytest.approx(16.0 - 16.2)
+    np.testing.assert_allclose(rows[:, 1], [0.4, 0.0])
+    # once past its entry point the gap is taken: nobody comes first
+    ego, rows = decision_features(scene, np.zeros(2), -6.0, -1.0, 8.0)
+    np.testing.assert_allclose(ego, [0.0, 0.0, -6.0 - 64.0 / 5.0])
+    np.testing.assert_array_equal(rows, [[NEVER, 0.0], [NEVER, 0.0]])
 
 
 def test_encoder_keeps_k_clips_and_gives_dicts() -> None:

@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from roundabout_env.envs.decision import EGO_DECISION_FEATURES, NEIGHBOUR_DECISION_FEATURES
 from roundabout_env.scene import Scene
 
 FloatArray = NDArray[np.float64]
@@ -27,6 +28,9 @@ class ObservationEncoder:
         horizon: Forecast horizon, s: rows carry the most likely hypothesis at
             horizon/3, 2 horizon/3 and horizon.
         obs_format: ``box`` (one flat float32 vector) or ``dict`` (``ego``, ``neighbours``).
+        intent: Rows carry the neighbour intent (one more column).
+        decision: The ego and every row carry the gap-acceptance features
+            (:mod:`roundabout_env.envs.decision`): two more of each.
     """
 
     def __init__(
@@ -35,33 +39,50 @@ class ObservationEncoder:
         horizon: float,
         obs_format: Literal["box", "dict"],
         intent: bool = False,
+        decision: bool = False,
     ) -> None:
         self.k = neighbours
         self.horizon = horizon
         self.obs_format = obs_format
         self.intent = intent
-        #: features per neighbour row: 15, or 16 with the neighbour intent
-        self.row = NEIGHBOUR_FEATURES + int(intent)
+        self.decision = decision
+        #: ego features: 5, or 7 with the decision features
+        self.ego = EGO_FEATURES + EGO_DECISION_FEATURES * int(decision)
+        #: features per neighbour row: 15, one more with the intent, two with the decision
+        self.row = NEIGHBOUR_FEATURES + int(intent) + NEIGHBOUR_DECISION_FEATURES * int(decision)
         self.space: spaces.Space[Any]
         if obs_format == "box":
-            n = EGO_FEATURES + self.row * neighbours
+            n = self.ego + self.row * neighbours
             self.space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
         else:
             self.space = spaces.Dict({
-                "ego": spaces.Box(-OBS_BOUND, OBS_BOUND, (EGO_FEATURES,), np.float32),
+                "ego": spaces.Box(-OBS_BOUND, OBS_BOUND, (self.ego,), np.float32),
                 "neighbours": spaces.Box(
                     -OBS_BOUND, OBS_BOUND, (neighbours, self.row), np.float32
                 ),
             })  # fmt: skip
 
     def encode(
-        self, ego_features: FloatArray, ego_xy: FloatArray, ego_heading: float, scene: Scene
+        self,
+        ego_features: FloatArray,
+        ego_xy: FloatArray,
+        ego_heading: float,
+        scene: Scene,
+        decision: tuple[FloatArray, FloatArray] | None = None,
     ) -> Any:
         """The observation of ``ego_features`` (5,) and the K nearest cars of ``scene``.
 
         The rows are in the frame of an ego at ``ego_xy`` (m) heading ``ego_heading`` (rad).
+        ``decision``: the ego's (2,) and the cars' (N, 2) gap-acceptance features
+        (:func:`~roundabout_env.envs.decision.decision_features`), needed with ``decision``.
         """
         feats = self.neighbour_rows(scene, float(ego_xy[0]), float(ego_xy[1]), ego_heading)
+        if self.decision:
+            if decision is None:
+                raise ValueError("this encoder needs the decision features")
+            ego_features = np.concatenate([ego_features, decision[0]])
+            if len(feats):
+                feats = np.column_stack([feats, decision[1]])
         table = np.zeros((self.k, self.row))
         if len(feats):
             order = np.argsort(np.hypot(feats[:, 1], feats[:, 2]))[: self.k]
@@ -76,7 +97,7 @@ class ObservationEncoder:
         """(N, 15) rows (16 with ``intent``) of the cars of ``scene``, scene order, ego frame."""
         n = len(scene.ids)
         if not n:
-            return np.zeros((0, self.row))
+            return np.zeros((0, NEIGHBOUR_FEATURES + int(self.intent)))
         c, sn = math.cos(eh), math.sin(eh)
 
         def frame(px: FloatArray, py: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from predictor.roadmap import RoadMap
 from roundabout_env.config import ConfigError, RoundaboutConfig
 from roundabout_env.envs.actions import ActionDecoder
+from roundabout_env.envs.decision import decision_features
 from roundabout_env.envs.observation import ObservationEncoder
 from roundabout_env.envs.perception import Percept, Perception
 from roundabout_env.envs.render import Renderer
@@ -56,8 +57,10 @@ class RoundaboutEnv(gym.Env[Any, Any]):
     ``a >= 0``, ``a * max_decel`` for ``a < 0`` (normalised, as stable-baselines3 advises).
 
     ## Observation Space
-    ``Box(-inf, inf, (5 + 15 K,), float32)`` (or a ``Dict`` of ``ego`` and ``neighbours``). The
-    layout is the same in every ``obs_mode``, so one agent can be run under each.
+    ``Box(-inf, inf, (8 + 17 K,), float32)`` (or a ``Dict`` of ``ego`` and ``neighbours``). The
+    layout is the same in every ``obs_mode``, so one agent can be run under each. With
+    ``decision_features=False`` it is the layout of before, ``5 + 15 K`` (ego features 0-4,
+    neighbour features 0-14); ``neighbour_intent`` adds one more column to each row.
 
     | index | ego feature | unit |
     |---|---|---|
@@ -66,6 +69,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
     | 2 | distance along the route to its exit (negative once past it) | m |
     | 3 | 1 on the ring or its junctions, else 0 | - |
     | 4 | exits it still passes before its own (counts down as it drives past them) | - |
+    | 5 | time to its yield line under the go plan (0 once past) | s |
+    | 6 | time to its entry point under the go plan (0 once past) | s |
+    | 7 | braking margin: distance to the yield line less the distance to stop at 2.5 m/s^2 | m |
 
     Then for each of the K nearest cars within ``sensor_range`` (nearest first, zeros after):
 
@@ -78,9 +84,19 @@ class RoundaboutEnv(gym.Env[Any, Any]):
     | 6, 7 | standard deviation of its x and y | m |
     | 8 | probability that it is merging now | - |
     | 9-14 | its most likely positions at horizon/3, 2 horizon/3 and horizon, ego frame | m |
-    | 15 | with ``neighbour_intent``: P(it leaves before the ego's entry), see below | - |
+    | 15 | time it reaches the ego's entry point under its most likely hypothesis (10: never) | s |
+    | 16 | probability that it reaches the entry point before the ego under the go plan | - |
+    | 17 | with ``neighbour_intent``: P(it leaves before the ego's entry), see below | - |
 
-    With ``neighbour_intent`` a row has a 16th feature: the probability that the car
+    Features 5-7 and 15-16 are the **decision features** (:mod:`roundabout_env.envs.decision`,
+    which defines them exactly): the go plan accelerates at 2 m/s^2 to 9 m/s from the ego's
+    speed now; a car reaches the entry point when its hypothesis comes within 3.5 m of it;
+    the probability sums the car's hypotheses that do so before the ego would. They come
+    from each mode's own scene: the forecaster's route hypotheses in ``predicted``, one
+    constant-velocity hypothesis in ``truth`` and ``measured``. Once the ego is past its
+    entry point every car's time is 10 and its probability 0.
+
+    With ``neighbour_intent`` a row has one more feature (the last): the probability that the car
     leaves the ring before the ego's entry (or is past it, or more than 60 m of route from
     it), summed over its route hypotheses (``Scene.leave_probability``); 1 once the ego is
     past its entry. ``predicted``: the stack's hypotheses (entry arm, exits passed,
@@ -146,7 +162,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
       ``rgb_array`` frames are 640 x 768 with the episode time, a legend and a view that
       follows the ego. Then: ``net_file`` / ``route_file`` (any SUMO roundabout net) and
       ``RoundaboutRandom-v0``; an ego route on an approach of several edges starts on
-      the edge ``ego_start`` before the ring (it started on the first edge).
+      the edge ``ego_start`` before the ring (it started on the first edge). Then: the
+      decision features, on by default (``decision_features=False``: the layout of before;
+      ``roundabout evaluate`` gives models trained before them that layout).
 
     The parts are in the modules of :mod:`roundabout_env.envs`.
     """
@@ -161,8 +179,9 @@ class RoundaboutEnv(gym.Env[Any, Any]):
             )
         self.render_mode = render_mode
         self._encoder = ObservationEncoder(
-            cfg.neighbours, cfg.horizon, cfg.obs_format, cfg.neighbour_intent
-        )
+            cfg.neighbours, cfg.horizon, cfg.obs_format, cfg.neighbour_intent,
+            cfg.decision_features,
+        )  # fmt: skip
         self._actions = ActionDecoder(cfg.action_type, cfg.max_accel, cfg.max_decel)
         self.observation_space = self._encoder.space
         self.action_space = self._actions.space
@@ -398,7 +417,14 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         self._states, self._percept = states, percept
         ego = self._ego_state(states)
         features = self._route.ego_features(self.road, ego.speed, ego.lane, self._progress)
-        obs = self._encoder.encode(features, ego.xy, ego.heading, percept.scene)
+        decision = None
+        if self.config.decision_features:
+            route = self._route
+            decision = decision_features(
+                percept.scene, route.entry_point, route.to_ring - self._progress,
+                route.to_entry - self._progress, ego.speed,
+            )  # fmt: skip
+        obs = self._encoder.encode(features, ego.xy, ego.heading, percept.scene, decision)
         e = states.index(EGO)
         rest = np.arange(len(states.ids)) != e
         xy, heading, speed = states.xy, states.heading, states.speed

@@ -216,6 +216,21 @@ class EgoRoute:
         out: FloatArray = cached
         return out
 
+    @property
+    def to_entry(self) -> float:
+        """Route distance from the start to the point nearest ``entry_point``, m."""
+        cached = self.__dict__.get("_entry_cache")
+        if cached is None:
+            a, b = self.xy[:-1], self.xy[1:]
+            seg = b - a
+            length2 = np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-12)
+            t = np.clip(np.einsum("ij,ij->i", self.entry_point - a, seg) / length2, 0.0, 1.0)
+            foot = a + t[:, None] * seg
+            k = int(np.argmin(np.hypot(*(foot - self.entry_point).T)))
+            cached = float(self._arc()[k] + t[k] * math.sqrt(length2[k]) - self.start)
+            object.__setattr__(self, "_entry_cache", cached)
+        return float(cached)
+
     def exits_left(self, progress: float) -> float:
         """Exits still to pass before its own after ``progress`` m: those whose branch is ahead."""
         return float(np.count_nonzero(self.exit_marks > progress))
