@@ -24,8 +24,18 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import Any
 
-from agents.evaluate import agent_spec, evaluate, plot, report, table, write_json
+from agents.evaluate import (
+    EpisodeResult,
+    agent_spec,
+    evaluate,
+    paired_difference,
+    plot,
+    report,
+    table,
+    write_json,
+)
 from agents.imitation import ImitationConfig
 from agents.train import TrainConfig, train
 
@@ -44,23 +54,25 @@ def _trained(run: Path, timesteps: int) -> bool:
     return int(doc.get("trained_timesteps", 0)) >= timesteps and (run / "model.zip").exists()
 
 
-def _paired_rows(doc: dict) -> str:
-    pairs = []
-    for pair, d in doc.get("paired", {}).items():
-        lo, hi = d["time_to_exit_difference_ci95"]
-        clo, chi = d["collision_rate_difference_ci95"]
-        slo, shi = d.get("success_rate_difference_ci95", (float("nan"), float("nan")))
-        pairs.append(
-            f"| {pair} | {100 * d.get('success_rate_difference', float('nan')):+.1f} "
-            f"[{100 * slo:+.1f}, {100 * shi:+.1f}] | "
-            f"{100 * d['collision_rate_difference']:+.1f} [{100 * clo:+.1f}, "
-            f"{100 * chi:+.1f}] | {d['time_to_exit_difference']:+.2f} [{lo:+.2f}, {hi:+.2f}] "
-            f"| {d['both_succeeded']} |"
-        )
+def _paired_rows(doc: dict[str, Any]) -> str:
+    nan = (float("nan"), float("nan"))
+
+    def cell(d: dict[str, Any], key: str, scale: float, fmt: str) -> str:
+        lo, hi = d.get(f"{key}_ci95", nan)
+        v = d.get(key, float("nan"))
+        return f"{format(scale * v, fmt)} [{format(scale * lo, fmt)}, {format(scale * hi, fmt)}]"
+
+    pairs = [
+        f"| {pair} | {cell(d, 'success_rate_difference', 100, '+.1f')} | "
+        f"{cell(d, 'collision_rate_difference', 100, '+.1f')} | "
+        f"{cell(d, 'time_to_exit_difference', 1, '+.2f')} | "
+        f"{cell(d, 'harsh_braking_difference', 1, '+.2f')} | {d['both_succeeded']} |"
+        for pair, d in doc.get("paired", {}).items()
+    ]
     return (
         "\n\nPaired differences against the first agent (same seeds; 95% bootstrap CI):\n\n"
-        "| pair | success, pp | collision rate, pp | time to exit, s | seeds both finished |\n"
-        "|---|---|---|---|---|\n" + "\n".join(pairs) + "\n"
+        "| pair | success, pp | collision rate, pp | time to exit, s | harsh brakes/ep "
+        "| seeds both finished |\n|---|---|---|---|---|---|\n" + "\n".join(pairs) + "\n"
     )
 
 
@@ -81,8 +93,21 @@ def main() -> None:
     ap.add_argument("--n-envs", type=int, default=2)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="runs/experiment")
+    ap.add_argument(
+        "--report-only", action="store_true",
+        help="write results.md again from the results-*.json of an earlier call",
+    )  # fmt: skip
     args = ap.parse_args()
     out = Path(args.out)
+    if args.report_only:
+        found = sorted(out.glob("results-*.json"))
+        if not found:
+            raise SystemExit(f"{out}: no results-*.json to report")
+        loaded = [json.loads(p.read_text()) for p in found]
+        docs = {d.get("env_id", p.stem): d for d, p in zip(loaded, found, strict=True)}
+        # Roundabout-v0 first, where the models were trained
+        write_report(out, dict(sorted(docs.items(), key=lambda kv: kv[0] != "Roundabout-v0")))
+        return
     out.mkdir(parents=True, exist_ok=True)
     seeds = [int(s) for s in args.train_seeds.split(",")]
     imitation = None
@@ -141,7 +166,6 @@ def main() -> None:
         }
     names = [*SCRIPTED, *(str(r) for r in runs)]
     envs = ["Roundabout-v0", *[e for e in args.transfer.split(",") if e]]
-    md_all = ""
     docs = {}
     for env_id in envs:
         specs = {n: agent_spec(n, env_id=env_id) for n in names}
@@ -157,11 +181,53 @@ def main() -> None:
             )
         doc = report(results, specs)
         doc["training"] = training
+        doc["env_id"] = env_id
         docs[env_id] = doc
         tag = env_id.removesuffix("-v0")
-        md_all += f"\n### {env_id}\n\n" + table(doc) + _paired_rows(doc)
         write_json(doc, out / f"results-{tag}.json")
         plot(doc, out / f"results-{tag}.png")
+    write_report(out, docs)
+
+
+def mode_pairs(doc: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Paired differences between the modes: each mode's runs against the other's.
+
+    Run k of one mode is paired with run k of the other (same training seed) on every
+    evaluation seed, so three runs each on 200 seeds are 600 pairs.
+    """
+    by_mode: dict[str, list[str]] = {}
+    for name, d in doc["agents"].items():
+        if Path(name).name.startswith(("dagger", "ppo")):
+            by_mode.setdefault(d["obs_mode"], []).append(name)
+    eps = {
+        name: [EpisodeResult(**{**e, "route": tuple(e["route"])}) for e in doc["episodes"][name]]
+        for names in by_mode.values()
+        for name in names
+    }
+    out = {}
+    for a, b in (("truth", "predicted"), ("measured", "predicted"), ("truth", "measured")):
+        ra, rb = sorted(by_mode.get(a, [])), sorted(by_mode.get(b, []))
+        n = min(len(ra), len(rb))
+        if n == 0:
+            continue
+        base = [r for name in ra[:n] for r in eps[name]]
+        other = [r for name in rb[:n] for r in eps[name]]
+        out[f"{b} - {a} ({n} runs each)"] = paired_difference(base, other)
+    return out
+
+
+def write_report(out: Path, docs: dict[str, dict[str, Any]]) -> None:
+    """results.md from the evaluation documents (one per env), and print it."""
+    md_all = ""
+    training: dict[str, Any] = {}
+    for env_id, doc in docs.items():
+        training = doc.get("training", training)
+        pairs = {"paired": mode_pairs(doc)}
+        md_all += f"\n### {env_id}\n\n" + table(doc) + _paired_rows(doc)
+        md_all += _paired_rows(pairs).replace(
+            "against the first agent (same seeds",
+            "between the modes (same training and evaluation seeds",
+        )
     train_rows = "\n".join(
         f"| {r} | {t['obs_mode']} | {t['imitation_steps']} | {t['trained_timesteps']} | "
         f"{t['wall_seconds'] / 60:.1f} |"

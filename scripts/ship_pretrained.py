@@ -1,7 +1,8 @@
 """Copy a trained run's model and config into ``pretrained/NAME`` (what the repo ships).
 
 Only ``model.zip`` and ``config.json`` go (no checkpoints, logs or DAgger labels); the
-config's ``shipped_from`` records where it came from. ``roundabout evaluate --agent pretrained/NAME`` then loads it from the repo root.
+config's ``shipped_from`` records where it came from. ``roundabout evaluate --agent
+pretrained/NAME`` then loads it from the repo root.
 Usage::
 
     python scripts/ship_pretrained.py RUN_DIR NAME [--dest pretrained]
