@@ -24,6 +24,7 @@ Roundabout-v0: &roundabout
   env_kwargs:                   # TrainConfig.options for ppo
     obs_mode: predicted         # `roundabout train --obs-mode` default (the env's own is truth)
     action_type: discrete       # PPO is given discrete actions
+    decision_features: true     # recorded by TrainConfig.options, so a model keeps its layout
   # Observations are divided by fixed scales (ScaledObservation), no running statistics:
   env_wrapper: agents.train.wrap_for_training
   normalize: false

@@ -104,7 +104,10 @@ def main() -> None:
         if not found:
             raise SystemExit(f"{out}: no results-*.json to report")
         loaded = [json.loads(p.read_text()) for p in found]
-        docs = {d.get("env_id", p.stem): d for d, p in zip(loaded, found, strict=True)}
+        docs = {
+            d.get("env_id") or p.stem.removeprefix("results-") + "-v0": d
+            for d, p in zip(loaded, found, strict=True)
+        }
         # Roundabout-v0 first, where the models were trained
         write_report(out, dict(sorted(docs.items(), key=lambda kv: kv[0] != "Roundabout-v0")))
         return
