@@ -202,35 +202,34 @@ def fit(
     has_value = hasattr(policy, "evaluate_actions")
     last = {"policy_loss": float("nan"), "value_loss": float("nan"), "accuracy": float("nan")}
     for _ in range(cfg.updates):
-        if True:
-            idx = rng.integers(0, n, min(cfg.batch_size, n))
-            batch = (
-                {k: v[idx] for k, v in obs_all.items()}
-                if isinstance(obs_all, dict)
-                else obs_all[idx]
+        idx = rng.integers(0, n, min(cfg.batch_size, n))
+        batch = (
+            {k: v[idx] for k, v in obs_all.items()}
+            if isinstance(obs_all, dict)
+            else obs_all[idx]
+        )
+        obs_t, _ = policy.obs_to_tensor(batch)
+        act_t = torch.as_tensor(actions[idx], device=policy.device)
+        if has_value:
+            values, log_prob, _ = policy.evaluate_actions(obs_t, act_t)
+            loss = -log_prob.mean()
+            target = torch.as_tensor(returns[idx], dtype=torch.float32, device=policy.device)
+            known = ~torch.isnan(target)
+            v_loss = (
+                F.mse_loss(values.flatten()[known], target[known])
+                if bool(known.any())
+                else torch.zeros((), device=policy.device)
             )
-            obs_t, _ = policy.obs_to_tensor(batch)
-            act_t = torch.as_tensor(actions[idx], device=policy.device)
-            if has_value:
-                values, log_prob, _ = policy.evaluate_actions(obs_t, act_t)
-                loss = -log_prob.mean()
-                target = torch.as_tensor(returns[idx], dtype=torch.float32, device=policy.device)
-                known = ~torch.isnan(target)
-                v_loss = (
-                    F.mse_loss(values.flatten()[known], target[known])
-                    if bool(known.any())
-                    else torch.zeros((), device=policy.device)
-                )
-                total = loss + 0.5 * v_loss
-            else:  # DQN: the Q-network's argmax is the policy; fit its logits
-                q = policy.q_net(obs_t)
-                loss = F.cross_entropy(q, act_t)
-                v_loss = torch.zeros(())
-                total = loss
-            opt.zero_grad()
-            total.backward()
-            torch.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
-            opt.step()
+            total = loss + 0.5 * v_loss
+        else:  # DQN: the Q-network's argmax is the policy; fit its logits
+            q = policy.q_net(obs_t)
+            loss = F.cross_entropy(q, act_t)
+            v_loss = torch.zeros(())
+            total = loss
+        opt.zero_grad()
+        total.backward()
+        torch.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
+        opt.step()
         last["policy_loss"] = float(loss.detach())
         last["value_loss"] = float(v_loss.detach())
     policy.set_training_mode(False)

@@ -251,3 +251,22 @@ def test_init_from_starts_from_the_runs_weights(tmp_path: Path) -> None:
         train(TrainConfig(algo="ppo", obs_mode="measured", timesteps=1, init_from=str(src),
                           out=str(tmp_path / "bad"), eval_every=0, checkpoint_every=0,
                           env_options=(("warmup", 20),)))  # fmt: skip
+
+
+def test_fit_copies_the_teacher_into_a_dqn_q_network() -> None:
+    """DQN has no policy head: the argmax of its Q-network is fitted, and the target net follows."""
+    import torch
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    model = DQN("MlpPolicy", DummyVecEnv([Corridor]), seed=0, verbose=0,
+                policy_kwargs={"net_arch": [16, 16]})  # fmt: skip
+    rng = np.random.default_rng(2)
+    x = rng.random(600)
+    obs = [np.array([v, 1.0 - v], dtype=np.float32) for v in x]
+    actions = np.where(x > 0.5, 3, 0)
+    out = fit(model, obs, actions, np.full(600, np.nan), ImitationConfig(updates=600,
+              learning_rate=3e-3), rng)  # fmt: skip
+    assert out["accuracy"] > 0.97
+    online, target = model.q_net.state_dict(), model.q_net_target.state_dict()
+    assert all(torch.equal(online[k], target[k]) for k in online)

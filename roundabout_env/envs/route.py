@@ -221,13 +221,7 @@ class EgoRoute:
         """Route distance from the start to the point nearest ``entry_point``, m."""
         cached = self.__dict__.get("_entry_cache")
         if cached is None:
-            a, b = self.xy[:-1], self.xy[1:]
-            seg = b - a
-            length2 = np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-12)
-            t = np.clip(np.einsum("ij,ij->i", self.entry_point - a, seg) / length2, 0.0, 1.0)
-            foot = a + t[:, None] * seg
-            k = int(np.argmin(np.hypot(*(foot - self.entry_point).T)))
-            cached = float(self._arc()[k] + t[k] * math.sqrt(length2[k]) - self.start)
+            cached = self.progress_of(self.entry_point, 0.0, window=math.inf)
             object.__setattr__(self, "_entry_cache", cached)
         return float(cached)
 
