@@ -204,9 +204,7 @@ def fit(
     for _ in range(cfg.updates):
         idx = rng.integers(0, n, min(cfg.batch_size, n))
         batch = (
-            {k: v[idx] for k, v in obs_all.items()}
-            if isinstance(obs_all, dict)
-            else obs_all[idx]
+            {k: v[idx] for k, v in obs_all.items()} if isinstance(obs_all, dict) else obs_all[idx]
         )
         obs_t, _ = policy.obs_to_tensor(batch)
         act_t = torch.as_tensor(actions[idx], device=policy.device)

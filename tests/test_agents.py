@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -182,6 +183,11 @@ def test_statistics() -> None:
     assert s["success_rate"] == pytest.approx(2 / 3) and s["mean_time_to_exit"] == 25.0
     d = paired_difference(a, b)
     assert d["collision_rate_difference"] == pytest.approx(-1 / 3)
+    assert d["success_rate_difference"] == pytest.approx(1 / 3)  # b minus a
+    harsh_a = [dataclasses.replace(r, harsh_events=k) for r, k in zip(a, (1, 0, 2), strict=True)]
+    harsh_b = [dataclasses.replace(r, harsh_events=k) for r, k in zip(b, (0, 3, 3), strict=True)]
+    # (0 - 1 + 3 - 0 + 3 - 2) / 3
+    assert paired_difference(harsh_a, harsh_b)["harsh_braking_difference"] == pytest.approx(1.0)
     assert d["both_succeeded"] == 2 and d["time_to_exit_difference"] == pytest.approx(-3.0)
     with pytest.raises(ValueError, match="same seeds"):
         paired_difference(a, b[::-1])
@@ -335,7 +341,15 @@ def test_train_resume_and_evaluate_a_model(tmp_path: Path, capsys: pytest.Captur
         "neighbours": 4,
         "density": "dense",
         "action_type": "discrete",
+        "decision_features": True,
     }
+    # a run from before the decision features (no such key) is given the layout of before
+    doc = json.loads((run / "config.json").read_text())
+    old = tmp_path / "old-run"
+    old.mkdir()
+    doc["env_options"].pop("decision_features")
+    (old / "config.json").write_text(json.dumps(doc))
+    assert dict(agent_spec(str(old)).options)["decision_features"] is False
     # the model on the wrong observation mode, or on an env with another observation space
     with pytest.raises(EvaluationError, match="trained on obs_mode 'truth'"):
         agent_spec(str(run), "predicted")

@@ -172,6 +172,20 @@ def test_decision_features_sum_the_hypotheses_that_come_first() -> None:
     # 16 m to the yield line at 9 m/s: 81 / 5 = 16.2 m to stop at 2.5 m/s^2
     assert ego[2] == pytest.approx(16.0 - 16.2)
     np.testing.assert_allclose(rows[:, 1], [0.4, 0.0])
+    # a car there at 2.5 s: the ego from rest reaches its yield line 4.84 m on at 2.2 s, but
+    # its entry point 9 m on only at 3 s: the car comes first
+    at = np.column_stack([-13.2 + 4.0 * times, np.zeros(30)])  # within 3.5 m from 2.5 s
+    one = Scene(ids=("C",), xy=at[:1], heading=np.zeros(1), speed=np.array([4.0]),
+                std=np.zeros((1, 2)), merge_probability=np.zeros(1), times=times,
+                hypotheses=((("stay", 1.0, at),),))  # fmt: skip
+    _, rows = decision_features(one, np.array([0.0, 0.0]), 4.84, 9.0, 0.0)
+    assert go_time(4.84, 0.0) == pytest.approx(2.2) and rows[0, 0] == pytest.approx(2.5)
+    assert rows[0, 1] == 1.0
+    # past its yield line but not its entry point (on the entry connection) the gap is open
+    # (3 m from 4 m/s: 4 t + t^2 = 3, t = 0.65 s, before either car: no one comes first)
+    _, rows = decision_features(scene, np.zeros(2), -2.0, 3.0, 4.0)
+    assert rows[0, 0] == NEVER and rows[1, 0] == pytest.approx(3.3)
+    np.testing.assert_allclose(rows[:, 1], [0.0, 0.0])
     # once past its entry point the gap is taken: nobody comes first
     ego, rows = decision_features(scene, np.zeros(2), -6.0, -1.0, 8.0)
     np.testing.assert_allclose(ego, [0.0, 0.0, -6.0 - 64.0 / 5.0])

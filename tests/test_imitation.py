@@ -157,8 +157,8 @@ def test_train_cli_imitation_only_then_evaluate(
 
     out = tmp_path / "dagger"
     rc = main(["train", "--imitate", "scripted-predictive", "--imitation-rounds", "2",
-               "--imitation-episodes", "2", "--timesteps", "0", "--obs-mode", "truth",
-               "--n-envs", "2", "--eval-every", "0", "--checkpoint-every", "0",
+               "--imitation-episodes", "1", "--timesteps", "0", "--obs-mode", "truth",
+               "--n-envs", "1", "--eval-every", "0", "--checkpoint-every", "0",
                "--hyperparameter", "learning_rate=3e-5", "--out", str(out),
                "--env-option", "warmup=20"])  # fmt: skip
     assert rc == 0
@@ -167,13 +167,22 @@ def test_train_cli_imitation_only_then_evaluate(
     doc = json.loads((out / "config.json").read_text())
     rounds = doc["imitation"]["rounds_record"]
     assert [r["round"] for r in rounds] == [0, 1] and rounds[0]["beta"] == 1.0
-    # the teacher drove round 0's two episodes; labels accumulate over the rounds
-    assert sum(rounds[0][k] for k in ("success", "collision", "timeout")) == 2
+    # the teacher drove round 0's one episode; labels accumulate over the rounds
+    assert sum(rounds[0][k] for k in ("success", "collision", "timeout")) == 1
     assert 0 < rounds[0]["labels"] < rounds[1]["labels"] == doc["imitation"]["steps"]
     assert doc["trained_timesteps"] == 0 and doc["hyperparameters"]["learning_rate"] == 3e-5
     assert doc["env_options"]["decision_features"] is True
+    # the labels on disk are those of the record, returns NaN only after the last finish
+    saved = np.load(out / "imitation.npz")
+    assert saved["actions"].size == doc["imitation"]["steps"] == saved["obs"].shape[0]
+    finished = ~np.isnan(saved["returns"])
+    assert finished.any() and np.all(saved["returns"][finished] != 0.0)
     rc = main(["evaluate", "--agent", str(out), "--episodes", "1", "--workers", "1"])
     assert rc == 0 and str(out) in capsys.readouterr().out
+    # rounds or episodes without a teacher is one line, nothing written
+    lone = tmp_path / "lone"
+    assert main(["train", "--imitation-rounds", "2", "--out", str(lone)]) == 2
+    assert "need --imitate TEACHER" in capsys.readouterr().err and not lone.exists()
 
 
 def test_fit_imitation_pools_runs_searches_and_writes_a_loadable_run(tmp_path: Path) -> None:
@@ -208,6 +217,13 @@ def test_fit_imitation_pools_runs_searches_and_writes_a_loadable_run(tmp_path: P
     assert doc["imitation"]["labels"] == sum(labels)
     assert doc["hyperparameters"]["policy_kwargs"]["net_arch"] == best["net"]
     assert doc["imitation"]["updates"] == best["updates"]
+    # the fit saw every run's labels: its recorded accuracy is the model's on all of them
+    from stable_baselines3 import PPO
+
+    every = np.concatenate([np.load(r / "imitation.npz")["obs"] for r in runs])
+    want = np.concatenate([np.load(r / "imitation.npz")["actions"] for r in runs])
+    pred, _ = PPO.load(str(pooled / "model.zip")).predict(every, deterministic=True)
+    assert doc["imitation"]["fit_accuracy"] == pytest.approx(float(np.mean(pred == want)))
     assert main(["evaluate", "--agent", str(pooled), "--episodes", "1", "--workers", "1"]) == 0
     # a run without labels, or a second write into the same --out, is one line
     again = subprocess.run(cmd, cwd=root, capture_output=True, text=True, check=False)
@@ -270,3 +286,28 @@ def test_fit_copies_the_teacher_into_a_dqn_q_network() -> None:
     assert out["accuracy"] > 0.97
     online, target = model.q_net.state_dict(), model.q_net_target.state_dict()
     assert all(torch.equal(online[k], target[k]) for k in online)
+
+
+def test_scales_follow_the_layout_and_training_seeds_are_apart(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    from agents import train as train_mod
+    from roundabout_env.config import RoundaboutConfig
+
+    ego, row = train_mod.observation_scales(RoundaboutConfig(neighbour_intent=True))
+    np.testing.assert_array_equal(ego, [10, 100, 100, 1, 3, 10, 10, 10])
+    base = [1, 50, 50, 1, 1, 10, 1, 1, 1, 50, 50, 50, 50, 50, 50]
+    np.testing.assert_array_equal(row, [*base, 1, 10, 1])  # intent, then the decision pair
+    ego, row = train_mod.observation_scales(RoundaboutConfig(decision_features=False))
+    assert ego.tolist() == [10, 100, 100, 1, 3] and row.tolist() == base
+    seeds = []
+
+    def fake_vec(cfg: Any, n: int, seed: int) -> Any:
+        seeds.append(seed)
+        raise KeyboardInterrupt  # stop before any process starts
+
+    monkeypatch.setattr(train_mod, "_vec_env", fake_vec)
+    with pytest.raises(KeyboardInterrupt):
+        train_mod.train(TrainConfig(algo="ppo", obs_mode="truth", seed=3, out=str(tmp_path / "r"),
+                                    env_options=(("warmup", 5),)))  # fmt: skip
+    assert seeds == [train_mod.TRAIN_SEED_BASE + 3000] and seeds[0] > 10_000 + 199
