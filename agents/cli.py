@@ -527,9 +527,15 @@ def cmd_train(args: argparse.Namespace) -> int:
         init_from=args.init_from,
     )
     doc = train(cfg, resume=args.resume)  # TrainingError, ConfigError: one line
+    dagger = doc.get("imitation")
+    then = (
+        f"DAgger from {dagger['teacher']} ({dagger['steps']} labelled steps), then "
+        if dagger
+        else ""
+    )
     print(
-        f"trained {doc['algo']} on {doc['env_id']} ({doc['obs_mode']}) for "
-        f"{doc['trained_timesteps']} steps ({doc['wall_seconds']:.0f} s of training in all) -> "
+        f"trained {doc['algo']} on {doc['env_id']} ({doc['obs_mode']}): {then}"
+        f"{doc['trained_timesteps']} steps of RL ({doc['wall_seconds']:.0f} s in all) -> "
         f"{args.out}/{'rllib' if doc.get('engine') == 'rllib' else 'model.zip'}"
     )
     return 0
@@ -960,14 +966,17 @@ def build_parser() -> _Parser:
     )  # fmt: skip
     p.add_argument(
         "--hyperparameter", action="append", default=[], metavar="KEY=VALUE",
-        help="an algorithm setting over the defaults, repeatable (e.g. learning_rate=3e-5)",
+        help="an algorithm setting over the defaults, repeatable; values are JSON (e.g. "
+        'learning_rate=3e-5, policy_kwargs={"net_arch": [256, 256]})',
     )  # fmt: skip
     p.add_argument(
         "--init-from", default=None, metavar="RUN",
         help="start from this run's weights (same algorithm and observation mode), e.g. a "
         "pooled DAgger fit of scripts/fit_imitation.py",
     )  # fmt: skip
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-progress", action="store_true", help="no progress bar (nor DAgger round lines)"
+    )
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("evaluate", help="agents on paired seeds: rates, times, safety")

@@ -206,6 +206,7 @@ class TrainConfig:
 
             known = set(inspect.signature(_algo_class(self.algo).__init__).parameters)
             known -= {"self", "policy", "env", "seed", "verbose", "tensorboard_log", "device"}
+            known = {k for k in known if not k.startswith("_") and not k.endswith("_class")}
             bad = sorted({k for k, _ in self.hyperparameters} - known)
             if bad:
                 raise TrainingError(
@@ -330,6 +331,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     # net that is no usable roundabout) fails here, in this process, in one line
     with closing(gym.make(cfg.env_id, **cfg.options)):
         pass
+    created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -356,20 +358,13 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         if resume:
             model = algo_cls.load(_resume_file(out), env=envs, tensorboard_log=tb)
             done_before = int(model.num_timesteps)
-        elif cfg.init_from is not None:
-            model = _load_start(cfg, envs, tb)
-            done_before = 0
         else:
-            model = algo_cls(
-                "MultiInputPolicy"
-                if isinstance(envs.observation_space, spaces.Dict)
-                else "MlpPolicy",
-                envs,
-                seed=cfg.seed,
-                verbose=0,
-                tensorboard_log=tb,
-                **cfg.settings,
-            )
+            try:
+                model = _new_model(cfg, algo_cls, envs, tb)
+            except TrainingError:
+                if created and not any(out.iterdir()):
+                    out.rmdir()  # made for this run, nothing in it: a failed start leaves none
+                raise
             done_before = 0
         doc = _config_doc(cfg, envs, prior)
         if cfg.init_from is not None and not resume:
@@ -429,6 +424,25 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         envs.close()
         if eval_env is not None:
             eval_env.close()
+
+
+def _new_model(cfg: TrainConfig, algo_cls: Any, envs: Any, tb: str | None) -> Any:
+    """The run's model: started from ``cfg.init_from``, or new with the run's settings.
+
+    Raises:
+        TrainingError: A setting the algorithm refuses (a wrong type or value), or a start
+            that does not fit the run.
+    """
+    if cfg.init_from is not None:
+        return _load_start(cfg, envs, tb)
+    policy = "MultiInputPolicy" if isinstance(envs.observation_space, spaces.Dict) else "MlpPolicy"
+    try:
+        return algo_cls(policy, envs, seed=cfg.seed, verbose=0, tensorboard_log=tb, **cfg.settings)
+    except (AssertionError, TypeError, ValueError) as exc:
+        given = ", ".join(f"{k}={v!r}" for k, v in cfg.hyperparameters) or "the defaults"
+        raise TrainingError(
+            f"{cfg.algo} refuses the hyperparameters ({given}): {exc or type(exc).__name__}"
+        ) from None
 
 
 def _load_start(cfg: TrainConfig, envs: Any, tb: str | None) -> Any:

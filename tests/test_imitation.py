@@ -311,3 +311,26 @@ def test_scales_follow_the_layout_and_training_seeds_are_apart(
         train_mod.train(TrainConfig(algo="ppo", obs_mode="truth", seed=3, out=str(tmp_path / "r"),
                                     env_options=(("warmup", 5),)))  # fmt: skip
     assert seeds == [train_mod.TRAIN_SEED_BASE + 3000] and seeds[0] > 10_000 + 199
+
+
+def test_a_refused_start_leaves_no_run_directory(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A bad hyperparameter value or start run is one line, and the new --out is not made."""
+    from agents.cli import main
+
+    common = ["--obs-mode", "truth", "--timesteps", "512", "--eval-every", "0",
+              "--checkpoint-every", "0", "--no-progress", "--env-option", "warmup=5"]  # fmt: skip
+    bad = tmp_path / "bad-lr"
+    assert main(["train", "--hyperparameter", "learning_rate=\"abc\"", "--out", str(bad),
+                 *common]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "ppo refuses the hyperparameters (learning_rate='abc')" in err and not bad.exists()
+    assert "Traceback" not in err
+    missing = tmp_path / "bad-start"
+    assert main(["train", "--init-from", str(tmp_path / "nowhere"), "--out", str(missing),
+                 *common]) == 2  # fmt: skip
+    assert "--init-from: no such model" in capsys.readouterr().err and not missing.exists()
+    with pytest.raises(TrainingError) as info:
+        TrainConfig(algo="ppo", hyperparameters=(("learnin_rate", 1e-4),))
+    assert "_init_setup_model" not in str(info.value) and "learning_rate" in str(info.value)
