@@ -223,10 +223,10 @@ def test_predicted_render_draws_the_stack() -> None:
         env.reset(seed=4)
         steps = 0
         obs, *_ = env.step(2)
-        while obs[5] == 0 and steps < 60:  # until a tracked car is in range
+        while obs[8] == 0 and steps < 60:  # until a tracked car is in range (row 0, present)
             obs, *_ = env.step(2)
             steps += 1
-        assert obs[5] == 1
+        assert obs[8] == 1
         frame = env.render()
         plain = gym.make("Roundabout-v0", render_mode="rgb_array", warmup=30.0)
         plain.reset(seed=4)
@@ -247,7 +247,7 @@ def test_cars_already_on_the_road_at_reset_are_observed(obs_mode: str) -> None:
         obs, _ = env.reset(seed=4)
         for _ in range(2):
             obs, *_ = env.step(2)
-        present = obs[5::15][:6]
+        present = obs[8::17][:6]  # each row's "present" column
         assert present.sum() >= 3  # medium traffic after a minute: cars all around
         assert len(env.unwrapped._states.ids) > 5
     finally:
@@ -265,7 +265,7 @@ def test_info_carries_what_the_observation_is_built_from(obs_mode: str) -> None:
                 break
         pred, ego = info["predictions"], info["ego"]
         n = len(pred.ids)
-        assert n >= 2 and obs[5] == 1
+        assert n >= 2 and obs[8] == 1
         assert pred.xy.shape == (n, 2) and pred.std.shape == (n, 2)
         assert len(pred.hypotheses) == n and pred.times[-1] == pytest.approx(3.0)
         for hyps in pred.hypotheses:
@@ -274,9 +274,10 @@ def test_info_carries_what_the_observation_is_built_from(obs_mode: str) -> None:
         # the observation's nearest row is the nearest car of info, in the ego's frame
         d = np.hypot(*(pred.xy - ego.xy).T)
         near = int(np.argmin(d))
-        assert np.hypot(obs[6], obs[7]) == pytest.approx(d[near], abs=1e-3)
-        assert obs[10] == pytest.approx(pred.speed[near], abs=1e-4)
-        assert obs[13] == pytest.approx(pred.merge_probability[near], abs=1e-6)
+        row = obs[8:25]  # after the 8 ego features, the first row of 17
+        assert np.hypot(row[1], row[2]) == pytest.approx(d[near], abs=1e-3)
+        assert row[5] == pytest.approx(pred.speed[near], abs=1e-4)
+        assert row[8] == pytest.approx(pred.merge_probability[near], abs=1e-6)
         # the ego's entry joins the ring at the ring radius from the centre
         r = np.hypot(*(ego.entry_point - env.unwrapped.road.centre))
         assert r == pytest.approx(env.unwrapped.road.ring_radius, abs=1.0)

@@ -199,7 +199,8 @@ def test_fit_imitation_pools_runs_searches_and_writes_a_loadable_run(tmp_path: P
         rc = main(["train", "--imitate", "cautious", "--imitation-rounds", "1",
                    "--imitation-episodes", "2", "--timesteps", "0", "--obs-mode", "truth",
                    "--seed", str(seed), "--eval-every", "0", "--checkpoint-every", "0",
-                   "--no-progress", "--out", str(out), "--env-option", "warmup=20"])  # fmt: skip
+                   "--no-progress", "--out", str(out), "--env-option", "warmup=20",
+                   "--n-envs", "1"])  # fmt: skip
         assert rc == 0
         runs.append(out)
     pooled, search = tmp_path / "pooled", tmp_path / "search.json"
@@ -247,14 +248,14 @@ def test_init_from_starts_from_the_runs_weights(tmp_path: Path) -> None:
 
     src = tmp_path / "src"
     common = ["--obs-mode", "truth", "--eval-every", "0", "--checkpoint-every", "0",
-              "--no-progress", "--env-option", "warmup=20"]  # fmt: skip
+              "--no-progress", "--env-option", "warmup=20", "--n-envs", "1"]  # fmt: skip
     assert main(["train", "--imitate", "cautious", "--imitation-rounds", "1",
                  "--imitation-episodes", "1", "--timesteps", "0", "--out", str(src),
                  *common]) == 0  # fmt: skip
     frozen, moved = tmp_path / "frozen", tmp_path / "moved"
-    assert main(["train", "--init-from", str(src), "--timesteps", "512", "--out", str(frozen),
+    assert main(["train", "--init-from", str(src), "--timesteps", "256", "--out", str(frozen),
                  "--hyperparameter", "learning_rate=0", *common]) == 0  # fmt: skip
-    assert main(["train", "--init-from", str(src), "--timesteps", "512", "--out", str(moved),
+    assert main(["train", "--init-from", str(src), "--timesteps", "256", "--out", str(moved),
                  *common]) == 0  # fmt: skip
     weights = [PPO.load(str(p / "model.zip")).policy.state_dict() for p in (src, frozen, moved)]
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
