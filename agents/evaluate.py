@@ -161,6 +161,13 @@ def make_eval_env(spec: AgentSpec, **extra: Any) -> gym.Env[Any, Any]:
     return env
 
 
+def outcome_of(info: dict[str, Any]) -> str:
+    """How an episode ended, from its last ``info``: collision, success or timeout."""
+    if info.get("collision"):
+        return "collision"
+    return "success" if info.get("is_success") else "timeout"
+
+
 class EpisodeRunner:
     """One agent and its environment, kept across episodes (a worker process's or actor's)."""
 
@@ -187,10 +194,9 @@ class EpisodeRunner:
             braking = now
             if term or trunc:
                 break
-        outcome = (
-            "collision" if info["collision"] else "success" if info["is_success"] else "timeout"
+        return EpisodeResult(
+            int(seed), outcome_of(info), info["time"] - t0, ttc, events, info["route"]
         )
-        return EpisodeResult(int(seed), outcome, info["time"] - t0, ttc, events, info["route"])
 
     def close(self) -> None:
         """End the environment."""

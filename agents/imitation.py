@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.evaluate import outcome_of
+
 
 @dataclasses.dataclass(frozen=True)
 class ImitationConfig:
@@ -124,15 +126,7 @@ def collect(
                     g = r + gamma * g
                     returns[k] = g
                 traj[i] = []
-                info = step_infos[i]
-                key = (
-                    "collision"
-                    if info.get("collision")
-                    else "success"
-                    if info.get("is_success")
-                    else "timeout"
-                )
-                outcomes[key] += 1
+                outcomes[outcome_of(step_infos[i])] += 1
                 done_eps += 1
                 teachers[i].reset()
                 infos[i] = envs.reset_infos[i]
