@@ -455,6 +455,50 @@ def test_an_ego_that_cannot_be_inserted_is_a_user_error_naming_the_edge() -> Non
     assert len(steps) == 101  # the insertion step and 100 more
 
 
+def test_a_blocked_start_draws_the_traffic_again_and_gives_up_after_three(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A start that stays blocked: new traffic for the same route; three in all."""
+    import gymnasium as gym
+
+    import roundabout_env.envs.roundabout as module
+    from roundabout_env.envs.traffic import EgoStartBlockedError
+
+    seeds: list[int] = []
+    real_start, real_insert = module.start_traffic, module.insert_ego
+
+    def start(scenario: object, cfg: object, seed: int) -> object:
+        seeds.append(seed)
+        return real_start(scenario, cfg, seed)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(module, "start_traffic", start)
+    env = gym.make("Roundabout-v0", obs_mode="truth", warmup=5.0)
+    try:
+        env.reset(seed=3)
+        free = list(seeds)
+        blocked = {"left": 1}
+
+        def insert(sim: object, edges: tuple[str, ...], at: float) -> object:
+            if blocked["left"]:
+                blocked["left"] -= 1
+                raise EgoStartBlockedError("blocked")
+            return real_insert(sim, edges, at)  # type: ignore[arg-type]
+
+        monkeypatch.setattr(module, "insert_ego", insert)
+        seeds.clear()
+        env.reset(seed=3)
+        # the seed's own traffic first, then another draw, and the episode runs
+        assert len(seeds) == 2 and seeds[0] == free[0] and seeds[1] != seeds[0]
+        env.step(2)
+        blocked["left"] = 3
+        seeds.clear()
+        with pytest.raises(EgoStartBlockedError, match="3 traffic draws tried"):
+            env.reset(seed=3)
+        assert len(seeds) == 3
+    finally:
+        env.close()
+
+
 # ------------------------------------------------------------------ turn indicators
 
 

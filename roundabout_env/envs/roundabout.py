@@ -26,13 +26,18 @@ from roundabout_env.envs.perception import Percept, Perception
 from roundabout_env.envs.render import Renderer
 from roundabout_env.envs.rewards import reached_exit, reward_terms, terminated
 from roundabout_env.envs.route import EgoRoute, distance_to_ring
-from roundabout_env.envs.traffic import EGO, insert_ego, start_traffic
+from roundabout_env.envs.traffic import EGO, EgoStartBlockedError, insert_ego, start_traffic
 from roundabout_env.envs.ttc import time_to_collision
 from roundabout_env.envs.world import RECENT_WORLDS, World, fixed_scenario, load_world
 from roundabout_env.scenarios import Scenario
 from roundabout_env.scenarios.generated import GeneratedRoundabout
 from roundabout_env.scene import EgoState
 from roundabout_env.sumo_adapter import SumoSimulation, VehicleStates
+
+#: Traffic draws a reset tries when the ego's start stays blocked (a queue back to it, now
+#: and then in dense traffic) before it gives up. The first draw is the seed's traffic, so
+#: an episode whose start is free is the same with or without the retries.
+START_TRIES = 3
 
 
 class RoundaboutEnv(gym.Env[Any, Any]):
@@ -325,7 +330,14 @@ class RoundaboutEnv(gym.Env[Any, Any]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        """Start a new episode: fresh SUMO, warmed-up traffic, the ego inserted."""
+        """Start a new episode: fresh SUMO, warmed-up traffic, the ego inserted.
+
+        If the ego's start stays blocked for 10 s, the traffic is drawn again (the next
+        SUMO seed from the env's generator, the same ego route), :data:`START_TRIES` draws
+        in all: in ``RoundaboutDense-v0`` a queue reaching back to the ego's start had
+        stopped a DAgger run after some hundreds of episodes. On a net whose arm stays
+        jammed every time, the last draw's error is raised.
+        """
         super().reset(seed=seed)
         if self._closed:
             raise RuntimeError("the environment is closed; make a new one")
@@ -344,7 +356,18 @@ class RoundaboutEnv(gym.Env[Any, Any]):
         else:
             pair = pairs[int(self.np_random.integers(len(pairs)))]
         self._route = EgoRoute.build(self.road, pair, self._routes[pair], cfg.ego_start)
-        states = insert_ego(self._sim, self._route.edges, self._route.start)
+        for tries in range(1, START_TRIES + 1):
+            try:
+                states = insert_ego(self._sim, self._route.edges, self._route.start)
+                break
+            except EgoStartBlockedError as exc:
+                # a queue reached back to the ego's start: other traffic, the same route
+                self._sim.close()
+                self._sim = None
+                if tries == START_TRIES:
+                    raise EgoStartBlockedError(f"{exc} ({tries} traffic draws tried)") from exc
+                sumo_seed = int(self.np_random.integers(0, 2**31 - 1))
+                self._sim = start_traffic(self.scenario, cfg, sumo_seed)
         self._speed = float(states.speed[states.index(EGO)])
         self._progress = 0.0
         self._accel = 0.0

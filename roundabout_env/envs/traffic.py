@@ -46,13 +46,18 @@ def start_traffic(scenario: Scenario, cfg: RoundaboutConfig, seed: int) -> SumoS
     return sim
 
 
+class EgoStartBlockedError(SumoStartError):
+    """The ego's start stayed occupied: :func:`insert_ego` gave up."""
+
+
 def insert_ego(sim: SumoSimulation, edges: tuple[str, ...], start: float) -> VehicleStates:
     """Add the ego on ``edges``, ``start`` m along the first, at 8 m/s; the first states with it.
 
     Raises:
-        SumoStartError: Its start stayed blocked for 100 steps (10 s at the default step):
-            the approach is jammed up to the ego's start, which on a user's net usually
-            means a junction its cars cannot get through, or arm speeds far above the ring's.
+        EgoStartBlockedError: Its start stayed blocked for 100 steps (10 s at the default
+            step): the approach is jammed up to the ego's start, which on a user's net
+            usually means a junction its cars cannot get through, or arm speeds far above
+            the ring's; in dense traffic, now and then, a queue that reached back to it.
     """
     sim.add_ego(edges, vehicle_id=EGO, depart_pos=start, depart_speed=8.0)
     states = sim.step()
@@ -64,7 +69,7 @@ def insert_ego(sim: SumoSimulation, edges: tuple[str, ...], start: float) -> Veh
         f"{vid} at {states.lane_position[i]:.0f} m" for i, vid in enumerate(states.ids)
         if states.lane[i].rsplit("_", 1)[0] == edges[0] and states.speed[i] < 0.1
     ]  # fmt: skip
-    raise SumoStartError(
+    raise EgoStartBlockedError(
         f"SUMO could not insert the ego on edge {edges[0]!r} at {start:.0f} m within "
         f"{100 * sim.config.step_length:g} s: its start stayed blocked (stopped on that edge: "
         f"{', '.join(waiting) or 'none'}); check that the net's cars get through the "
