@@ -296,6 +296,10 @@ def _vec_env(cfg: TrainConfig, n: int, seed: int) -> Any:
     return vec
 
 
+#: What a vectorised env's pipe raises once a worker process has died (its own error, in
+#: that process, is printed to stderr by stable-baselines3's worker).
+_WORKER_GONE = (EOFError, BrokenPipeError, ConnectionResetError)
+
 #: Training environments are seeded from here on (1000 apart per training seed), so no
 #: training episode starts like an evaluation seed (0-199 in the README's experiments) or
 #: the periodic evaluations' (10000 + seed).
@@ -420,10 +424,19 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         if interrupted:
             raise KeyboardInterrupt
         return doc
+    except _WORKER_GONE as exc:
+        kept = " (the DAgger labels so far are in it)" if (out / IMITATION_DATA).exists() else ""
+        raise TrainingError(
+            f"a training environment's process stopped ({type(exc).__name__}); its own error "
+            f"is printed above. {out}{kept} keeps what the run wrote before"
+        ) from None
     finally:
-        envs.close()
-        if eval_env is not None:
-            eval_env.close()
+        for vec in (envs, eval_env):
+            if vec is not None:
+                try:
+                    vec.close()
+                except _WORKER_GONE:
+                    pass  # a worker that died has nothing left to close
 
 
 def _new_model(cfg: TrainConfig, algo_cls: Any, envs: Any, tb: str | None) -> Any:

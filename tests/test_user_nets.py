@@ -190,7 +190,9 @@ def test_a_route_file_gives_the_traffic(user_net: Path, tmp_path: Path) -> None:
         env.close()
 
 
-def test_a_route_the_net_cannot_drive_is_named(user_net: Path, tmp_path: Path) -> None:
+def test_a_route_the_net_cannot_drive_is_named(
+    user_net: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from roundabout_env.sumo_adapter import SumoStartError
 
     routes = tmp_path / "bad.rou.xml"
@@ -204,6 +206,16 @@ def test_a_route_the_net_cannot_drive_is_named(user_net: Path, tmp_path: Path) -
             env.reset(seed=0)
     finally:
         env.close()
+
+    # in training the reset fails in the env's own process: one line, not the pipe's traceback
+    out = tmp_path / "run"
+    rc = main(["train", "--obs-mode", "truth", "--timesteps", "256", "--n-envs", "1",
+               "--eval-every", "0", "--checkpoint-every", "0", "--no-progress",
+               "--env-option", f"net_file={user_net}", "--env-option", f"route_file={routes}",
+               "--out", str(out)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and "a training environment's process stopped (EOFError)" in err, err
+    assert "Traceback" not in err and (out / "config.json").is_file()
 
 
 @pytest.mark.parametrize("obs_mode", MODES)
