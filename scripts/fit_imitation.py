@@ -3,7 +3,9 @@
 Each run of ``roundabout train --imitate`` keeps its labels (``RUN/imitation.npz``): the
 observations its student and teacher drove through, each with the teacher's action. A run's
 own fit sees only its own labels; pooled, the labels of several training seeds are several
-times as many states. This script
+times as many states. Runs in different envs with one observation layout pool too (the
+shipped predicted model pools runs in ``Roundabout-v0`` and ``RoundaboutDense-v0``); the
+pooled run's ``env_id`` is the first run's and ``imitation.envs`` lists them all. This script
 
 1. with ``--search``, scores fits (network sizes x minibatch updates) by how often they give
    the teacher's action on the labels of a run left out of the fit, each run left out in
@@ -125,6 +127,14 @@ def main() -> None:
     if (args.out / CONFIG).exists():
         raise SystemExit(f"{args.out} already holds a run; give another --out")
     data = [_load(r) for r in args.runs]
+    # runs of several envs (e.g. Roundabout-v0 and RoundaboutDense-v0) pool when their
+    # observations have one layout; labels of another width would be another policy's input
+    widths = {r: d[0].shape[1:] for r, d in zip(args.runs, data, strict=True)}
+    if len(set(widths.values())) != 1:
+        raise SystemExit(
+            "the runs' observations differ in shape, so their labels do not pool: "
+            + ", ".join(f"{r}: {w}" for r, w in widths.items())
+        )
     from stable_baselines3 import PPO
 
     first = PPO.load(str(args.runs[0] / MODEL), device="cpu")
@@ -160,6 +170,7 @@ def main() -> None:
         **{k: v for k, v in doc.get("imitation", {}).items() if k != "rounds_record"},
         "updates": updates,
         "pooled_from": [str(r) for r in args.runs],
+        "envs": sorted({d["env_id"] for d in docs}),
         "labels": int(sum(len(d[1]) for d in data)),
         "steps": int(sum(d.get("imitation", {}).get("steps", 0) for d in docs)),
         "fit_accuracy": record["accuracy"],

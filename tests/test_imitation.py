@@ -216,6 +216,7 @@ def test_fit_imitation_pools_runs_searches_and_writes_a_loadable_run(tmp_path: P
     doc = json.loads((pooled / "config.json").read_text())
     labels = [int(np.load(r / "imitation.npz")["actions"].size) for r in runs]
     assert doc["imitation"]["labels"] == sum(labels)
+    assert doc["imitation"]["envs"] == ["Roundabout-v0"]
     assert doc["hyperparameters"]["policy_kwargs"]["net_arch"] == best["net"]
     assert doc["imitation"]["updates"] == best["updates"]
     # the fit saw every run's labels: its recorded accuracy is the model's on all of them
@@ -237,6 +238,19 @@ def test_fit_imitation_pools_runs_searches_and_writes_a_loadable_run(tmp_path: P
          str(tmp_path / "x")], cwd=root, capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert miss.returncode != 0 and "no DAgger labels here" in miss.stderr
+    # labels of another observation layout (another env's width) do not pool
+    wide = tmp_path / "wide"
+    wide.mkdir()
+    (wide / "config.json").write_text((runs[1] / "config.json").read_text())
+    d = np.load(runs[1] / "imitation.npz")
+    np.savez(wide / "imitation.npz", obs=np.pad(d["obs"], ((0, 0), (0, 1))),
+             actions=d["actions"], returns=d["returns"])  # fmt: skip
+    mixed = subprocess.run(
+        [sys.executable, str(root / "scripts" / "fit_imitation.py"), str(runs[0]), str(wide),
+         "--out", str(tmp_path / "y")], cwd=root, capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert mixed.returncode != 0 and "differ in shape" in mixed.stderr, mixed.stderr
+    assert not (tmp_path / "y").exists()
 
 
 def test_init_from_starts_from_the_runs_weights(tmp_path: Path) -> None:
