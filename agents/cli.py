@@ -958,7 +958,8 @@ def build_parser() -> _Parser:
     )  # fmt: skip
     p.add_argument(
         "--imitation-rounds", type=_int_at_least(1), default=None,
-        help="DAgger rounds, the first driven by the teacher (default 4)",
+        help="DAgger rounds, the first driven by the teacher (default 4; with --init-from "
+        "the start run's policy drives from the first)",
     )  # fmt: skip
     p.add_argument(
         "--imitation-episodes", type=_int_at_least(1), default=None,

@@ -8,7 +8,8 @@ teacher (Ross et al., 2011, "A reduction of imitation learning and structured pr
 no-regret online learning"), then go on with PPO from there:
 
 1. Round 0: the teacher drives; every observation the student would see is stored with the
-   teacher's action. Rounds 1, 2, ...: the student drives (the teacher with probability
+   teacher's action (a run from a student that drives already begins at round 1).
+   Rounds 1, 2, ...: the student drives (the teacher with probability
    ``beta ** round``), and the teacher labels every state the student reaches, so the
    student learns to recover from its own mistakes (DAgger's point: plain behaviour cloning
    never sees them).
@@ -46,6 +47,10 @@ class ImitationConfig:
         updates: Minibatch updates of the fit after each round (over all labels so far).
         batch_size: Minibatch of the fit.
         learning_rate: Adam's step size for the fit.
+        first_round: The first round's number r (0: the teacher drives it). A run that
+            starts from a student that already drives (``--init-from`` a DAgger fit) goes
+            on from round 1, so that student drives its share from the start and the
+            labels are of the states it reaches; :func:`agents.train.train` sets it so.
     """
 
     teacher: str = "scripted-predictive"
@@ -55,6 +60,7 @@ class ImitationConfig:
     updates: int = 1500
     batch_size: int = 256
     learning_rate: float = 1e-3
+    first_round: int = 0
 
     def __post_init__(self) -> None:
         from agents.scripted import AGENTS
@@ -66,6 +72,12 @@ class ImitationConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise TrainingError(f"imitation {name} must be a positive integer, got {v!r}")
+        if (
+            isinstance(self.first_round, bool)
+            or not isinstance(self.first_round, int)
+            or (self.first_round < 0)
+        ):
+            raise TrainingError(f"imitation first_round must be >= 0, got {self.first_round!r}")
         if not 0.0 <= self.beta <= 1.0:
             raise TrainingError(f"imitation beta must be within [0, 1], got {self.beta!r}")
         if not self.learning_rate > 0.0:
@@ -264,7 +276,7 @@ def imitate(
     returns = np.zeros(0)
     record: list[dict[str, Any]] = []
     steps = 0
-    for r in range(cfg.rounds):
+    for r in range(cfg.first_round, cfg.first_round + cfg.rounds):
         beta = cfg.beta**r
         got = collect(model, envs, teachers, cfg.episodes, beta, rng, gamma)
         obs_rows += got["obs"]

@@ -498,17 +498,21 @@ def _imitate(cfg: TrainConfig, model: Any, envs: Any) -> dict[str, Any]:
                 flush=True,
             )
 
+    imitation = cfg.imitation
+    if cfg.init_from is not None and imitation.first_round == 0:
+        # the start run's policy drives already: DAgger goes on from round 1 with it
+        imitation = dataclasses.replace(imitation, first_round=1)
     got = imitate(
         model,
         envs,
         RoundaboutConfig.from_options(cfg.options),
-        cfg.imitation,
+        imitation,
         cfg.seed,
         log,
         data_path=Path(cfg.out) / IMITATION_DATA,
     )
     return {
-        **dataclasses.asdict(cfg.imitation),
+        **dataclasses.asdict(imitation),
         "steps": got["steps"],
         "rounds_record": got["rounds"],
         "wall_seconds": time.perf_counter() - t0,

@@ -132,6 +132,7 @@ def test_fit_copies_the_teacher_and_fits_the_value_to_the_returns() -> None:
         ({"rounds": 0}, "rounds must be a positive integer"),
         ({"beta": 1.5}, "beta must be within"),
         ({"learning_rate": 0.0}, "learning_rate must be positive"),
+        ({"first_round": -1}, "first_round must be >= 0"),
     ],
 )
 def test_bad_imitation_settings_are_refused(kwargs: dict[str, Any], message: str) -> None:
@@ -276,6 +277,14 @@ def test_init_from_starts_from_the_runs_weights(tmp_path: Path) -> None:
     assert not all(torch.equal(weights[0][k], weights[2][k]) for k in weights[0])
     doc = json.loads((frozen / "config.json").read_text())
     assert doc["init_from"] == str(src) and doc["hyperparameters"]["learning_rate"] == 0
+    # DAgger from a student that drives already goes on from round 1: it drives half the steps
+    going = tmp_path / "going"
+    assert main(["train", "--init-from", str(src), "--imitate", "cautious", "--imitation-rounds",
+                 "2", "--imitation-episodes", "1", "--timesteps", "0", "--out", str(going),
+                 *common]) == 0  # fmt: skip
+    dagger = json.loads((going / "config.json").read_text())["imitation"]
+    assert dagger["first_round"] == 1
+    assert [(r["round"], r["beta"]) for r in dagger["rounds_record"]] == [(1, 0.5), (2, 0.25)]
     with pytest.raises(TrainingError, match="trained with obs_mode='truth', not 'measured'"):
         from agents.train import train
 
