@@ -56,6 +56,11 @@ def test_readme_environment_examples_run(tmp_path: Path) -> None:
 SETUP_LINES = ("bash scripts/demo.sh", "bash scripts/test.sh")
 
 
+#: README lines a dedicated test runs as written (with more checks than an exit code), so the
+#: fresh clone below leaves them out: rl_zoo3's train and enjoy (tests/test_zoo.py, 50 s).
+RUN_ELSEWHERE = {"python -m rl_zoo3.": "tests/test_zoo.py"}
+
+
 def readme_commands(text: str) -> list[str]:
     """Every command line of the ```bash blocks (continuations joined), set-up lines left out."""
     lines: list[str] = []
@@ -92,6 +97,8 @@ def _demo_steps(root: Path) -> str:
 
 def test_readme_command_lines_run_as_written_in_a_fresh_clone(tmp_path: Path) -> None:
     """Each README command, from a copy of the tracked files, after the demo, venv active.
+
+    Lines in :data:`RUN_ELSEWHERE` are left to the test named there.
 
     The copy is of the working tree's tracked files (what a clone of it would hold once
     committed), plus the tree's numba cache (``__pycache__/*.nbi, *.nbc``, with their
@@ -137,6 +144,10 @@ def test_readme_command_lines_run_as_written_in_a_fresh_clone(tmp_path: Path) ->
     assert (clone / "out" / "noisy.csv").is_file()
     failures, took = [], []
     for line in readme_commands((clone / "README.md").read_text()):
+        elsewhere = [t for prefix, t in RUN_ELSEWHERE.items() if line.startswith(prefix)]
+        if elsewhere:
+            assert (ROOT / elsewhere[0]).is_file(), f"{line}: {elsewhere[0]} is gone"
+            continue
         t0 = time.perf_counter()
         res = subprocess.run(["bash", "-c", line], cwd=clone, env=env, capture_output=True,
                              text=True, check=False)  # fmt: skip
