@@ -465,17 +465,28 @@ def test_a_blocked_start_draws_the_traffic_again_and_gives_up_after_three(
     from roundabout_env.envs.traffic import EgoStartBlockedError
 
     seeds: list[int] = []
+    sims: list[object] = []
+    closed: list[object] = []
     real_start, real_insert = module.start_traffic, module.insert_ego
 
     def start(scenario: object, cfg: object, seed: int) -> object:
         seeds.append(seed)
-        return real_start(scenario, cfg, seed)  # type: ignore[arg-type]
+        sim = real_start(scenario, cfg, seed)  # type: ignore[arg-type]
+        real_close = sim.close
+
+        def close() -> None:
+            closed.append(sim)
+            real_close()
+
+        sim.close = close  # type: ignore[method-assign]
+        sims.append(sim)
+        return sim
 
     monkeypatch.setattr(module, "start_traffic", start)
     env = gym.make("Roundabout-v0", obs_mode="truth", warmup=5.0)
     try:
         env.reset(seed=3)
-        free = list(seeds)
+        free, route = list(seeds), env.unwrapped._route.edges
         blocked = {"left": 1}
 
         def insert(sim: object, edges: tuple[str, ...], at: float) -> object:
@@ -486,15 +497,24 @@ def test_a_blocked_start_draws_the_traffic_again_and_gives_up_after_three(
 
         monkeypatch.setattr(module, "insert_ego", insert)
         seeds.clear()
+        sims.clear()
+        closed.clear()
         env.reset(seed=3)
         # the seed's own traffic first, then another draw, and the episode runs
         assert len(seeds) == 2 and seeds[0] == free[0] and seeds[1] != seeds[0]
+        # on the same route, the blocked draw's SUMO closed and the new one kept
+        assert env.unwrapped._route.edges == route
+        assert closed[-1] is sims[0] and sims[1] not in closed
         env.step(2)
         blocked["left"] = 3
         seeds.clear()
+        sims.clear()
+        closed.clear()
         with pytest.raises(EgoStartBlockedError, match="3 traffic draws tried"):
             env.reset(seed=3)
-        assert len(seeds) == 3
+        # each draw's SUMO closed (the episode before's too), none left behind
+        assert len(seeds) == 3 and all(sim in closed for sim in sims)
+        assert env.unwrapped._sim is None
     finally:
         env.close()
 

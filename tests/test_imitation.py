@@ -204,6 +204,10 @@ def test_fit_imitation_pools_runs_searches_and_writes_a_loadable_run(tmp_path: P
                    "--n-envs", "1"])  # fmt: skip
         assert rc == 0
         runs.append(out)
+    # the second run's config says another env of the same layout: the pool lists both
+    doc1 = json.loads((runs[1] / "config.json").read_text())
+    doc1["env_id"] = "RoundaboutDense-v0"
+    (runs[1] / "config.json").write_text(json.dumps(doc1))
     pooled, search = tmp_path / "pooled", tmp_path / "search.json"
     cmd = [sys.executable, str(root / "scripts" / "fit_imitation.py"), *map(str, runs),
            "--out", str(pooled), "--search", "--grid", "16,16:50;32,32:300",
@@ -217,7 +221,8 @@ def test_fit_imitation_pools_runs_searches_and_writes_a_loadable_run(tmp_path: P
     doc = json.loads((pooled / "config.json").read_text())
     labels = [int(np.load(r / "imitation.npz")["actions"].size) for r in runs]
     assert doc["imitation"]["labels"] == sum(labels)
-    assert doc["imitation"]["envs"] == ["Roundabout-v0"]
+    assert doc["imitation"]["envs"] == ["Roundabout-v0", "RoundaboutDense-v0"]
+    assert doc["env_id"] == "Roundabout-v0"  # the first run's
     assert doc["hyperparameters"]["policy_kwargs"]["net_arch"] == best["net"]
     assert doc["imitation"]["updates"] == best["updates"]
     # the fit saw every run's labels: its recorded accuracy is the model's on all of them

@@ -216,6 +216,7 @@ def test_a_route_the_net_cannot_drive_is_named(
     err = capsys.readouterr().err
     assert rc == 2 and "a training environment's process stopped (EOFError)" in err, err
     assert "Traceback" not in err and (out / "config.json").is_file()
+    assert "DAgger labels" not in err  # there were none: the run had no --imitate
 
 
 @pytest.mark.parametrize("obs_mode", MODES)
