@@ -24,6 +24,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -32,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agents.evaluate import write_json
+from agents.evaluate import EvaluationError, write_json
 from agents.imitation import ImitationConfig, fit
 from agents.train import CONFIG, IMITATION_DATA, MODEL, _save_model, load_run_config
 
@@ -55,6 +56,8 @@ class _Spaces(gym.Env[Any, Any]):
 
 def _load(run: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     path = run / IMITATION_DATA
+    if not path.is_file():
+        raise SystemExit(f"{path}: no DAgger labels here (a run of roundabout train --imitate)")
     try:
         d = np.load(path)
         return d["obs"], d["actions"], d["returns"]
@@ -64,13 +67,18 @@ def _load(run: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 #: The spaces of the runs' models (set in main from the first run's model).
 SPACES: list[Any] = []
+#: The first run's PPO settings but its network (set in main from its config), so that the
+#: pooled model goes on with them under ``--init-from`` (rollouts of its n_steps, its
+#: entropy coefficient) and its config.json says what the model holds.
+SETTINGS: dict[str, Any] = {}
 
 
 def _model(net: tuple[int, ...], seed: int) -> Any:
     from stable_baselines3 import PPO
 
     env = _Spaces(*SPACES)
-    return PPO("MlpPolicy", env, seed=seed, verbose=0, policy_kwargs={"net_arch": list(net)})
+    return PPO("MlpPolicy", env, seed=seed, verbose=0, **SETTINGS,
+               policy_kwargs={"net_arch": list(net)})  # fmt: skip
 
 
 def _fit(data: list[tuple[np.ndarray, np.ndarray, np.ndarray]], net: tuple[int, ...],
@@ -111,16 +119,23 @@ def search(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", type=Path)
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--net", default="128,128")
-    ap.add_argument("--updates", type=int, default=6000)
+    ap.add_argument("runs", nargs="+", type=Path, help="runs of roundabout train --imitate")
+    ap.add_argument("--out", type=Path, required=True, help="the pooled run's directory")
+    ap.add_argument("--net", default="128,128", help="layer sizes (default 128,128)")
+    ap.add_argument("--updates", type=int, default=6000, help="minibatch updates (default 6000)")
     ap.add_argument("--search", action="store_true", help="choose net and updates (GRID)")
     ap.add_argument("--search-out", type=Path, default=None)
     ap.add_argument("--grid", default=None, help="the search's fits, 'NET:UPDATES;...'")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    docs = [load_run_config(r) for r in args.runs]
+    try:
+        net = tuple(int(x) for x in args.net.split(","))
+    except ValueError:
+        raise SystemExit(f"--net wants layer sizes like 256,256, got {args.net!r}") from None
+    try:
+        docs = [load_run_config(r) for r in args.runs]
+    except EvaluationError as exc:
+        raise SystemExit(str(exc)) from None
     modes = {d["obs_mode"] for d in docs}
     if len(modes) != 1:
         raise SystemExit(f"the runs are of several observation modes {sorted(modes)}: pool one")
@@ -141,7 +156,10 @@ def main() -> None:
     if not isinstance(first.action_space, spaces.Discrete):
         raise SystemExit(f"{args.runs[0]}: not a discrete-action run")
     SPACES[:] = [first.observation_space, first.action_space]
-    net = tuple(int(x) for x in args.net.split(","))
+    SETTINGS.clear()
+    SETTINGS.update(
+        {k: v for k, v in docs[0].get("hyperparameters", {}).items() if k != "policy_kwargs"}
+    )
     updates = args.updates
     if args.search:
         if len(data) < 2:
@@ -187,4 +205,10 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except SystemExit as exc:  # bad input: one line, status 2 (docs/cli.md), as `roundabout`
+        if isinstance(exc.code, str):
+            print(f"{Path(__file__).name}: error: {exc.code}", file=sys.stderr)
+            raise SystemExit(2) from None
+        raise

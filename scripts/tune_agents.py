@@ -20,7 +20,7 @@ from the evaluation seeds 0-199 of the README's results. The score is the mean o
 envs of success minus 3 x collisions (rates; a collision costs more than a timeout), ties
 broken by time to exit. SAC is not a candidate: its actions are continuous and the
 teacher's labels discrete, so it would start from nothing, and PPO from nothing at 40,000
-steps reached only 68-84% success (README, "Training").
+steps reached only 68-84% success (README, "Before imitation: PPO alone").
 
 Writes every candidate's settings, wall time and scores to ``--record`` (JSON; candidates
 already there with their run directory in ``--out`` are not run again) and prints a
@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -215,4 +216,10 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except SystemExit as exc:  # bad input: one line, status 2 (docs/cli.md), as `roundabout`
+        if isinstance(exc.code, str):
+            print(f"{Path(__file__).name}: error: {exc.code}", file=sys.stderr)
+            raise SystemExit(2) from None
+        raise

@@ -230,12 +230,24 @@ def test_fit_imitation_pools_runs_searches_and_writes_a_loadable_run(tmp_path: P
 
     every = np.concatenate([np.load(r / "imitation.npz")["obs"] for r in runs])
     want = np.concatenate([np.load(r / "imitation.npz")["actions"] for r in runs])
-    pred, _ = PPO.load(str(pooled / "model.zip")).predict(every, deterministic=True)
+    model = PPO.load(str(pooled / "model.zip"))
+    pred, _ = model.predict(every, deterministic=True)
     assert doc["imitation"]["fit_accuracy"] == pytest.approx(float(np.mean(pred == want)))
+    # the model holds the runs' PPO settings its config names (what --init-from goes on with)
+    hyper = doc["hyperparameters"]
+    assert (model.n_steps, model.ent_coef) == (hyper["n_steps"], hyper["ent_coef"]) == (256, 0.01)
     assert main(["evaluate", "--agent", str(pooled), "--episodes", "1", "--workers", "1"]) == 0
     # a run without labels, or a second write into the same --out, is one line
     again = subprocess.run(cmd, cwd=root, capture_output=True, text=True, check=False)
-    assert again.returncode != 0 and "already holds a run" in again.stderr
+    assert again.returncode == 2, again.stderr
+    assert (
+        again.stderr.startswith("fit_imitation.py: error: ")
+        and "already holds a run" in again.stderr
+    )
+    bad_net = subprocess.run([*cmd[:2], str(runs[0]), "--out", str(tmp_path / "n"), "--net", "abc"],
+                             cwd=root, capture_output=True, text=True, check=False)  # fmt: skip
+    assert bad_net.returncode == 2 and "--net wants layer sizes" in bad_net.stderr, bad_net.stderr
+    assert "Traceback" not in bad_net.stderr
     bare = tmp_path / "bare"
     bare.mkdir()
     (bare / "config.json").write_text((runs[0] / "config.json").read_text())

@@ -170,3 +170,18 @@ def test_the_search_refuses_evaluation_seeds_and_unknown_candidates(
     with pytest.raises(SystemExit, match=re.escape(message)):
         mod.main()
     assert not trained and not (tmp_path / "r.json").exists()
+
+
+def test_bad_input_is_one_line_and_status_2() -> None:
+    import subprocess
+
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "tune_agents.py"), "--init", "nowhere", "--out",
+         "o", "--record", "r.json", "--first-seed", "5"],
+        cwd=ROOT, capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        "tune_agents.py: error: --first-seed: the tuning seeds must not overlap evaluation "
+        "seeds 0-199"
+    ]
