@@ -921,7 +921,7 @@ def build_parser() -> _Parser:
     p.add_argument(
         "--timesteps", type=_int_at_least(0), default=100_000,
         help="environment steps of reinforcement learning (default 100000; 0 only with "
-        "--imitate)",
+        "--imitate); PPO rounds it up to whole rollouts of n_steps x n_envs (512)",
     )  # fmt: skip
     p.add_argument("--n-envs", type=_int_at_least(1), default=2, help="one process each")
     p.add_argument("--seed", type=_seed, default=0, help="training seed (default 0)")

@@ -331,6 +331,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
                 )
     elif cfg_path.exists():
         raise TrainingError(f"{out} already holds a run; use --resume or another --out")
+    if cfg.init_from is not None and not resume:
+        _start_config(cfg)  # a missing or mismatched start fails before any process starts
     # check the options before starting processes or writing anything: a bad one (or a
     # net that is no usable roundabout) fails here, in this process, in one line
     with closing(gym.make(cfg.env_id, **cfg.options)):
@@ -458,8 +460,12 @@ def _new_model(cfg: TrainConfig, algo_cls: Any, envs: Any, tb: str | None) -> An
         ) from None
 
 
-def _load_start(cfg: TrainConfig, envs: Any, tb: str | None) -> Any:
-    """The model of ``cfg.init_from``, for ``envs``, with the run's own settings over its."""
+def _start_config(cfg: TrainConfig) -> Path:
+    """``cfg.init_from``, checked: a readable run of the same algorithm and observation mode.
+
+    Raises:
+        TrainingError: Missing, unreadable, or trained with another algorithm or mode.
+    """
     src = Path(str(cfg.init_from))
     try:
         doc = load_run_config(src)
@@ -470,6 +476,12 @@ def _load_start(cfg: TrainConfig, envs: Any, tb: str | None) -> Any:
             raise TrainingError(
                 f"--init-from {src}: trained with {key}={doc[key]!r}, not {getattr(cfg, key)!r}"
             )
+    return src
+
+
+def _load_start(cfg: TrainConfig, envs: Any, tb: str | None) -> Any:
+    """The model of ``cfg.init_from``, for ``envs``, with the run's own settings over its."""
+    src = _start_config(cfg)
     file = src / MODEL if src.is_dir() else src
     over = {k: v for k, v in cfg.hyperparameters if k != "policy_kwargs"}
     try:
@@ -492,7 +504,7 @@ def _imitate(cfg: TrainConfig, model: Any, envs: Any) -> dict[str, Any]:
     def log(entry: dict[str, Any]) -> None:
         if cfg.progress:
             print(
-                f"imitation round {entry['round']}: {entry['labels']} labels, driven "
+                f"imitation round {entry['round']}: {entry['labels']} labels in all, driven "
                 f"{entry['success']} success / {entry['collision']} collision / "
                 f"{entry['timeout']} timeout, fit accuracy {entry['accuracy']:.3f}",
                 flush=True,
