@@ -4,8 +4,9 @@ Each run of ``roundabout train --imitate`` keeps its labels (``RUN/imitation.npz
 observations its student and teacher drove through, each with the teacher's action. A run's
 own fit sees only its own labels; pooled, the labels of several training seeds are several
 times as many states. Runs in different envs with one observation layout pool too (the
-shipped predicted model pools runs in ``Roundabout-v0`` and ``RoundaboutDense-v0``); the
-pooled run's ``env_id`` is the first run's and ``imitation.envs`` lists them all. This script
+shipped ``pretrained/dagger-predicted-mixed`` pools runs in ``Roundabout-v0`` and
+``RoundaboutDense-v0``); the pooled run's ``env_id`` is the first run's and
+``imitation.envs`` lists them all. This script
 
 1. with ``--search``, scores fits (network sizes x minibatch updates) by how often they give
    the teacher's action on the labels of a run left out of the fit, each run left out in
