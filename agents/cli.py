@@ -1138,6 +1138,21 @@ def _check_distinct_paths(args: argparse.Namespace) -> None:
                                f"--{b_name.replace('_', '-')} are the same file")  # fmt: skip
 
 
+def run_script(main: Callable[[], None], script: str) -> None:
+    """Run a ``scripts/*.py`` ``main``, its bad input one line with status 2.
+
+    A ``SystemExit`` with a message becomes ``SCRIPT: error: MESSAGE`` on stderr and exit
+    status 2, as ``roundabout``'s own (docs/cli.md).
+    """
+    try:
+        main()
+    except SystemExit as exc:
+        if isinstance(exc.code, str):
+            print(f"{Path(script).name}: error: {exc.code}", file=sys.stderr)
+            raise SystemExit(2) from None
+        raise
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``roundabout`` console script."""
     parser = build_parser()

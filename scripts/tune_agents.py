@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -216,10 +215,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except SystemExit as exc:  # bad input: one line, status 2 (docs/cli.md), as `roundabout`
-        if isinstance(exc.code, str):
-            print(f"{Path(__file__).name}: error: {exc.code}", file=sys.stderr)
-            raise SystemExit(2) from None
-        raise
+    from agents.cli import run_script
+
+    run_script(main, __file__)

@@ -1,9 +1,22 @@
-"""Checks shared by the env tests."""
+"""Checks shared by the env tests, and the loader of the scripts' modules."""
 
 from __future__ import annotations
 
+import importlib.util
 import warnings
+from pathlib import Path
 from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_script(name: str) -> Any:
+    """``scripts/NAME.py`` as a module (its ``main`` not run)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def assert_checkers_pass(env: Any) -> None:

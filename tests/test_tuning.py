@@ -7,7 +7,6 @@ what it makes of their answers.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import shutil
@@ -18,18 +17,13 @@ from typing import Any
 import pytest
 
 from agents.evaluate import EpisodeResult
+from tests.checks import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _script() -> Any:
-    spec = importlib.util.spec_from_file_location(
-        "tune_agents", ROOT / "scripts" / "tune_agents.py"
-    )
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("tune_agents")
 
 
 def _start_run(path: Path) -> Path:
