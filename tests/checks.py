@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def load_script(name: str) -> Any:
-    """``scripts/NAME.py`` as a module (its ``main`` not run)."""
+    """The script ``name`` (a file of ``scripts/``, without ``.py``) as a module, not run."""
     spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
