@@ -331,8 +331,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
                 )
     elif cfg_path.exists():
         raise TrainingError(f"{out} already holds a run; use --resume or another --out")
-    if cfg.init_from is not None and not resume:
-        _start_config(cfg)  # a missing or mismatched start fails before any process starts
+    # a missing or mismatched start fails before any process starts
+    start = _start_config(cfg) if cfg.init_from is not None and not resume else None
     # check the options before starting processes or writing anything: a bad one (or a
     # net that is no usable roundabout) fails here, in this process, in one line
     with closing(gym.make(cfg.env_id, **cfg.options)):
@@ -373,9 +373,11 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
                 raise
             done_before = 0
         doc = _config_doc(cfg, envs, prior)
-        if cfg.init_from is not None and not resume:
-            start = load_run_config(Path(cfg.init_from)).get("hyperparameters", {})
-            doc["hyperparameters"] = {**start, **dict(cfg.hyperparameters)}
+        if start is not None:
+            doc["hyperparameters"] = {
+                **start.get("hyperparameters", {}),
+                **dict(cfg.hyperparameters),
+            }
         write_json(doc, cfg_path)
         if cfg.imitation is not None and not resume:
             doc["imitation"] = _imitate(cfg, model, envs)
@@ -460,8 +462,8 @@ def _new_model(cfg: TrainConfig, algo_cls: Any, envs: Any, tb: str | None) -> An
         ) from None
 
 
-def _start_config(cfg: TrainConfig) -> Path:
-    """``cfg.init_from``, checked: a readable run of the same algorithm and observation mode.
+def _start_config(cfg: TrainConfig) -> dict[str, Any]:
+    """The config of ``cfg.init_from``, checked: a run of the same algorithm and mode.
 
     Raises:
         TrainingError: Missing, unreadable, or trained with another algorithm or mode.
@@ -476,12 +478,15 @@ def _start_config(cfg: TrainConfig) -> Path:
             raise TrainingError(
                 f"--init-from {src}: trained with {key}={doc[key]!r}, not {getattr(cfg, key)!r}"
             )
-    return src
+    return doc
 
 
 def _load_start(cfg: TrainConfig, envs: Any, tb: str | None) -> Any:
-    """The model of ``cfg.init_from``, for ``envs``, with the run's own settings over its."""
-    src = _start_config(cfg)
+    """The model of ``cfg.init_from``, for ``envs``, with the run's own settings over its.
+
+    :func:`train` has checked the start with :func:`_start_config` already.
+    """
+    src = Path(str(cfg.init_from))
     file = src / MODEL if src.is_dir() else src
     over = {k: v for k, v in cfg.hyperparameters if k != "policy_kwargs"}
     try:
